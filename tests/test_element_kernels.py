@@ -1,0 +1,128 @@
+"""Element kernels against finite differences and against exact identities."""
+import numpy as np
+import pytest
+
+from tts_petsc.physics import element as el
+from tts_petsc.physics.gravity import CentralField, UniformField
+
+MU_L, EA = 2.88e-3, 1.44e5
+
+
+def random_elements(rng, ne=6, slack=False):
+    """Elements ~5 km long near a 6.6e6 m orbit, stretched by ~1e-3 (or compressed if slack)."""
+    Xa = np.array([6.6e6, 0.0, 0.0]) + rng.normal(scale=3e3, size=(ne, 3))
+    pa = rng.uniform(0, 5e3, ne)
+    l = rng.uniform(200.0, 5e3, ne)
+    direction = rng.normal(size=(ne, 3))
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    stretch = 1.0 + (rng.uniform(-3e-3, -1e-4, ne) if slack else rng.uniform(1e-4, 3e-3, ne))
+    Xb = Xa + (l * stretch)[:, None] * direction
+    q = np.concatenate([Xa, Xb, pa[:, None], (pa + l)[:, None]], axis=1)
+    v = np.concatenate([rng.normal(scale=7e3, size=(ne, 6)), rng.normal(scale=5.0, size=(ne, 2))], axis=1)
+    a = rng.normal(scale=10.0, size=(ne, 8))
+    return q, v, a
+
+
+def fd_jacobian(f, x, rel=1e-7):
+    """Central finite differences of a row-wise function, (ne, m, n)."""
+    cols = []
+    for j in range(x.shape[1]):
+        h = rel * max(1.0, np.abs(x[:, j]).max())
+        xp, xm = x.copy(), x.copy()
+        xp[:, j] += h
+        xm[:, j] -= h
+        cols.append((f(xp) - f(xm)) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def assert_close_rel(A, B, tol=1e-6):
+    scale = np.abs(B).max()
+    assert np.abs(A - B).max() <= tol * scale, np.abs(A - B).max() / scale
+
+
+@pytest.mark.parametrize("slack", [False, True])
+def test_elastic_gradient_and_hessian_match_fd(slack):
+    q, _, _ = random_elements(np.random.default_rng(1), slack=slack)
+    # Shift to element-local coordinates for well-conditioned differences.
+    q[:, 3:6] -= q[:, 0:3]
+    q[:, 0:3] = 0.0
+    grad, hess = el.elastic(EA, q)
+    energy = lambda x: el.strain_energy(EA, x)[:, None]
+    assert_close_rel(grad, fd_jacobian(energy, q, 1e-6)[:, 0, :]) if not slack else None
+    if slack:
+        assert np.all(grad == 0.0) and np.all(hess == 0.0)
+    else:
+        assert_close_rel(hess, fd_jacobian(lambda x: el.elastic(EA, x)[0], q, 1e-6))
+
+
+def test_gravity_gradient_and_hessian_match_fd():
+    q, _, _ = random_elements(np.random.default_rng(2))
+    field = CentralField(3.986004418e14)
+    V, grad, hess = el.gravity(MU_L, field, q, 4)
+    assert_close_rel(grad, fd_jacobian(lambda x: el.gravity(MU_L, field, x, 4)[0][:, None], q, 1e-9)[:, 0, :], 1e-5)
+    fd = fd_jacobian(lambda x: el.gravity(MU_L, field, x, 4)[1], q, 1e-8)
+    # X-X and X-p blocks against differences; V_g/l does not depend on p, so the p-p block is 0
+    # (differences of the 1e5 N p-components are noise at that level).
+    assert_close_rel(hess[:, :6, :], fd[:, :6, :], 1e-5)
+    assert np.all(hess[:, 6:, 6:] == 0.0)
+
+
+def test_uniform_gravity_is_exact():
+    q, _, _ = random_elements(np.random.default_rng(3))
+    V, grad, _ = el.gravity(MU_L, UniformField(9.81), q, 1)
+    l = q[:, 7] - q[:, 6]
+    z_mid = 0.5 * (q[:, 2] + q[:, 5])
+    np.testing.assert_allclose(V, MU_L * l * 9.81 * z_mid, rtol=1e-13)
+
+
+def test_mass_matrix_is_hessian_of_kinetic_energy_and_rank_six():
+    q, v, _ = random_elements(np.random.default_rng(4))
+    M = el.mass_matrix(MU_L, q)
+    np.testing.assert_allclose(np.einsum("ki,kij,kj->k", v, M, v) / 2, el.kinetic_energy(MU_L, q, v), rtol=1e-12)
+    sv = np.linalg.svd(M, compute_uv=False)
+    assert np.all(sv[:, 5] > 1e-8 * sv[:, 0]) and np.all(sv[:, 6:] < 1e-12 * sv[:, :1])
+    # Inertia is linear in the accelerations with exactly this matrix.
+    a1 = np.random.default_rng(5).normal(size=v.shape)
+    zero = np.zeros_like(v)
+    np.testing.assert_allclose(el.inertia(MU_L, q, v, a1) - el.inertia(MU_L, q, v, zero),
+                               np.einsum("kij,kj->ki", M, a1), rtol=1e-9, atol=1e-9)
+
+
+def test_inertia_is_lagrange_of_kinetic_energy():
+    """d/dt dT/dv - dT/dq along a trajectory q(t) = q0 + v t + a t^2/2, by finite differences in t."""
+    q0, v0, a0 = random_elements(np.random.default_rng(6))
+    q0[:, 3:6] -= q0[:, 0:3]
+    q0[:, 0:3] = 1.0
+    f = el.inertia(MU_L, q0, v0, a0)
+
+    def dT_dv(q, v):
+        return el.complex_step_jacobian(lambda vv: el.kinetic_energy(MU_L, q, vv)[:, None], v)[:, 0, :]
+
+    h = 1e-4
+    traj = lambda t: (q0 + v0 * t + 0.5 * a0 * t * t, v0 + a0 * t)
+    ddt = (dT_dv(*traj(h)) - dT_dv(*traj(-h))) / (2 * h)
+    dT_dq = el.complex_step_jacobian(lambda qq: el.kinetic_energy(MU_L, qq, v0)[:, None], q0)[:, 0, :]
+    assert_close_rel(f, ddt - dT_dq, 1e-5)
+
+
+def test_complex_step_inertia_jacobian_matches_fd():
+    q, v, a = random_elements(np.random.default_rng(7))
+    x = np.concatenate([q, v], axis=1)
+    f = lambda y: el.inertia(MU_L, y[:, :8], y[:, 8:], a)
+    assert_close_rel(el.complex_step_jacobian(f, x), fd_jacobian(f, x, 1e-7), 1e-5)
+
+
+def test_divide_by_linear_interpolation_keeps_strain_and_kinetic_energy():
+    """A straight element split at p* with the material-point state (incl. the convective velocity
+    term) keeps strain and kinetic energy (NOTES: divide is exact)."""
+    q, v, _ = random_elements(np.random.default_rng(8), ne=1)
+    s = 0.37
+    Xa, Xb, pa, pb = q[0, 0:3], q[0, 3:6], q[0, 6], q[0, 7]
+    Va, Vb, wa, wb = v[0, 0:3], v[0, 3:6], v[0, 6], v[0, 7]
+    e = (Xb - Xa) / (pb - pa)
+    Xs, ps = (1 - s) * Xa + s * Xb, (1 - s) * pa + s * pb
+    Us = (1 - s) * (Va - wa * e) + s * (Vb - wb * e)     # material velocity at p*
+    q2 = np.array([np.r_[Xa, Xs, pa, ps], np.r_[Xs, Xb, ps, pb]])
+    v2 = np.array([np.r_[Va, Us, wa, 0.0], np.r_[Us, Vb, 0.0, wb]])
+    np.testing.assert_allclose(el.strain_energy(EA, q2).sum(), el.strain_energy(EA, q).sum(), rtol=1e-9)
+    np.testing.assert_allclose(el.kinetic_energy(MU_L, q2, v2).sum(), el.kinetic_energy(MU_L, q, v).sum(), rtol=1e-12)

@@ -1,0 +1,1 @@
+"""Pure numpy physics kernels (no PETSc, no MPI)."""

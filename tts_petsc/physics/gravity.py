@@ -1,0 +1,53 @@
+"""Gravity fields: potential phi (J/kg), its gradient (= minus the acceleration, m/s^2) and Hessian
+(1/s^2), evaluated on arrays of points with a trailing axis of 3.
+
+* ``CentralField``: phi = -mu / |X| (paper Sec. II.A, central gravity of the Earth).
+* ``UniformField``: phi = g z, a uniform field of strength g along -z (ground-like tests).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CentralField:
+    mu: float  #: gravitational parameter, m^3/s^2
+
+    def potential(self, X):
+        return -self.mu / np.sqrt((X * X).sum(axis=-1))
+
+    def gradient(self, X):
+        r2 = (X * X).sum(axis=-1)
+        return (self.mu / (r2 * np.sqrt(r2)))[..., None] * X
+
+    def hessian(self, X):
+        r2 = (X * X).sum(axis=-1)
+        r = np.sqrt(r2)
+        c1 = self.mu / (r2 * r)
+        c2 = 3.0 * self.mu / (r2 * r2 * r)
+        return c1[..., None, None] * np.eye(3) - c2[..., None, None] * (X[..., :, None] * X[..., None, :])
+
+
+@dataclass(frozen=True)
+class UniformField:
+    g: float  #: field strength along -z, m/s^2
+
+    def potential(self, X):
+        return self.g * X[..., 2]
+
+    def gradient(self, X):
+        out = np.zeros(np.shape(X))
+        out[..., 2] = self.g
+        return out
+
+    def hessian(self, X):
+        return np.zeros(np.shape(X) + (3,))
+
+
+def field_for(gravity, orbit):
+    """The field a scene's ``[gravity]`` section asks for."""
+    if gravity.model == "uniform":
+        return UniformField(gravity.g)
+    return CentralField(orbit.mu)

@@ -1,0 +1,62 @@
+r"""Prescribed climber paths p_j(t) along the tether (paper Eqs. 20, 26).
+
+``constant``: p = p0 + sign V clip(t - t_d, 0, D/V); speed V from the start (t = t_d) to the
+arrival, then at rest at the end of its path.
+
+``start-stop`` (Eq. 26, corrected): with t' = t - t_d, t_a = tau L_eq/V, t_b = L_eq/V,
+t_c = (1 + tau) L_eq/V, distance travelled
+
+    s(t') = V t'/2 - (tau L_eq / 2 pi) sin(pi t'/t_a)               0 <= t' <= t_a
+          = V t' - tau L_eq / 2                                      t_a <= t' <= t_b
+          = V t'/2 + (1 - tau) L_eq / 2 + (tau L_eq / 2 pi) sin(pi (t' - t_b)/t_a)   t_b <= t' <= t_c
+
+The paper's Eq. 26 is consistent only with alpha = tau and beta = 2/tau (position and speed are then
+continuous at t_a and t_b, the speed is V (1 - cos(pi t'/t_a))/2 while accelerating, and
+s(t_c) = L_eq).  p = p0 + sign s.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def climber_path(climber, t):
+    """Material coordinate (m), its rate (m/s) and acceleration (m/s^2) at time t (s)."""
+    V, L, sign = climber.speed, climber.distance, climber.sign
+    tp = t - climber.delay
+    if climber.profile == "constant":
+        T = L / V
+        if tp <= 0.0:
+            s, sd = 0.0, 0.0
+        elif tp >= T:
+            s, sd = L, 0.0
+        else:
+            s, sd = V * tp, V
+        sdd = 0.0
+    else:
+        tau = climber.tau
+        ta, tb, tc = tau * L / V, L / V, (1.0 + tau) * L / V
+        k = np.pi / ta
+        if tp <= 0.0:
+            s, sd, sdd = 0.0, 0.0, 0.0
+        elif tp <= ta:
+            s = 0.5 * V * tp - tau * L / (2 * np.pi) * np.sin(k * tp)
+            sd = 0.5 * V * (1.0 - np.cos(k * tp))
+            sdd = 0.5 * V * k * np.sin(k * tp)
+        elif tp <= tb:
+            s, sd, sdd = V * tp - 0.5 * tau * L, V, 0.0
+        elif tp <= tc:
+            u = tp - tb
+            s = 0.5 * V * tp + 0.5 * (1.0 - tau) * L + tau * L / (2 * np.pi) * np.sin(k * u)
+            sd = 0.5 * V * (1.0 + np.cos(k * u))
+            sdd = -0.5 * V * k * np.sin(k * u)
+        else:
+            s, sd, sdd = L, 0.0, 0.0
+    return climber.start + sign * s, sign * sd, sign * sdd
+
+
+def arrival_time(climber):
+    """Time (s) at which the climber reaches the end of its path."""
+    T = climber.distance / climber.speed
+    if climber.profile == "start-stop":
+        T *= 1.0 + climber.tau
+    return climber.delay + T

@@ -1,0 +1,794 @@
+"""Scene files: frozen dataclasses and a strict TOML loader (SI units).
+
+A scene describes one simulation: orbit, gravity model, the two satellites, the tether, the
+climbers, the initial state, the time grid and solver options for PETSc. The keys, their units
+and defaults are listed in the README ("Scene files"). Loading is strict: an unknown key, a value
+of the wrong type or an impossible value raises `SceneError` with a one-line message of the form
+``<key> = <value>: <what is allowed>`` so that a user can fix the file without reading code.
+
+Nothing here imports PETSc, and nothing from a scene file or command line is ever evaluated:
+values are parsed as TOML only.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+__all__ = [
+    "SceneError",
+    "Orbit",
+    "Gravity",
+    "Body",
+    "Tether",
+    "Climber",
+    "Initial",
+    "Time",
+    "Scene",
+    "load_scene",
+    "scene_from_dict",
+    "parse_override",
+]
+
+
+class SceneError(ValueError):
+    """An invalid scene: the one-line message names the key, the value and what is allowed.
+
+    Attributes
+    ----------
+    key : str or None
+        Dotted key the error is about (``"tether.length"``, ``"climbers[0].speed"``), if any.
+    """
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
+
+
+# ---------------------------------------------------------------------------------------------
+# The scene
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """Circular reference orbit.
+
+    Attributes
+    ----------
+    radius : float
+        Radius of the circular orbit of the system's centre of mass (or of a fixed main
+        satellite), m.
+    mu : float
+        Gravitational parameter of the central body, m^3/s^2.
+    """
+
+    radius: float = 6.6e6
+    mu: float = 3.986004418e14
+
+
+@dataclass(frozen=True)
+class Gravity:
+    """Gravity model.
+
+    Attributes
+    ----------
+    model : str
+        ``"central"`` (inverse-square field of `Orbit.mu`) or ``"uniform"`` (field `g` along -z).
+    g : float
+        Uniform field strength, m/s^2 (model ``"uniform"`` only).
+    quadrature : int
+        Gauss points per element for the tether's gravity load, 1..8.
+    """
+
+    model: str = "central"
+    g: float = 9.81
+    quadrature: int = 3
+
+
+@dataclass(frozen=True)
+class Body:
+    """A satellite (point mass): the ``[main]`` or ``[sub]`` table.
+
+    Attributes
+    ----------
+    mass : float
+        Mass, kg.
+    fixed : bool
+        The body moves on a prescribed path (circular orbit, or a fixed point under uniform
+        gravity) instead of being integrated.
+    """
+
+    mass: float
+    fixed: bool = False
+
+
+@dataclass(frozen=True)
+class Tether:
+    """The tether, discretised into `elements` two-node elements.
+
+    Attributes
+    ----------
+    length : float
+        Unstretched length L, m.
+    density : float
+        Material density, kg/m^3.
+    youngs_modulus : float
+        Young's modulus E, Pa.
+    area : float
+        Cross-section area A, m^2.
+    elements : int
+        Number of elements at t = 0.
+    damping : float
+        Kelvin-Voigt strain-rate time constant, s (0: no damping).
+    """
+
+    length: float
+    density: float = 1440.0
+    youngs_modulus: float = 72e9
+    area: float = 2e-6
+    elements: int = 2
+    damping: float = 0.0
+
+    @property
+    def linear_density(self) -> float:
+        """Mass per unit unstretched length rho A, kg/m."""
+        return self.density * self.area
+
+    @property
+    def axial_stiffness(self) -> float:
+        """Axial stiffness E A, N."""
+        return self.youngs_modulus * self.area
+
+    @property
+    def mass(self) -> float:
+        """Total tether mass rho A L, kg."""
+        return self.linear_density * self.length
+
+
+@dataclass(frozen=True)
+class Climber:
+    """A climber moving along the tether on a prescribed path of material coordinate p(t).
+
+    Attributes
+    ----------
+    mass : float
+        Mass, kg.
+    start : float
+        Material coordinate at t = 0, m from the main satellite (0 < start < L).
+    direction : str
+        ``"up"`` (toward the main satellite, p decreasing) or ``"down"``.
+    speed : float
+        Constant speed, or cruise speed V_cr of the start-stop profile, m/s.
+    distance : float
+        Path length (L_eq of the start-stop profile), m.
+    profile : str
+        ``"constant"`` or ``"start-stop"`` (paper Eq. 26).
+    tau : float
+        Start-stop acceleration fraction, 0 < tau <= 1.
+    delay : float
+        Time before the climber sets off, s.
+    """
+
+    mass: float
+    start: float
+    direction: str
+    speed: float
+    distance: float
+    profile: str = "constant"
+    tau: float = 0.2
+    delay: float = 0.0
+
+    @property
+    def sign(self) -> float:
+        """Direction of travel in p: -1.0 for ``"up"``, +1.0 for ``"down"``."""
+        return -1.0 if self.direction == "up" else 1.0
+
+    @property
+    def end(self) -> float:
+        """Material coordinate where the climber stops, m."""
+        return self.start + self.sign * self.distance
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state.
+
+    Attributes
+    ----------
+    state : str
+        ``"equilibrium"`` (static equilibrium in the frame rotating with the orbit) or
+        ``"unstretched"``.
+    pitch_deg, roll_deg : float
+        Rigid tilt of the initial tether, degrees.
+    """
+
+    state: str = "equilibrium"
+    pitch_deg: float = 0.0
+    roll_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class Time:
+    """Time grid.
+
+    Attributes
+    ----------
+    end : float
+        End time, s.
+    dt : float
+        Time step, s.
+    output : float
+        Output interval, s. ``None`` at construction means `dt`; the stored value is never None.
+    """
+
+    end: float
+    dt: float
+    output: float | None = None
+
+    def __post_init__(self):
+        if self.output is None:
+            object.__setattr__(self, "output", self.dt)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene. Build it with `load_scene` or `scene_from_dict`.
+
+    Attributes
+    ----------
+    petsc : tuple of (str, str)
+        PETSc options, name without the leading dash -> value (``""`` for a flag).
+    source : str
+        Path of the scene file it came from (``""`` if none). Not part of `to_dict`.
+    """
+
+    name: str
+    orbit: Orbit
+    gravity: Gravity
+    main: Body
+    sub: Body
+    tether: Tether
+    climbers: tuple[Climber, ...]
+    initial: Initial
+    time: Time
+    petsc: tuple[tuple[str, str], ...] = ()
+    source: str = ""
+
+    def to_dict(self) -> dict:
+        """Plain, JSON-able nested dict of the effective scene (defaults and overrides applied).
+
+        ``scene_from_dict(scene.to_dict(), scene.source) == scene``.
+        """
+        return {
+            "name": self.name,
+            "orbit": dataclasses.asdict(self.orbit),
+            "gravity": dataclasses.asdict(self.gravity),
+            "main": dataclasses.asdict(self.main),
+            "sub": dataclasses.asdict(self.sub),
+            "tether": dataclasses.asdict(self.tether),
+            "climbers": [dataclasses.asdict(c) for c in self.climbers],
+            "initial": dataclasses.asdict(self.initial),
+            "time": dataclasses.asdict(self.time),
+            "petsc": self.petsc_options(),
+        }
+
+    def petsc_options(self) -> dict[str, str]:
+        """PETSc options as a dict, names without the leading dash (``{"ts_type": "bdf"}``)."""
+        return dict(self.petsc)
+
+
+# ---------------------------------------------------------------------------------------------
+# Key specifications: how each value is type-checked and range-checked
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Spec:
+    """How one key is checked: `convert` raises `_Reject(allowed)`; `allowed` is the fix."""
+
+    convert: Callable[[Any], Any]
+    allowed: str
+
+
+class _Reject(Exception):
+    """Internal: the value of a key is not allowed; the argument says what is."""
+
+
+def _type_name(value: Any) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
+
+
+def _number(rule: str, unit: str) -> _Spec:
+    """A finite float (ints accepted); `rule` is ``"any"``, ``">0"`` or ``">=0"``."""
+    adjective = {"any": "", ">0": " positive", ">=0": " non-negative"}[rule]
+    allowed = f"must be a finite{adjective} number ({unit})"
+
+    def convert(value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _Reject(f"{allowed}, not {_type_name(value)}")
+        value = float(value)
+        if not math.isfinite(value) or (rule == ">0" and value <= 0) or (
+                rule == ">=0" and value < 0):
+            raise _Reject(allowed)
+        return value
+
+    return _Spec(convert, allowed)
+
+
+def _integer(low: int, high: int | None, what: str) -> _Spec:
+    bounds = f">= {low}" if high is None else f"from {low} to {high}"
+    allowed = f"must be an integer {bounds} ({what})"
+
+    def convert(value):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _Reject(f"{allowed}, not {_type_name(value)}")
+        if value < low or (high is not None and value > high):
+            raise _Reject(allowed)
+        return value
+
+    return _Spec(convert, allowed)
+
+
+def _boolean(what: str) -> _Spec:
+    allowed = f"must be true or false ({what})"
+
+    def convert(value):
+        if not isinstance(value, bool):
+            raise _Reject(f"{allowed}, not {_type_name(value)}")
+        return value
+
+    return _Spec(convert, allowed)
+
+
+def _choice(*options: str) -> _Spec:
+    allowed = "must be one of " + ", ".join(repr(o) for o in options)
+
+    def convert(value):
+        if value not in options or not isinstance(value, str):
+            raise _Reject(allowed)
+        return value
+
+    return _Spec(convert, allowed)
+
+
+def _name_spec() -> _Spec:
+    allowed = "must be a non-empty string (the scene name)"
+
+    def convert(value):
+        if not isinstance(value, str) or not value.strip():
+            raise _Reject(allowed)
+        return value
+
+    return _Spec(convert, allowed)
+
+
+# Range checks that depend on other keys (orbit radius for model "central", tau for start-stop,
+# climber start against the tether length, time.dt against time.end) are in `_build_scene`.
+_SECTIONS: dict[str, tuple[type, dict[str, _Spec]]] = {
+    "orbit": (Orbit, {
+        "radius": _number("any", "m"),
+        "mu": _number("any", "m^3/s^2"),
+    }),
+    "gravity": (Gravity, {
+        "model": _choice("central", "uniform"),
+        "g": _number(">=0", "m/s^2"),
+        "quadrature": _integer(1, 8, "Gauss points per element"),
+    }),
+    "main": (Body, {
+        "mass": _number(">0", "kg"),
+        "fixed": _boolean("prescribed motion"),
+    }),
+    "sub": (Body, {
+        "mass": _number(">0", "kg"),
+        "fixed": _boolean("prescribed motion"),
+    }),
+    "tether": (Tether, {
+        "length": _number(">0", "metres"),
+        "density": _number(">0", "kg/m^3"),
+        "youngs_modulus": _number(">0", "Pa"),
+        "area": _number(">0", "m^2"),
+        "elements": _integer(1, None, "number of tether elements"),
+        "damping": _number(">=0", "Kelvin-Voigt time constant, s; 0 = none"),
+    }),
+    "climbers": (Climber, {
+        "mass": _number(">0", "kg"),
+        "start": _number("any", "m"),
+        "direction": _choice("up", "down"),
+        "speed": _number(">0", "m/s"),
+        "distance": _number(">0", "m"),
+        "profile": _choice("constant", "start-stop"),
+        "tau": _number("any", "acceleration fraction"),
+        "delay": _number(">=0", "s"),
+    }),
+    "initial": (Initial, {
+        "state": _choice("equilibrium", "unstretched"),
+        "pitch_deg": _number("any", "degrees"),
+        "roll_deg": _number("any", "degrees"),
+    }),
+    "time": (Time, {
+        "end": _number(">0", "s"),
+        "dt": _number(">0", "s"),
+        "output": _number(">0", "s; default time.dt"),
+    }),
+}
+_TOP_LEVEL = ("name", "orbit", "gravity", "main", "sub", "tether", "climbers", "initial",
+              "time", "petsc")
+_PETSC_NAME = re.compile(r"[A-Za-z0-9_]+")
+_CLIMBER_PARAMETERS = "mass, start, direction, speed, distance"
+
+
+# ---------------------------------------------------------------------------------------------
+# Messages
+# ---------------------------------------------------------------------------------------------
+
+
+def _show(value: Any) -> str:
+    """`repr` of a value, on one line and at most 60 characters."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _num(x: float) -> str:
+    """A number for a message: 100.0 -> '100', 0.25 -> '0.25'."""
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else repr(float(x))
+
+
+def _bad(key: str, value: Any, allowed: str) -> SceneError:
+    return SceneError(f"{key} = {_show(value)}: {allowed}", key=key)
+
+
+def _unknown(key: str, value: Any, where: str, allowed_keys: Sequence[str]) -> SceneError:
+    last = key.rsplit(".", 1)[-1]
+    close = difflib.get_close_matches(last, allowed_keys, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return _bad(key, value, f"unknown key; {where} allows: {', '.join(allowed_keys)}{hint}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation
+# ---------------------------------------------------------------------------------------------
+
+
+def _read_table(key: str, table: Any, section: str, where: str) -> tuple[type, dict]:
+    """Type- and range-check one table against `_SECTIONS[section]`; fill in defaults."""
+    cls, specs = _SECTIONS[section]
+    if not isinstance(table, dict):
+        raise _bad(key, table, f"must be a table ({where})")
+    for name, value in table.items():
+        if name not in specs:
+            raise _unknown(f"{key}.{name}", value, where, list(specs))
+    values = {}
+    for field in dataclasses.fields(cls):
+        value = table.get(field.name)
+        if value is None:  # absent (TOML has no null; a dict may say None for "default")
+            if field.default is dataclasses.MISSING:
+                raise SceneError(
+                    f"{key}.{field.name}: missing; required, it {specs[field.name].allowed}",
+                    key=f"{key}.{field.name}")
+            values[field.name] = field.default
+            continue
+        try:
+            values[field.name] = specs[field.name].convert(value)
+        except _Reject as reject:
+            raise _bad(f"{key}.{field.name}", value, str(reject)) from None
+    return cls, values
+
+
+def _read_petsc(table: Any) -> tuple[tuple[str, str], ...]:
+    """``[petsc]`` -> option pairs: true -> ``""``, false -> dropped, numbers -> text."""
+    if not isinstance(table, dict):
+        raise _bad("petsc", table, "must be a table ([petsc]) of PETSc options")
+    options = []
+    for name, value in table.items():
+        key = f"petsc.{name}"
+        if name.startswith("-"):
+            raise _bad(key, value, f"option names go without the leading dash "
+                                   f"(write {name.lstrip('-')} = ...)")
+        if not _PETSC_NAME.fullmatch(name):
+            raise _bad(key, value, "option names may contain only letters, digits and '_'")
+        if isinstance(value, bool):
+            if value:
+                options.append((name, ""))
+        elif isinstance(value, (int, float)):
+            options.append((name, repr(value)))
+        elif isinstance(value, str):
+            options.append((name, value))
+        else:
+            raise _bad(key, value, f"must be a string, number or boolean, "
+                                   f"not {_type_name(value)}")
+    return tuple(options)
+
+
+def _travel(climber: Climber, t: np.ndarray) -> np.ndarray:
+    """Distance travelled by `climber` at times `t` (s), m.
+
+    Local to the crossing check; the solver's trajectories live in ``physics/profiles.py``.
+    Start-stop is Eq. 26 with alpha = tau, beta = 2/tau (see NOTES.md): raised-cosine speed for
+    t_a = tau L_eq / V_cr, cruise until t_b = L_eq / V_cr, mirrored deceleration until
+    t_c = t_a + t_b.
+    """
+    s = np.clip(t - climber.delay, 0.0, None)
+    v, length = climber.speed, climber.distance
+    if climber.profile == "constant":
+        return np.minimum(v * s, length)
+    t_a, t_b = climber.tau * length / v, length / v
+    accelerating = 0.5 * v * (s - t_a / np.pi * np.sin(np.pi * s / t_a))
+    cruising = v * (s - 0.5 * t_a)
+    r = s - t_b
+    braking = v * (t_b - 0.5 * t_a) + 0.5 * v * (r + t_a / np.pi * np.sin(np.pi * r / t_a))
+    travel = np.where(s < t_a, accelerating, np.where(s < t_b, cruising, braking))
+    return np.where(s >= t_b + t_a, length, travel)
+
+
+def _breakpoints(climber: Climber) -> list[float]:
+    """Times where the climber's path changes formula, s."""
+    t_move = climber.distance / climber.speed
+    if climber.profile == "constant":
+        return [climber.delay, climber.delay + t_move]
+    t_a = climber.tau * t_move
+    return [climber.delay + t for t in (0.0, t_a, t_move, t_move + t_a)]
+
+
+def _check_climber_order(climbers: Sequence[Climber]) -> None:
+    """Refuse climbers that share a start, or whose paths p_i(t) touch or cross.
+
+    Climbers adjacent in start order are compared at their breakpoints plus a fine uniform
+    sample: if no adjacent pair ever meets, the order along the tether never changes.
+    """
+    order = sorted(range(len(climbers)), key=lambda i: climbers[i].start)
+    t_last = max(max(_breakpoints(c)) for c in climbers)
+    times = np.union1d(np.linspace(0.0, t_last, 20001),
+                       [t for c in climbers for t in _breakpoints(c)])
+    for lower, upper in zip(order, order[1:]):
+        a, b = climbers[lower], climbers[upper]
+        pair = f"climbers[{lower}] and climbers[{upper}]"
+        key = f"climbers[{max(lower, upper)}].start"
+        value = climbers[max(lower, upper)].start
+        if a.start == b.start:
+            raise _bad(key, value, f"{pair} start at the same point; climbers need "
+                                   f"distinct starts")
+        if not a.end < b.end:
+            raise _bad(f"climbers[{max(lower, upper)}].distance",
+                       climbers[max(lower, upper)].distance,
+                       f"{pair} would end at p={_num(a.end)} and p={_num(b.end)} m, swapping "
+                       f"or sharing places; climbers may not pass each other")
+        gap = (b.start + b.sign * _travel(b, times)) - (a.start + a.sign * _travel(a, times))
+        k = int(np.argmax(gap <= 0.0))
+        if gap[k] <= 0.0:
+            where = a.start + a.sign * float(_travel(a, times[k:k + 1])[0])
+            raise _bad(key, value, f"{pair} would meet near p={_num(round(where, 3))} m at "
+                                   f"t={_num(round(float(times[k]), 3))} s; climbers may not "
+                                   f"touch or pass (change start, speed, distance or delay)")
+
+
+def _build_scene(data: Any, source: str) -> Scene:
+    """Validate a plain nested dict (the TOML document) and build the `Scene`."""
+    if not isinstance(data, dict):
+        raise SceneError(f"scene must be a table of sections, not {_type_name(data)}")
+    for name, value in data.items():
+        if name not in _TOP_LEVEL:
+            raise _unknown(name, value, "a scene file", _TOP_LEVEL)
+
+    default_name = Path(source).stem if source else "scene"
+    name = data.get("name")
+    try:
+        name = default_name if name is None else _name_spec().convert(name)
+    except _Reject as reject:
+        raise _bad("name", name, str(reject)) from None
+
+    sections = {}
+    for section in ("orbit", "gravity", "main", "sub", "tether", "initial", "time"):
+        cls, values = _read_table(section, data.get(section, {}), section, f"[{section}]")
+        sections[section] = (cls, values)
+
+    gravity = Gravity(**sections["gravity"][1])
+    orbit_values = sections["orbit"][1]
+    if gravity.model == "central":
+        for key, unit in (("radius", "m"), ("mu", "m^3/s^2")):
+            if orbit_values[key] <= 0:
+                raise _bad(f"orbit.{key}", orbit_values[key],
+                           f"must be a positive number ({unit}) for gravity.model = 'central'")
+    tether = Tether(**sections["tether"][1])
+    length = tether.length
+
+    raw_climbers = data.get("climbers", [])
+    if not isinstance(raw_climbers, list):
+        raise _bad("climbers", raw_climbers,
+                   "must be an array of tables: write each climber as a [[climbers]] table")
+    climbers = []
+    for index, table in enumerate(raw_climbers):
+        key = f"climbers[{index}]"
+        _, values = _read_table(key, table, "climbers", "a [[climbers]] table")
+        climber = Climber(**values)
+        if not 0.0 < climber.start < length:
+            raise _bad(f"{key}.start", climber.start,
+                       f"must lie strictly inside the tether, 0 < start < {_num(length)} m "
+                       f"(a climber cannot start on a satellite node)")
+        if not 0.0 <= climber.end <= length:
+            raise _bad(f"{key}.distance", climber.distance,
+                       f"path from p={_num(climber.start)} to p={_num(climber.end)} leaves "
+                       f"the tether [0, {_num(length)}] m")
+        if climber.profile == "start-stop" and not 0.0 < climber.tau <= 1.0:
+            raise _bad(f"{key}.tau", climber.tau,
+                       "must satisfy 0 < tau <= 1 (the start-stop profile accelerates for "
+                       "a fraction tau of the cruise time)")
+        climbers.append(climber)
+    if len(climbers) > 1:
+        _check_climber_order(climbers)
+
+    time = Time(**sections["time"][1])
+    if time.dt > time.end:
+        raise _bad("time.dt", time.dt, f"must be positive and at most time.end = "
+                                       f"{_num(time.end)} s")
+    if time.output < time.dt:
+        raise _bad("time.output", time.output, f"must be at least time.dt = "
+                                               f"{_num(time.dt)} s (output interval)")
+
+    return Scene(
+        name=name,
+        orbit=Orbit(**orbit_values),
+        gravity=gravity,
+        main=Body(**sections["main"][1]),
+        sub=Body(**sections["sub"][1]),
+        tether=tether,
+        climbers=tuple(climbers),
+        initial=Initial(**sections["initial"][1]),
+        time=time,
+        petsc=_read_petsc(data.get("petsc", {})),
+        source=source,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Overrides
+# ---------------------------------------------------------------------------------------------
+
+
+def parse_override(text: str) -> tuple[list[str], object]:
+    """Split a command-line override ``section.key=value`` into key path and value.
+
+    The value is read as a TOML value (``2`` -> int, ``0.5`` -> float, ``true`` -> bool,
+    ``"x"`` -> str) and, if it is not one, taken as plain text (``bdf`` -> ``"bdf"``).
+
+    Examples
+    --------
+    >>> parse_override("time.dt=0.5")
+    (['time', 'dt'], 0.5)
+    >>> parse_override("climbers.0.speed=2")
+    (['climbers', '0', 'speed'], 2)
+    """
+    key, equals, raw = text.partition("=")
+    path = [part.strip() for part in key.split(".")]
+    if not equals or not all(path):
+        raise SceneError(f"{text!r}: an override must be written section.key=value "
+                         f"(e.g. time.dt=0.5 or climbers.0.speed=2)")
+    try:
+        parsed = tomllib.loads("v = " + raw)
+        value = parsed["v"] if list(parsed) == ["v"] else raw
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return path, value
+
+
+def _apply_override(data: dict, path: list[str], value: Any, text: str) -> str:
+    """Write one override into the raw scene dict; return the key as messages name it."""
+    head = path[0]
+    if head not in _TOP_LEVEL:
+        close = difflib.get_close_matches(head, _TOP_LEVEL, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise _bad(".".join(path), value, f"unknown section {head!r}; a scene file allows: "
+                                          f"{', '.join(_TOP_LEVEL)}{hint}")
+    if len(path) == 1:
+        data[head] = value
+        return head
+    if head == "name":
+        raise _bad(".".join(path), value, "name is a top-level key: write name=...")
+    if head == "climbers":
+        climbers = data.get("climbers", [])
+        if len(path) != 3 or not path[1].isdigit():
+            raise SceneError(f"{text!r}: address a climber by its 0-based index, "
+                             f"e.g. climbers.0.speed=2", key="climbers")
+        index = int(path[1])
+        if not isinstance(climbers, list) or index >= len(climbers):
+            count = len(climbers) if isinstance(climbers, list) else 0
+            raise SceneError(f"{text!r}: the scene has {count} climber(s); valid indices "
+                             f"are 0..{count - 1}" if count else
+                             f"{text!r}: the scene has no climbers", key="climbers")
+        if not isinstance(climbers[index], dict):
+            raise _bad(f"climbers[{index}]", climbers[index], "must be a [[climbers]] table")
+        climbers[index][path[2]] = value
+        return f"climbers[{index}].{path[2]}"
+    if len(path) != 2:
+        raise SceneError(f"{text!r}: an override must be section.key=value "
+                         f"(e.g. tether.elements=8)", key=head)
+    table = data.setdefault(head, {})
+    if not isinstance(table, dict):
+        raise _bad(head, table, f"must be a table ([{head}])")
+    table[path[1]] = value
+    return ".".join(path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Entry points
+# ---------------------------------------------------------------------------------------------
+
+
+def scene_from_dict(data: dict, source: str = "") -> Scene:
+    """Validate a nested dict shaped like a scene file and build the `Scene`.
+
+    Parameters
+    ----------
+    data : dict
+        Sections as in a TOML scene file (e.g. the output of `Scene.to_dict`).
+    source : str
+        Where the data came from; named in error messages and stored in `Scene.source`.
+
+    Raises
+    ------
+    SceneError
+        On any unknown key, wrong type or impossible value.
+    """
+    try:
+        return _build_scene(data, source)
+    except SceneError as error:
+        if not source:
+            raise
+        raise SceneError(f"{error} (in {source})", key=error.key) from None
+
+
+def load_scene(path, overrides: Sequence[str] = ()) -> Scene:
+    """Read, override and validate a TOML scene file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Scene file.
+    overrides : sequence of str
+        Command-line overrides ``section.key=value``, applied in order after the file is read
+        (``time.dt=0.5``, ``climbers.0.speed=2``, ``petsc.ts_type=bdf``).
+
+    Raises
+    ------
+    SceneError
+        If the file is missing or not TOML, an override is malformed, or the resulting scene
+        is invalid. The message is one line.
+    """
+    source = str(path)
+    try:
+        with open(path, "rb") as stream:
+            data = tomllib.load(stream)
+    except FileNotFoundError:
+        raise SceneError(f"{source}: no such scene file") from None
+    except OSError as error:
+        raise SceneError(f"{source}: cannot read the scene file: {error.strerror}") from None
+    except tomllib.TOMLDecodeError as error:
+        first_line = (str(error).splitlines() or ["?"])[0]
+        raise SceneError(f"{source}: not valid TOML: {first_line}") from None
+    except UnicodeDecodeError:
+        raise SceneError(f"{source}: not valid TOML: the file is not UTF-8 text") from None
+
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    overridden = {}
+    data = copy.deepcopy(data)
+    for text in overrides:
+        path_parts, value = parse_override(text)
+        overridden[_apply_override(data, path_parts, value, text)] = text
+
+    try:
+        return _build_scene(data, source)
+    except SceneError as error:
+        origin = overridden.get(error.key)
+        where = f"from override {origin!r}" if origin else f"in {source}"
+        raise SceneError(f"{error} ({where})", key=error.key) from None
