@@ -63,7 +63,9 @@ def _leaves(data):
 
 
 def main(path, reader_name, out_path):
-    reader = getattr(pvs, reader_name)(FileName=[path])
+    # the legacy XDMFReader calls its file property FileNames, the Xdmf3 readers FileName
+    file_property = "FileNames" if reader_name == "XDMFReader" else "FileName"
+    reader = getattr(pvs, reader_name)(**{file_property: [path]})
     times = [float(t) for t in reader.TimestepValues]
     steps = []
     for t in times:

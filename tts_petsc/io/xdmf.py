@@ -14,18 +14,22 @@ output time here is its own uniform grid with its own topology, geometry and att
 each group carrying the attributes ``time`` (s) and ``index`` (k).
 
 ``DIR/tether.xdmf`` (XDMF 3, light data): a ``Temporal`` collection of ``Uniform`` grids, each with
-``<Time Value=...>``, a ``Polyline`` topology with ``NodesPerElement="2"`` (VTK_LINE cells), an
-``XYZ`` geometry and one ``Attribute`` per array (``Center="Node"`` or ``"Cell"``).
+``<Time Value=...>`` (written with ``repr``, so the time reads back bit for bit), a ``Polyline``
+topology with ``NodesPerElement="2"``, an ``XYZ`` geometry and one ``Attribute`` per array
+(``Center="Node"`` or ``"Cell"``, ``Scalar`` or ``Vector``).
 
 ParaView 5.11 reads this with ``Xdmf3ReaderS``, ``Xdmf3ReaderT`` and the legacy ``XDMFReader``
-(``tests/test_paraview.py`` checks all three value by value, at every output time).
+(``tests/test_paraview.py`` checks all three value by value, at every output time). Each element
+arrives as a two-point VTK_POLY_LINE cell: all three readers map XDMF ``Polyline`` to
+VTK_POLY_LINE whatever ``NodesPerElement`` is, and XDMF has no topology that maps to VTK_LINE.
 
 Crash safety: each :meth:`TetherXdmfWriter.write` first writes the step's heavy data and closes
-``tether.h5`` (so the file is consistent and not locked between writes, and ParaView can open it
-while a run is going), then appends the new grid to ``tether.xdmf`` in place of the closing tags
-with one ``pwrite`` of ``grid + closing tags``. The index is therefore a complete document after
-every write, references only heavy data that is already on disk, and the cost of a write does not
-grow with the number of steps already written.
+``tether.h5``, then appends the new grid to ``tether.xdmf`` in place of the closing tags with one
+``pwrite`` of ``grid + closing tags``. So between writes the index is a complete document that
+references only heavy data already on disk, and the cost of a write does not grow with the number
+of steps written. Closing the HDF5 file also releases HDF5's file lock: ParaView cannot open an
+HDF5 file that another process holds open for writing ("unable to lock the file"), so a run in
+progress can be watched.
 
 :func:`export_snapshot` writes a single time with :func:`meshio.write` (for ``tts-petsc export``).
 """
@@ -194,6 +198,8 @@ class TetherXdmfWriter:
 
         group = f"step_{self._n_steps:06d}"
         with h5py.File(self.h5_path, "a") as h5:
+            if group in h5:  # left by a write whose index update failed; never in the index
+                del h5[group]
             g = h5.create_group(group)
             g.attrs["time"] = time
             g.attrs["index"] = self._n_steps
