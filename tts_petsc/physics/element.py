@@ -241,11 +241,12 @@ def gauss_points(n):
     return 0.5 * (x + 1.0), 0.5 * w
 
 
-def gravity(mu_l, field, q, quadrature):
+def gravity(mu_l, field, q, quadrature, origin=None):
     """Gravity potential V_g (ne,), gradient dV_g/dq (ne, 8) and Hessian (ne, 8, 8) of each element
     (Eq. 16, App. D), by Gauss quadrature along the element.
 
-    ``field`` provides ``potential(X)``, ``gradient(X)`` (= -acceleration) and ``hessian(X)``.
+    ``field`` provides ``potential(X)``, ``gradient(X)`` (= -acceleration) and ``hessian(X)``;
+    positions in q are relative to ``origin`` (default 0).
     V_g / l does not depend on p, so all p-p second derivatives vanish.
     """
     s, wq = gauss_points(quadrature)
@@ -253,6 +254,8 @@ def gravity(mu_l, field, q, quadrature):
     l = pb - pa
     d = Xb - Xa
     Xg = Xa[:, None, :] + s[None, :, None] * d[:, None, :]        # (ne, nq, 3)
+    if origin is not None:
+        Xg = Xg + origin
     phi = field.potential(Xg)                                      # (ne, nq)
     gphi = field.gradient(Xg)                                      # (ne, nq, 3)
     Hphi = field.hessian(Xg)                                       # (ne, nq, 3, 3)

@@ -1,7 +1,10 @@
 """Gravity fields: potential phi (J/kg), its gradient (= minus the acceleration, m/s^2) and Hessian
 (1/s^2), evaluated on arrays of points with a trailing axis of 3.
 
-* ``CentralField``: phi = -mu / |X| (paper Sec. II.A, central gravity of the Earth).
+* ``CentralField``: phi = -mu / |X| + mu / R (paper Sec. II.A, central gravity of the Earth), with
+  the constant chosen zero on the orbit radius R: it changes no force on a normal or moving node,
+  but keeps the p-components of element forces (rho A phi, Eq. D.2-D.3) at tens of newtons
+  instead of 1e5 N, which would set the Newton residual's round-off floor.
 * ``UniformField``: phi = g z, a uniform field of strength g along -z (ground-like tests).
 """
 from __future__ import annotations
@@ -14,9 +17,10 @@ import numpy as np
 @dataclass(frozen=True)
 class CentralField:
     mu: float  #: gravitational parameter, m^3/s^2
+    radius: float = np.inf  #: radius where the potential is zero, m
 
     def potential(self, X):
-        return -self.mu / np.sqrt((X * X).sum(axis=-1))
+        return -self.mu / np.sqrt((X * X).sum(axis=-1)) + self.mu / self.radius
 
     def gradient(self, X):
         r2 = (X * X).sum(axis=-1)
@@ -50,4 +54,4 @@ def field_for(gravity, orbit):
     """The field a scene's ``[gravity]`` section asks for."""
     if gravity.model == "uniform":
         return UniformField(gravity.g)
-    return CentralField(orbit.mu)
+    return CentralField(orbit.mu, orbit.radius)

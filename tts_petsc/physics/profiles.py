@@ -25,7 +25,7 @@ def climber_path(climber, t):
     tp = t - climber.delay
     if climber.profile == "constant":
         T = L / V
-        if tp <= 0.0:
+        if tp < 0.0:
             s, sd = 0.0, 0.0
         elif tp >= T:
             s, sd = L, 0.0

@@ -1,0 +1,192 @@
+"""postprocess/plot_result.py on synthetic result files with README's "Outputs" schema."""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "postprocess" / "plot_result.py"
+FIGURES = {
+    "libration.png",
+    "climber_trajectory.png",
+    "satellite_displacement.png",
+    "tension_profile.png",
+    "climber_tension.png",
+    "energy.png",
+}
+TETHER_LENGTH = 1000.0
+
+
+def write_fake_result(path: Path, name: str = "fake scene", nt: int = 5, drop: tuple[str, ...] = ()):
+    """Write a result.h5 with 1 climber and 3 tether nodes (main, climber, sub) per output.
+
+    The climber climbs at 2 m/s from p = 900 m; the CM sits at mid-length, so in the orbital
+    frame (Z_o toward the Earth) the main satellite is at Z_o = -500 m. ``drop`` lists datasets
+    to leave out.
+    """
+    t = np.linspace(0.0, 40.0, nt)
+    p_climber = 900.0 - 2.0 * t
+    node_p = np.stack([np.zeros(nt), p_climber, np.full(nt, TETHER_LENGTH)], axis=1)
+    node_xo = np.zeros((nt, 3, 3))
+    node_xo[..., 0] = 5.0 * np.sin(0.1 * t)[:, None] * node_p / TETHER_LENGTH
+    node_xo[..., 2] = node_p - TETHER_LENGTH / 2
+    tension = np.stack([100.0 + t, 90.0 + t], axis=1)  # elements main-climber, climber-sub
+    kinetic = 10.0 + 0.5 * t
+    strain = 5.0 + 0.1 * t
+    gravity = -1.0e3 + 0.4 * t
+    total = kinetic + strain + gravity
+    data = {
+        "/time": t,
+        "/libration/alpha": np.radians(np.stack([2.0 * np.sin(0.1 * t), -1.0 * np.sin(0.1 * t)], 1)),
+        "/libration/beta": np.radians(np.stack([0.1 * t, 0.05 * t], 1)),
+        "/climbers/material_coordinate": p_climber[:, None],
+        "/climbers/position_orbital": node_xo[:, 1:2, :],
+        "/climbers/drive_force": np.full((nt, 1), -3.0),
+        "/climbers/tension_adjacent": tension[:, None, :],
+        "/satellites/position_orbital": node_xo[:, [0, 2], :],
+        "/cm/position_inertial": np.tile([6.6e6, 0.0, 0.0], (nt, 1)),
+        "/cm/radius": np.full(nt, 6.6e6),
+        "/energy/kinetic": kinetic,
+        "/energy/strain": strain,
+        "/energy/gravity": gravity,
+        "/energy/total": total,
+        "/energy/drive_work": total - total[0] - 1e-3 * t,
+        "/tether/node_offset": 3 * np.arange(nt + 1),
+        "/tether/element_offset": 2 * np.arange(nt + 1),
+        "/tether/position_inertial": node_xo.reshape(-1, 3) + [6.6e6, 0.0, 0.0],
+        "/tether/position_orbital": node_xo.reshape(-1, 3),
+        "/tether/velocity_inertial": np.zeros((3 * nt, 3)),
+        "/tether/material_coordinate": node_p.ravel(),
+        "/tether/element_tension": tension.ravel(),
+        "/tether/element_strain": tension.ravel() / 1e6,
+        "/solver/time": t[1:],
+        "/solver/dt": np.diff(t),
+    }
+    with h5py.File(path, "w") as f:
+        for key, value in data.items():
+            if key not in drop:
+                f[key] = value
+        f.attrs["scene"] = json.dumps({"name": name, "tether": {"length": TETHER_LENGTH}})
+        f.attrs["petsc_options"] = "-ts_type bdf"
+        f.attrs["version"] = "0.1.0"
+        f.attrs["git_revision"] = "0" * 40
+        f.attrs["mpi_size"] = 1
+        f.attrs["status"] = "completed"
+    return path
+
+
+def run_script(*args):
+    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def plot_result():
+    spec = importlib.util.spec_from_file_location("plot_result", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["plot_result"] = module  # dataclasses look their module up here
+    spec.loader.exec_module(module)
+    yield module
+    del sys.modules["plot_result"]
+
+
+def test_writes_every_figure(tmp_path):
+    result = write_fake_result(tmp_path / "result.h5")
+    out = tmp_path / "figures"
+    proc = run_script(result, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert {p.name for p in out.iterdir()} == FIGURES
+    for png in out.iterdir():
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
+    assert sorted(Path(line).name for line in proc.stdout.split()) == sorted(FIGURES)
+
+
+def test_default_outdir_is_next_to_the_result(tmp_path):
+    result = write_fake_result(tmp_path / "result.h5")
+    proc = run_script(result)
+    assert proc.returncode == 0, proc.stderr
+    assert FIGURES <= {p.name for p in tmp_path.iterdir()}
+
+
+def test_compare_overlays_libration_labelled_by_scene(tmp_path, plot_result, monkeypatch):
+    first = plot_result.load_result(write_fake_result(tmp_path / "a.h5", name="case A"))
+    second = plot_result.load_result(write_fake_result(tmp_path / "b.h5", name="case B"))
+    figures = {}
+    monkeypatch.setattr(plot_result, "_save", lambda fig, path: figures.setdefault(path.name, fig))
+    plot_result.plot_all(first, [second], tmp_path / "out")
+    axes = figures["libration.png"].axes
+    assert len(axes) == 4  # 2 virtual lines x (alpha, beta)
+    assert [line.get_label() for line in axes[0].get_lines()] == ["case A", "case B"]
+    # line 2 (climber - sub), alpha, in degrees
+    np.testing.assert_allclose(axes[2].get_lines()[1].get_ydata(), np.degrees(second.alpha[:, 1]))
+    assert axes[0].get_ylabel().startswith("line 1: main - climber 0")
+    assert axes[2].get_ylabel().startswith("line 2: climber 0 - sub")
+    assert "case A" in figures["libration.png"]._suptitle.get_text()
+
+
+def test_compare_on_the_command_line(tmp_path):
+    result = write_fake_result(tmp_path / "a.h5", name="case A")
+    other = write_fake_result(tmp_path / "b.h5", name="case B")
+    proc = run_script(result, "-o", tmp_path / "out", "--compare", other)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "libration.png").stat().st_size > 0
+
+
+def test_tension_profile_at_element_midpoints(tmp_path, plot_result):
+    res = plot_result.load_result(write_fake_result(tmp_path / "result.h5"))
+    p_climber = 900.0 - 2.0 * res.time
+    for k in range(res.time.size):
+        np.testing.assert_allclose(res.element_midpoints(k),
+                                   [p_climber[k] / 2, (p_climber[k] + TETHER_LENGTH) / 2])
+        np.testing.assert_allclose(res.element_tensions(k), [100.0 + res.time[k], 90.0 + res.time[k]])
+
+
+def test_climber_trajectory_has_z_down(tmp_path, plot_result, monkeypatch):
+    res = plot_result.load_result(write_fake_result(tmp_path / "result.h5"))
+    figures = {}
+    monkeypatch.setattr(plot_result, "_save", lambda fig, path: figures.setdefault(path.name, fig))
+    plot_result.plot_all(res, [], tmp_path / "out")
+    ax = figures["climber_trajectory.png"].axes[0]
+    assert ax.yaxis_inverted()
+    np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), res.climber_xo[:, 0, 2])
+    assert "(m" in ax.get_xlabel() and "(m" in ax.get_ylabel()
+    residual = figures["energy.png"].axes[1].get_lines()[0].get_ydata()
+    np.testing.assert_allclose(residual, 1e-3 * res.time, atol=1e-9)
+
+
+@pytest.mark.parametrize("missing", ["/energy/drive_work", "/tether/element_offset", "/libration/beta"])
+def test_missing_dataset_is_a_clear_error(tmp_path, missing):
+    result = write_fake_result(tmp_path / "result.h5", drop=(missing,))
+    proc = run_script(result, "-o", tmp_path / "out")
+    assert proc.returncode == 2
+    assert f"missing dataset {missing}" in proc.stderr
+    assert str(result) in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_wrong_shape_is_a_clear_error(tmp_path):
+    result = write_fake_result(tmp_path / "result.h5", drop=("/climbers/tension_adjacent",))
+    with h5py.File(result, "a") as f:
+        f["/climbers/tension_adjacent"] = np.zeros((5, 1))
+    proc = run_script(result, "-o", tmp_path / "out")
+    assert proc.returncode == 2
+    assert "/climbers/tension_adjacent has shape (5, 1), expected (5, 1, 2)" in proc.stderr
+
+
+def test_reads_the_file_only():
+    tree = ast.parse(SCRIPT.read_text())
+    imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import)
+                for alias in node.names}
+    imported |= {node.module.split(".")[0] for node in ast.walk(tree)
+                 if isinstance(node, ast.ImportFrom) and node.module}
+    assert "tts_petsc" not in imported
+    assert {"h5py", "numpy", "matplotlib"} <= imported

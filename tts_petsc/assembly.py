@@ -1,0 +1,205 @@
+r"""The global DAE F(t, U, dU/dt) = 0 and its Jacobian: the one place where physics meets PETSc.
+
+Rows of node i (dofs as in :mod:`tts_petsc.mesh`):
+
+* X rows:       dX/dt - V = 0                    (prescribed body: X - X_pres(t) = 0)
+* V rows:       sum_e inertia_X + dE/dX + m_i (dV/dt + grad phi(X_i)) = 0   (Eq. 22, first row;
+                prescribed body: V - V_pres(t) = 0)
+* p row:        p - P_i(t) = 0                   (C1 / C2 at position level)
+* w row:        sum_e inertia_p + dE/dp - lambda_i = 0   (the p-component of Eq. 22)
+* lambda row:   w - dP_i/dt = 0                  (C2 of Eq. 21; for a climber, C1 of Eq. 20 at
+                velocity level)
+
+P_i(t) is the node's material coordinate: constant for normal and satellite nodes, the climber's
+prescribed path for a moving node.  Imposing p at position level and its rate through the
+multiplier row makes the DAE index 2 in lambda and keeps p exactly on the path (no drift), for
+every integrator.  lambda_i is the generalised force along +p that holds the node on its path: for
+a climber, the drive (grip) force; its power sum_j lambda_j w_j closes the energy balance.
+"""
+from __future__ import annotations
+
+import numpy as np
+from petsc4py import PETSc
+
+from .mesh import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF, CLIMBER
+from .physics import element as el
+from .physics.profiles import climber_path
+
+ADD = PETSc.InsertMode.ADD_VALUES
+
+
+class TetherProblem:
+    """Residual and Jacobian callbacks for PETSc TS on a :class:`~tts_petsc.mesh.TetherMesh`.
+
+    Parameters
+    ----------
+    scene : Scene
+    mesh : TetherMesh
+    field : gravity field (:mod:`tts_petsc.physics.gravity`)
+    node_mass : (n_nodes,) lumped masses (satellites, climbers), kg
+    prescribed : dict node id -> callable t -> (X, V) for bodies on a prescribed path
+    reference : callable t -> (X_ref, V_ref, A_ref); the X and V dofs hold X - X_ref(t) and
+        V - V_ref(t) (see :class:`~tts_petsc.physics.orbital.ReferenceOrbit`)
+    """
+
+    def __init__(self, scene, mesh, field, node_mass, prescribed, reference):
+        self.scene = scene
+        self.mesh = mesh
+        self.field = field
+        self.mu_l = scene.tether.linear_density
+        self.EA = scene.tether.axial_stiffness
+        self.eta = scene.tether.damping
+        self.quadrature = scene.gravity.quadrature
+        self.node_mass = np.asarray(node_mass, dtype=float)
+        self.prescribed = dict(prescribed)
+        self.climbers = scene.climbers
+        self.reference = reference
+        self._local = mesh.create_local_vector()
+        self._local_dot = mesh.create_local_vector()
+        self._local_f = mesh.create_local_vector()
+        self._build_index_maps()
+
+    # -- index maps ------------------------------------------------------------------------------
+    def _build_index_maps(self):
+        m = self.mesh
+        cl, cg = m.cell_local_dofs, m.cell_global_dofs
+
+        def rows_q_v(c):
+            rows = np.concatenate([c[:, 0, 3:6], c[:, 1, 3:6], c[:, 0, W_DOF:W_DOF + 1], c[:, 1, W_DOF:W_DOF + 1]], axis=1)
+            cols_q = np.concatenate([c[:, 0, 0:3], c[:, 1, 0:3], c[:, 0, P_DOF:P_DOF + 1], c[:, 1, P_DOF:P_DOF + 1]], axis=1)
+            return rows, cols_q
+
+        self.e_rows_local, self.e_q_local = rows_q_v(cl)
+        self.e_rows_global, self.e_q_global = rows_q_v(cg)
+        self.e_rows_global = self.e_rows_global.astype(PETSc.IntType)
+        self.e_q_global = self.e_q_global.astype(PETSc.IntType)
+        # Element rows of prescribed bodies' V equations are replaced by V - V_pres(t).
+        fixed_node = np.zeros(m.nodes.count, dtype=bool)
+        fixed_node[list(self.prescribed)] = True
+        mask = np.ones(self.e_rows_local.shape)
+        mask[:, 0:3] *= ~fixed_node[m.cell_nodes[:, 0], None]
+        mask[:, 3:6] *= ~fixed_node[m.cell_nodes[:, 1], None]
+        self.e_mask = mask
+        own = m.owned
+        self.v_local = m.vertex_local_dofs[own]
+        self.v_global = m.vertex_global_dofs[own].astype(PETSc.IntType)
+        self.v_node = m.vertex_node[own]
+        self.v_mass = self.node_mass[self.v_node]
+        self.v_fixed = fixed_node[self.v_node]
+        self.v_climber = m.nodes.climber[self.v_node]
+        self.v_p0 = m.nodes.material[self.v_node]
+
+    # -- helpers -----------------------------------------------------------------------------------
+    def material_targets(self, t, nodes=None):
+        """Prescribed material coordinate P(t) and rate dP/dt of the given (default: owned) nodes."""
+        climber = self.v_climber if nodes is None else self.mesh.nodes.climber[nodes]
+        P = (self.v_p0 if nodes is None else self.mesh.nodes.material[nodes]).copy()
+        Pd = np.zeros_like(P)
+        for i in np.flatnonzero(climber >= 0):
+            P[i], Pd[i], _ = climber_path(self.climbers[climber[i]], t)
+        return P, Pd
+
+    def _absolute_local(self, t, U, Udot):
+        """Local (ghosted) copies of U and dU/dt with the reference orbit's velocity and
+        acceleration added back.  Positions stay relative (element differences are then exact);
+        the reference position is added only where gravity is evaluated."""
+        dm = self.mesh.dm
+        dm.globalToLocal(U, self._local)
+        dm.globalToLocal(Udot, self._local_dot)
+        u = self._local.getArray(readonly=True).copy()
+        ud = self._local_dot.getArray(readonly=True).copy()
+        Xr, Vr, Ar = self.reference(t)
+        u2, ud2 = u.reshape(-1, DOFS_PER_NODE), ud.reshape(-1, DOFS_PER_NODE)
+        u2[:, 3:6] += Vr
+        ud2[:, 0:3] += Vr
+        ud2[:, 3:6] += Ar
+        return u, ud
+
+    @staticmethod
+    def element_arrays(uc, udc=None):
+        """(q, v, a) in element-local order from (nc, 2, 9) gathered node blocks."""
+        q = np.concatenate([uc[:, 0, 0:3], uc[:, 1, 0:3], uc[:, 0, P_DOF:P_DOF + 1], uc[:, 1, P_DOF:P_DOF + 1]], axis=1)
+        v = np.concatenate([uc[:, 0, 3:6], uc[:, 1, 3:6], uc[:, 0, W_DOF:W_DOF + 1], uc[:, 1, W_DOF:W_DOF + 1]], axis=1)
+        if udc is None:
+            return q, v
+        a = np.concatenate([udc[:, 0, 3:6], udc[:, 1, 3:6], udc[:, 0, W_DOF:W_DOF + 1], udc[:, 1, W_DOF:W_DOF + 1]], axis=1)
+        return q, v, a
+
+    def element_forces(self, q, v, a):
+        """Sum of generalised element forces on the momentum rows, (nc, 8), N."""
+        f = el.inertia(self.mu_l, q, v, a)
+        f += el.elastic(self.EA, q)[0]
+        f += el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin)[1]
+        if self.eta > 0.0:
+            f += el.damping_force(self.EA, self.eta, q, v)
+        return f
+
+    def _velocity_dependent(self, x, a):
+        """Forces that need complex-step derivatives: inertia (+ damping), x = [q, v]."""
+        q, v = x[:, :8], x[:, 8:]
+        f = el.inertia(self.mu_l, q, v, a)
+        if self.eta > 0.0:
+            f = f + el.damping_force(self.EA, self.eta, q, v)
+        return f
+
+    # -- PETSc callbacks ---------------------------------------------------------------------------
+    def ifunction(self, ts, t, U, Udot, F):
+        m = self.mesh
+        u, ud = self._absolute_local(t, U, Udot)
+        self._origin = self.reference(t)[0]
+        f_loc = np.zeros(u.shape)
+        if len(m.cell_local_dofs):
+            q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
+            np.add.at(f_loc, self.e_rows_local, self.element_forces(q, v, a) * self.e_mask)
+        un, udn = u[self.v_local], ud[self.v_local]
+        fn = np.zeros(un.shape)
+        x, V = un[:, 0:3], un[:, 3:6]
+        X = x + self._origin
+        mass = self.v_mass[:, None]
+        fn[:, 0:3] = udn[:, 0:3] - V
+        fn[:, 3:6] = mass * (udn[:, 3:6] + self.field.gradient(X))
+        for k in np.flatnonzero(self.v_fixed):
+            Xp, Vp = self.prescribed[self.v_node[k]](t)
+            fn[k, 0:3] = X[k] - Xp
+            fn[k, 3:6] = V[k] - Vp
+        P, Pd = self.material_targets(t)
+        fn[:, P_DOF] = un[:, P_DOF] - P
+        fn[:, W_DOF] = -un[:, LAMBDA_DOF]
+        fn[:, LAMBDA_DOF] = un[:, W_DOF] - Pd
+        np.add.at(f_loc, self.v_local, fn)
+        self._local_f.setArray(f_loc)
+        F.zeroEntries()
+        m.dm.localToGlobal(self._local_f, F, addv=ADD)
+
+    def ijacobian(self, ts, t, U, Udot, shift, J, P):
+        m = self.mesh
+        u, ud = self._absolute_local(t, U, Udot)
+        self._origin = self.reference(t)[0]
+        P.zeroEntries()
+        if len(m.cell_local_dofs):
+            q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
+            x = np.concatenate([q, v], axis=1)
+            d = el.complex_step_jacobian(lambda y: self._velocity_dependent(y, a), x)
+            Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] + el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin)[2]
+            Jv = d[:, :, 8:] + shift * el.mass_matrix(self.mu_l, q)
+            mask = self.e_mask[:, :, None]
+            P.setValuesRCV(self.e_rows_global, self.e_q_global, np.ascontiguousarray(Jq * mask), addv=ADD)
+            P.setValuesRCV(self.e_rows_global, self.e_rows_global, np.ascontiguousarray(Jv * mask), addv=ADD)
+        un = u[self.v_local]
+        nv = len(un)
+        B = np.zeros((nv, DOFS_PER_NODE, DOFS_PER_NODE))
+        eye = np.eye(3)
+        free = ~self.v_fixed
+        B[:, 0:3, 0:3] = np.where(free[:, None, None], shift * eye, eye)
+        B[:, 0:3, 3:6] = np.where(free[:, None, None], -eye, 0.0)
+        B[:, 3:6, 3:6] = np.where(free[:, None, None], shift * self.v_mass[:, None, None] * eye, eye)
+        B[:, 3:6, 0:3] = np.where(free[:, None, None],
+                                  self.v_mass[:, None, None] * self.field.hessian(un[:, 0:3] + self._origin), 0.0)
+        B[:, P_DOF, P_DOF] = 1.0
+        B[:, W_DOF, LAMBDA_DOF] = -1.0
+        B[:, LAMBDA_DOF, W_DOF] = 1.0
+        P.setValuesRCV(self.v_global, self.v_global, B, addv=ADD)
+        P.assemble()
+        if J != P:
+            J.assemble()
+        return True

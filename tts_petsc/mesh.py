@@ -1,0 +1,168 @@
+"""The tether as a 1D DMPlex: nodes are vertices, elements are cells, with a section of 9 dofs
+per vertex in two fields.
+
+Field ``state`` (8 dofs): position X (3, m), velocity V (3, m/s), material coordinate p (m) and
+its rate w = dp/dt (m/s).  Field ``multiplier`` (1 dof): the Lagrange multiplier lambda (N) of the
+node's material-coordinate constraint (C1 for a climber's moving node, C2 for a normal node).
+
+The node list (material coordinates and kinds, in tether order) is known on every rank; the
+DMPlex is built on rank 0 and distributed, so a remesh is a rebuild from a new node list and a
+parallel run differs only in the partition.  Node kinds and climber numbers are DMLabels.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from petsc4py import PETSc
+
+DOFS_PER_NODE = 9
+#: Offsets of the dofs inside a node's 9-dof block.
+X_DOFS, V_DOFS, P_DOF, W_DOF, LAMBDA_DOF = slice(0, 3), slice(3, 6), 6, 7, 8
+
+MAIN, SUB, NORMAL, CLIMBER = 0, 1, 2, 3
+KIND_NAMES = {MAIN: "main", SUB: "sub", NORMAL: "normal", CLIMBER: "climber"}
+
+
+@dataclass(frozen=True)
+class NodeList:
+    """Global description of the nodes in tether order (p increasing from the main satellite)."""
+    material: np.ndarray      #: (n+1,) material coordinates at creation, m
+    kind: np.ndarray          #: (n+1,) MAIN, SUB, NORMAL or CLIMBER
+    climber: np.ndarray       #: (n+1,) climber index at CLIMBER nodes, -1 elsewhere
+
+    @property
+    def count(self):
+        return len(self.material)
+
+
+class TetherMesh:
+    """Distributed 1D mesh, its section and the index maps the assembly needs.
+
+    Attributes (all for the local part of the mesh)
+    ----------
+    cell_nodes : (nc, 2) global node ids (a, b) of each local element, a < b
+    cell_local_dofs : (nc, 2, 9) indices into the local (ghosted) vector
+    cell_global_dofs : (nc, 2, 9) global indices (for the matrix)
+    vertex_node : (nv,) global node id of each local vertex
+    vertex_local_dofs, vertex_global_dofs : (nv, 9)
+    owned : (nv,) bool, vertex owned by this rank
+    """
+
+    def __init__(self, nodes: NodeList, comm=PETSc.COMM_WORLD):
+        self.nodes = nodes
+        self.comm = comm
+        n_nodes = nodes.count
+        if comm.rank == 0:
+            cells = np.column_stack([np.arange(n_nodes - 1), np.arange(1, n_nodes)]).astype(PETSc.IntType)
+            coords = nodes.material.reshape(-1, 1).astype(float)
+        else:
+            cells = np.zeros((0, 2), dtype=PETSc.IntType)
+            coords = np.zeros((0, 1))
+        dm = PETSc.DMPlex().createFromCellList(1, cells, coords, comm=comm)
+        dm.setName("tether")
+        for name in ("node", "kind"):
+            dm.createLabel(name)
+        if comm.rank == 0:
+            n_cells = n_nodes - 1
+            for i in range(n_nodes):
+                dm.setLabelValue("node", n_cells + i, i)
+                dm.setLabelValue("kind", n_cells + i, int(nodes.kind[i]))
+        partitioner = dm.getPartitioner()
+        partitioner.setType(PETSc.Partitioner.Type.SIMPLE)
+        partitioner.setFromOptions()
+        if comm.size > 1:
+            dm.distribute()
+        self.dm = dm
+        self._build_section()
+        self._build_maps()
+
+    def _build_section(self):
+        dm = self.dm
+        section = PETSc.Section().create(comm=self.comm)
+        section.setNumFields(2)
+        section.setFieldName(0, "state")
+        section.setFieldComponents(0, 8)
+        section.setFieldName(1, "multiplier")
+        section.setFieldComponents(1, 1)
+        section.setChart(*dm.getChart())
+        v_start, v_end = dm.getDepthStratum(0)
+        for v in range(v_start, v_end):
+            section.setDof(v, DOFS_PER_NODE)
+            section.setFieldDof(v, 0, 8)
+            section.setFieldDof(v, 1, 1)
+        section.setUp()
+        dm.setSection(section)
+        self.section = section
+        self.global_section = dm.getGlobalSection()
+
+    def _build_maps(self):
+        dm, sec, gsec = self.dm, self.section, self.global_section
+        v_start, v_end = dm.getDepthStratum(0)
+        verts = np.arange(v_start, v_end)
+        self.vertex_node = np.array([dm.getLabelValue("node", v) for v in verts], dtype=int)
+        loff = np.array([sec.getOffset(v) for v in verts], dtype=int)
+        goff = np.array([gsec.getOffset(v) for v in verts], dtype=int)
+        self.owned = goff >= 0
+        goff = np.where(self.owned, goff, -goff - 1)
+        ar = np.arange(DOFS_PER_NODE)
+        self.vertex_local_dofs = loff[:, None] + ar
+        self.vertex_global_dofs = goff[:, None] + ar
+        c_start, c_end = dm.getHeightStratum(0)
+        vpos = {v: i for i, v in enumerate(verts)}
+        cell_verts = np.array([[vpos[v] for v in dm.getCone(c)] for c in range(c_start, c_end)], dtype=int)
+        cell_verts = cell_verts.reshape(-1, 2)
+        # Orient every element from the lower to the higher node id (tether order).
+        swap = self.vertex_node[cell_verts[:, 0]] > self.vertex_node[cell_verts[:, 1]]
+        cell_verts[swap] = cell_verts[swap][:, ::-1]
+        self.cell_vertices = cell_verts
+        self.cell_nodes = self.vertex_node[cell_verts]
+        self.cell_local_dofs = self.vertex_local_dofs[cell_verts]
+        self.cell_global_dofs = self.vertex_global_dofs[cell_verts]
+        rstart = self.create_global_vector().getOwnershipRange()[0]
+        order = np.argsort(self.vertex_global_dofs[self.owned, 0])
+        self.owned_nodes = self.vertex_node[self.owned][order]           # node ids in vector order
+        self.owned_offset = self.vertex_global_dofs[self.owned][order, 0] - rstart
+        # Node kinds of local vertices, looked up from the global list.
+        self.vertex_kind = self.nodes.kind[self.vertex_node]
+
+    # -- vectors, matrices, index sets ---------------------------------------------------------
+    def create_global_vector(self):
+        return self.dm.createGlobalVector()
+
+    def create_local_vector(self):
+        return self.dm.createLocalVector()
+
+    def create_matrix(self):
+        mat = self.dm.createMatrix()
+        mat.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        return mat
+
+    def field_index_sets(self):
+        """Global index sets of the ``state`` and ``multiplier`` fields (for PCFIELDSPLIT)."""
+        rstart = self.create_global_vector().getOwnershipRange()[0]
+        base = self.owned_offset + rstart
+        state = (base[:, None] + np.arange(8)).ravel().astype(PETSc.IntType)
+        mult = (base + LAMBDA_DOF).astype(PETSc.IntType)
+        return (PETSc.IS().createGeneral(state, comm=self.comm),
+                PETSc.IS().createGeneral(mult, comm=self.comm))
+
+    # -- whole-tether views (small: gathered on rank 0 or broadcast) ----------------------------
+    def gather(self, vec, root_only=False):
+        """Node-ordered (n_nodes, 9) array of a global vector: on every rank, or only on rank 0
+        (None elsewhere) with ``root_only``."""
+        arr = vec.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
+        local = (self.owned_nodes, arr.copy())
+        comm = self.comm.tompi4py()
+        parts = comm.gather(local, root=0) if root_only else comm.allgather(local)
+        if parts is None:
+            return None
+        full = np.empty((self.nodes.count, DOFS_PER_NODE))
+        for ids, rows in parts:
+            full[ids] = rows
+        return full
+
+    def scatter(self, full, vec):
+        """Set a global vector from a node-ordered (n_nodes, 9) array known on every rank."""
+        arr = vec.getArray().reshape(-1, DOFS_PER_NODE)
+        arr[:] = full[self.owned_nodes]

@@ -1,0 +1,96 @@
+"""Diagnostics of a whole-tether state: energies, centre of mass, orbital-frame quantities,
+libration angles, climber forces.  Pure numpy on node-ordered (n_nodes, 9) arrays (the gathered
+state on rank 0), so they cost nothing between output times.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .mesh import CLIMBER, MAIN, SUB, LAMBDA_DOF
+from .physics import element as el
+from .physics.orbital import libration_angles, orbital_axes
+
+
+def element_arrays(state):
+    """Element (q, v) from a node-ordered state (n, 9)."""
+    q = np.concatenate([state[:-1, 0:3], state[1:, 0:3], state[:-1, 6:7], state[1:, 6:7]], axis=1)
+    v = np.concatenate([state[:-1, 3:6], state[1:, 3:6], state[:-1, 7:8], state[1:, 7:8]], axis=1)
+    return q, v
+
+
+class Diagnostics:
+    """Computes the output quantities of README "Outputs" from a whole-tether state."""
+
+    def __init__(self, scene, nodes, node_mass, field, prescribed):
+        self.scene = scene
+        self.nodes = nodes
+        self.mass = np.asarray(node_mass, float)
+        self.field = field
+        self.mu_l = scene.tether.linear_density
+        self.EA = scene.tether.axial_stiffness
+        self.fixed_main = 0 in prescribed
+        self.climber_nodes = np.flatnonzero(nodes.kind == CLIMBER)
+        order = np.argsort(nodes.climber[self.climber_nodes])
+        self.climber_nodes = self.climber_nodes[order]          # indexed by climber number
+
+    def energies(self, state):
+        q, v = element_arrays(state)
+        X, V = state[:, 0:3], state[:, 3:6]
+        kinetic = el.kinetic_energy(self.mu_l, q, v).sum() + 0.5 * (self.mass * (V * V).sum(1)).sum()
+        strain = el.strain_energy(self.EA, q).sum()
+        gravity = el.gravity(self.mu_l, self.field, q, self.scene.gravity.quadrature)[0].sum() \
+            + (self.mass * self.field.potential(X)).sum()
+        return kinetic, strain, gravity
+
+    def angular_momentum(self, state):
+        q, v = element_arrays(state)
+        X, V = state[:, 0:3], state[:, 3:6]
+        return el.angular_momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * np.cross(X, V)).sum(0)
+
+    def centre_of_mass(self, state):
+        """CM position and velocity; with a fixed (dominant) main satellite, the main satellite's."""
+        if self.fixed_main:
+            return state[0, 0:3].copy(), state[0, 3:6].copy()
+        q, v = element_arrays(state)
+        m_el = self.mu_l * (q[:, 7] - q[:, 6])
+        X, V = state[:, 0:3], state[:, 3:6]
+        M = m_el.sum() + self.mass.sum()
+        r = (m_el[:, None] * 0.5 * (q[:, 0:3] + q[:, 3:6])).sum(0) + (self.mass[:, None] * X).sum(0)
+        p = el.momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * V).sum(0)
+        return r / M, p / M
+
+    def frame(self, state):
+        """Everything an output time records, as a dict of numpy arrays."""
+        X = state[:, 0:3]
+        r_cm, v_cm = self.centre_of_mass(state)
+        if self.scene.gravity.model == "uniform":
+            axes = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])   # Z_o along g
+        else:
+            axes = orbital_axes(r_cm, v_cm)
+        X_orb = (X - r_cm) @ axes.T
+        chain = np.concatenate([[0], self.climber_nodes, [len(state) - 1]])
+        alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
+        q, _ = element_arrays(state)
+        tension = el.tension(self.EA, q)
+        kinetic, strain, gravity = self.energies(state)
+        cn = self.climber_nodes
+        return {
+            "libration/alpha": alpha, "libration/beta": beta,
+            "climbers/material_coordinate": state[cn, 6],
+            "climbers/position_orbital": X_orb[cn],
+            "climbers/drive_force": state[cn, LAMBDA_DOF],
+            "climbers/tension_adjacent": np.stack([tension[cn - 1], tension[cn]], axis=-1) if len(cn) else np.zeros((0, 2)),
+            "satellites/position_orbital": X_orb[[0, -1]],
+            "cm/position_inertial": r_cm, "cm/radius": np.linalg.norm(r_cm),
+            "energy/kinetic": kinetic, "energy/strain": strain, "energy/gravity": gravity,
+            "energy/total": kinetic + strain + gravity,
+            "angular_momentum": self.angular_momentum(state),
+            "tether/position_inertial": X, "tether/position_orbital": X_orb,
+            "tether/velocity_inertial": state[:, 3:6], "tether/material_coordinate": state[:, 6],
+            "tether/element_tension": tension, "tether/element_strain": el.strain(q),
+        }
+
+    def drive_power(self, state):
+        """sum_j lambda_j w_j over the climbers' moving nodes, W."""
+        cn = self.climber_nodes
+        return float((state[cn, LAMBDA_DOF] * state[cn, 7]).sum())

@@ -1,0 +1,67 @@
+"""PETSc TS / SNES / KSP set-up.
+
+Precedence (lowest first): the defaults below, the scene's ``[petsc]`` table, the command line.
+``setFromOptions()`` is called last, so the command line always wins.
+
+Defaults follow the paper (Sec. III): backward Euler, full Newton steps, at most 10 iterations,
+relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (LU; MUMPS in
+parallel).  The absolute residual tolerance 1e-8 sits just above the round-off floor of the
+residual (terms of 1e4 N cancel in the momentum rows).
+
+Integrators valid for this index-2 DAE (see README "Solver options"): ``beuler`` (default),
+``bdf`` (``-ts_bdf_order`` 1-2), and ``theta`` with ``-ts_theta_theta`` > 0.5 (strictly
+damping the algebraic modes).  Crank-Nicolson / midpoint (theta = 0.5) leave the multiplier
+undamped, and Rosenbrock/ARK IMEX schemes assume index 1.
+"""
+from __future__ import annotations
+
+from petsc4py import PETSc
+
+DEFAULTS = {
+    "ts_type": "beuler",
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "basic",
+    "snes_max_it": "10",
+    "snes_rtol": "1e-11",
+    "snes_atol": "1e-8",
+    "snes_stol": "1e-11",
+    "ksp_type": "preonly",
+    "pc_type": "lu",
+}
+
+
+def effective_options(scene_options: dict, comm) -> dict:
+    """Insert defaults and scene options into the PETSc options database below anything the
+    command line set; return the options in force (for provenance)."""
+    opts = PETSc.Options()
+    layered = dict(DEFAULTS)
+    if comm.size > 1:
+        layered["pc_factor_mat_solver_type"] = "mumps"
+    layered.update(scene_options)
+    for key, value in layered.items():
+        if not opts.hasName(key):
+            opts.setValue(key, value)
+    return {k: v for k, v in opts.getAll().items()}
+
+
+def create_ts(problem, mesh, scene, comm):
+    """A TS for ``problem`` with the options database applied."""
+    ts = PETSc.TS().create(comm=comm)
+    ts.setDM(mesh.dm)
+    ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
+    ts.setEquationType(PETSc.TS.EquationType.DAE_IMPLICIT_INDEX2)
+    F = mesh.create_global_vector()
+    J = mesh.create_matrix()
+    ts.setIFunction(problem.ifunction, F)
+    ts.setIJacobian(problem.ijacobian, J, J)
+    ts.setTime(0.0)
+    ts.setTimeStep(scene.time.dt)
+    ts.setMaxTime(scene.time.end)
+    ts.setMaxSteps(10 ** 9)
+    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+    ts.setFromOptions()
+    pc = ts.getSNES().getKSP().getPC()
+    if pc.getType() == PETSc.PC.Type.FIELDSPLIT:
+        state, multiplier = mesh.field_index_sets()
+        pc.setFieldSplitIS(("state", state), ("multiplier", multiplier))
+    return ts
