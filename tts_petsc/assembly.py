@@ -5,16 +5,19 @@ Rows of node i (dofs as in :mod:`tts_petsc.mesh`):
 * X rows:       dX/dt - V = 0                    (prescribed body: X - X_pres(t) = 0)
 * V rows:       sum_e inertia_X + dE/dX + m_i (dV/dt + grad phi(X_i)) = 0   (Eq. 22, first row;
                 prescribed body: V - V_pres(t) = 0)
-* p row:        p - P_i(t) = 0                   (C1 / C2 at position level)
+* p row:        p - P_i(t) = 0                   (C1 of Eq. 20 / C2 of Eq. 21 at position level)
 * w row:        sum_e inertia_p + dE/dp - lambda_i = 0   (the p-component of Eq. 22)
-* lambda row:   w - dP_i/dt = 0                  (C2 of Eq. 21; for a climber, C1 of Eq. 20 at
-                velocity level)
+* lambda row:   w - dP_i/dt = 0                  (C1 / C2 at velocity level)
 
 P_i(t) is the node's material coordinate: constant for normal and satellite nodes, the climber's
-prescribed path for a moving node.  Imposing p at position level and its rate through the
-multiplier row makes the DAE index 2 in lambda and keeps p exactly on the path (no drift), for
-every integrator.  lambda_i is the generalised force along +p that holds the node on its path: for
-a climber, the drive (grip) force; its power sum_j lambda_j w_j closes the energy balance.
+prescribed path for a moving node.  Because every p is prescribed, the constraints are also imposed
+at acceleration level: the inertia uses dw/dt = d^2P_i/dt^2 from the path, not the integrator's
+derivative of w (index reduction with a known path, as NOTES allow).  The DAE is then index 1:
+X, V differential; p, w, lambda algebraic, with lambda appearing linearly in the w row.  p stays
+exactly on the path (no drift), and lambda is as accurate as the accelerations for every
+integrator that handles index-1 DAEs.  lambda_i is the generalised force along +p that holds the
+node on its path: for a climber, the drive (grip) force; its power sum_j lambda_j w_j closes the
+energy balance.
 """
 from __future__ import annotations
 
@@ -90,14 +93,16 @@ class TetherProblem:
         self.v_p0 = m.nodes.material[self.v_node]
 
     # -- helpers -----------------------------------------------------------------------------------
-    def material_targets(self, t, nodes=None):
-        """Prescribed material coordinate P(t) and rate dP/dt of the given (default: owned) nodes."""
-        climber = self.v_climber if nodes is None else self.mesh.nodes.climber[nodes]
-        P = (self.v_p0 if nodes is None else self.mesh.nodes.material[nodes]).copy()
+    def material_targets(self, t):
+        """Prescribed material coordinate P(t), rate and acceleration of every local vertex."""
+        m = self.mesh
+        P = m.nodes.material[m.vertex_node].copy()
         Pd = np.zeros_like(P)
+        Pdd = np.zeros_like(P)
+        climber = m.nodes.climber[m.vertex_node]
         for i in np.flatnonzero(climber >= 0):
-            P[i], Pd[i], _ = climber_path(self.climbers[climber[i]], t)
-        return P, Pd
+            P[i], Pd[i], Pdd[i] = climber_path(self.climbers[climber[i]], t)
+        return P, Pd, Pdd
 
     def _absolute_local(self, t, U, Udot):
         """Local (ghosted) copies of U and dU/dt with the reference orbit's velocity and
@@ -147,9 +152,11 @@ class TetherProblem:
         m = self.mesh
         u, ud = self._absolute_local(t, U, Udot)
         self._origin = self.reference(t)[0]
+        P, Pd, Pdd = self.material_targets(t)
         f_loc = np.zeros(u.shape)
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
+            a[:, 6:8] = Pdd[m.cell_vertices]
             np.add.at(f_loc, self.e_rows_local, self.element_forces(q, v, a) * self.e_mask)
         un, udn = u[self.v_local], ud[self.v_local]
         fn = np.zeros(un.shape)
@@ -162,10 +169,10 @@ class TetherProblem:
             Xp, Vp = self.prescribed[self.v_node[k]](t)
             fn[k, 0:3] = X[k] - Xp
             fn[k, 3:6] = V[k] - Vp
-        P, Pd = self.material_targets(t)
-        fn[:, P_DOF] = un[:, P_DOF] - P
+        own = m.owned
+        fn[:, P_DOF] = un[:, P_DOF] - P[own]
         fn[:, W_DOF] = -un[:, LAMBDA_DOF]
-        fn[:, LAMBDA_DOF] = un[:, W_DOF] - Pd
+        fn[:, LAMBDA_DOF] = un[:, W_DOF] - Pd[own]
         np.add.at(f_loc, self.v_local, fn)
         self._local_f.setArray(f_loc)
         F.zeroEntries()
@@ -178,10 +185,13 @@ class TetherProblem:
         P.zeroEntries()
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
+            a[:, 6:8] = self.material_targets(t)[2][m.cell_vertices]
             x = np.concatenate([q, v], axis=1)
             d = el.complex_step_jacobian(lambda y: self._velocity_dependent(y, a), x)
             Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] + el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin)[2]
-            Jv = d[:, :, 8:] + shift * el.mass_matrix(self.mu_l, q)
+            mass = el.mass_matrix(self.mu_l, q)
+            mass[:, :, 6:8] = 0.0          # dw/dt comes from the path, not from dU/dt
+            Jv = d[:, :, 8:] + shift * mass
             mask = self.e_mask[:, :, None]
             P.setValuesRCV(self.e_rows_global, self.e_q_global, np.ascontiguousarray(Jq * mask), addv=ADD)
             P.setValuesRCV(self.e_rows_global, self.e_rows_global, np.ascontiguousarray(Jv * mask), addv=ADD)

@@ -19,6 +19,7 @@ from petsc4py import PETSc
 
 DEFAULTS = {
     "ts_type": "beuler",
+    "ts_adapt_type": "none",
     "snes_type": "newtonls",
     "snes_linesearch_type": "basic",
     "snes_max_it": "10",
