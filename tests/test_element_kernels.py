@@ -96,20 +96,20 @@ def test_inertia_is_lagrange_of_kinetic_energy():
     f = el.inertia(MU_L, q0, v0, a0)
 
     def dT_dv(q, v):
-        return el.complex_step_jacobian(lambda vv: el.kinetic_energy(MU_L, q, vv)[:, None], v)[:, 0, :]
+        return el.complex_step_jacobian(lambda vv, qq: el.kinetic_energy(MU_L, qq, vv)[:, None], v, q)[:, 0, :]
 
     h = 1e-4
     traj = lambda t: (q0 + v0 * t + 0.5 * a0 * t * t, v0 + a0 * t)
     ddt = (dT_dv(*traj(h)) - dT_dv(*traj(-h))) / (2 * h)
-    dT_dq = el.complex_step_jacobian(lambda qq: el.kinetic_energy(MU_L, qq, v0)[:, None], q0)[:, 0, :]
+    dT_dq = el.complex_step_jacobian(lambda qq, vv: el.kinetic_energy(MU_L, qq, vv)[:, None], q0, v0)[:, 0, :]
     assert_close_rel(f, ddt - dT_dq, 1e-5)
 
 
 def test_complex_step_inertia_jacobian_matches_fd():
     q, v, a = random_elements(np.random.default_rng(7))
     x = np.concatenate([q, v], axis=1)
-    f = lambda y: el.inertia(MU_L, y[:, :8], y[:, 8:], a)
-    assert_close_rel(el.complex_step_jacobian(f, x), fd_jacobian(f, x, 1e-7), 1e-5)
+    f = lambda y, aa: el.inertia(MU_L, y[:, :8], y[:, 8:], aa)
+    assert_close_rel(el.complex_step_jacobian(f, x, a), fd_jacobian(lambda y: f(y, a), x, 1e-7), 1e-5)
 
 
 def test_divide_by_linear_interpolation_keeps_strain_and_kinetic_energy():

@@ -26,7 +26,7 @@ from petsc4py import PETSc
 
 from .mesh import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF, CLIMBER
 from .physics import element as el
-from .physics.profiles import climber_path
+from .physics.profiles import climber_path, impulse_acceleration, velocity_jumps
 
 ADD = PETSc.InsertMode.ADD_VALUES
 
@@ -57,6 +57,7 @@ class TetherProblem:
         self.prescribed = dict(prescribed)
         self.climbers = scene.climbers
         self.reference = reference
+        self._jumps = [velocity_jumps(c) for c in scene.climbers]
         self._local = mesh.create_local_vector()
         self._local_dot = mesh.create_local_vector()
         self._local_f = mesh.create_local_vector()
@@ -93,16 +94,27 @@ class TetherProblem:
         self.v_p0 = m.nodes.material[self.v_node]
 
     # -- helpers -----------------------------------------------------------------------------------
-    def material_targets(self, t):
-        """Prescribed material coordinate P(t), rate and acceleration of every local vertex."""
+    def material_targets(self, t, h=None):
+        """Prescribed material coordinate P(t), rate and acceleration of every local vertex.
+
+        With the step length h, a jump of the climber's speed inside the step (a constant-speed
+        profile starting or arriving) enters the acceleration as an impulse spread over the step,
+        so that momentum is conserved through it."""
         m = self.mesh
         P = m.nodes.material[m.vertex_node].copy()
         Pd = np.zeros_like(P)
         Pdd = np.zeros_like(P)
         climber = m.nodes.climber[m.vertex_node]
         for i in np.flatnonzero(climber >= 0):
-            P[i], Pd[i], Pdd[i] = climber_path(self.climbers[climber[i]], t)
+            c = self.climbers[climber[i]]
+            P[i], Pd[i], Pdd[i] = climber_path(c, t)
+            if h:
+                Pdd[i] += impulse_acceleration(self._jumps[climber[i]], t, h)
         return P, Pd, Pdd
+
+    @staticmethod
+    def _step(ts):
+        return ts.getTimeStep() if ts is not None else None
 
     def _absolute_local(self, t, U, Udot):
         """Local (ghosted) copies of U and dU/dt with the reference orbit's velocity and
@@ -152,7 +164,7 @@ class TetherProblem:
         m = self.mesh
         u, ud = self._absolute_local(t, U, Udot)
         self._origin = self.reference(t)[0]
-        P, Pd, Pdd = self.material_targets(t)
+        P, Pd, Pdd = self.material_targets(t, self._step(ts))
         f_loc = np.zeros(u.shape)
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
@@ -185,9 +197,9 @@ class TetherProblem:
         P.zeroEntries()
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
-            a[:, 6:8] = self.material_targets(t)[2][m.cell_vertices]
+            a[:, 6:8] = self.material_targets(t, self._step(ts))[2][m.cell_vertices]
             x = np.concatenate([q, v], axis=1)
-            d = el.complex_step_jacobian(lambda y: self._velocity_dependent(y, a), x)
+            d = el.complex_step_jacobian(self._velocity_dependent, x, a)
             Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] + el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin)[2]
             mass = el.mass_matrix(self.mu_l, q)
             mass[:, :, 6:8] = 0.0          # dw/dt comes from the path, not from dU/dt

@@ -38,6 +38,8 @@ inputs), so that their derivatives can be taken by complex-step differentiation.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 #: Local dof order of the 8 element coordinates: X_a (0:3), X_b (3:6), p_a (6), p_b (7).
@@ -235,6 +237,7 @@ def damping_force(EA, eta, q, v):
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def gauss_points(n):
     """Gauss-Legendre points and weights on [0, 1]."""
     x, w = np.polynomial.legendre.leggauss(n)
@@ -286,16 +289,16 @@ def gravity(mu_l, field, q, quadrature, origin=None):
     return V, grad, hess
 
 
-def complex_step_jacobian(func, x, h=1e-30):
-    """Jacobian of a row-wise function ``func(x) -> (ne, m)`` w.r.t. the columns of x (ne, n) by
-    complex-step differentiation: exact to round-off (no subtractive cancellation).
+def complex_step_jacobian(func, x, *row_args, h=1e-30):
+    """Jacobian of a row-wise function ``func(x, *row_args) -> (ne, m)`` w.r.t. the columns of
+    x (ne, n) by complex-step differentiation: exact to round-off (no subtractive cancellation).
 
-    Returns (ne, m, n).
+    All n perturbations are evaluated in one batched call of ``func`` on (n * ne) rows; the
+    ``row_args`` (arrays with ne rows) are repeated to match.  Returns (ne, m, n).
     """
     ne, n = x.shape
-    cols = []
-    for j in range(n):
-        xc = x.astype(complex)
-        xc[:, j] += 1j * h
-        cols.append(func(xc).imag / h)
-    return np.stack(cols, axis=-1)
+    xc = np.broadcast_to(x, (n, ne, n)).astype(complex)
+    xc[np.arange(n), :, np.arange(n)] += 1j * h
+    args = [np.tile(arg, (n,) + (1,) * (arg.ndim - 1)) for arg in row_args]
+    f = func(xc.reshape(n * ne, n), *args).imag.reshape(n, ne, -1) / h
+    return f.transpose(1, 2, 0)

@@ -27,7 +27,7 @@ def climber_path(climber, t):
         T = L / V
         if tp < 0.0:
             s, sd = 0.0, 0.0
-        elif tp >= T:
+        elif tp > T:
             s, sd = L, 0.0
         else:
             s, sd = V * tp, V
@@ -52,6 +52,29 @@ def climber_path(climber, t):
         else:
             s, sd, sdd = L, 0.0, 0.0
     return climber.start + sign * s, sign * sd, sign * sdd
+
+
+def velocity_jumps(climber):
+    """Discontinuities of dp/dt: list of (time s, jump m/s, side).  ``side`` is "right" when the
+    path takes the new speed at the jump time (a delayed start) and "left" when it keeps the old
+    one there (the arrival).  Only the constant profile has them; Eq. 26 is smooth in speed."""
+    if climber.profile != "constant":
+        return []
+    v = climber.sign * climber.speed
+    jumps = [(arrival_time(climber), -v, "left")]
+    if climber.delay > 0.0:
+        jumps.insert(0, (climber.delay, v, "right"))
+    return jumps
+
+
+def impulse_acceleration(jumps, t, h):
+    """Acceleration (m/s^2) that spreads the velocity jumps inside the step ending at t, of
+    length h, over that step (what backward Euler does with a jump; first order at that step)."""
+    a = 0.0
+    for tj, dv, side in jumps:
+        if (t - h < tj <= t) if side == "right" else (t - h <= tj < t):
+            a += dv / h
+    return a
 
 
 def arrival_time(climber):
