@@ -6,14 +6,17 @@ Rows of node i (dofs as in :mod:`tts_petsc.mesh`):
 * V rows:       sum_e inertia_X + dE/dX + m_i (dV/dt + grad phi(X_i)) = 0   (Eq. 22, first row;
                 prescribed body: V - V_pres(t) = 0)
 * p row:        p - P_i(t) = 0                   (C1 of Eq. 20 / C2 of Eq. 21 at position level)
-* w row:        sum_e inertia_p + dE/dp - lambda_i = 0   (the p-component of Eq. 22)
-* lambda row:   w - dP_i/dt = 0                  (C1 / C2 at velocity level)
+* w row:        w - dP_i/dt = 0                  (C1 / C2 at velocity level)
+* lambda row:   sum_e inertia_p + dE/dp - lambda_i = 0   (the p-component of Eq. 22)
+
+(The p-component of the equations of motion sits in the lambda row so that every diagonal entry
+of the Jacobian is nonzero: shift, shift m, 1, 1, -1; LU needs no pivoting under any ordering.)
 
 P_i(t) is the node's material coordinate: constant for normal and satellite nodes, the climber's
 prescribed path for a moving node.  Because every p is prescribed, the constraints are also imposed
 at acceleration level: the inertia uses dw/dt = d^2P_i/dt^2 from the path, not the integrator's
 derivative of w (index reduction with a known path, as NOTES allow).  The DAE is then index 1:
-X, V differential; p, w, lambda algebraic, with lambda appearing linearly in the w row.  p stays
+X, V differential; p, w, lambda algebraic, with lambda appearing linearly in its row.  p stays
 exactly on the path (no drift), and lambda is as accurate as the accelerations for every
 integrator that handles index-1 DAEs.  lambda_i is the generalised force along +p that holds the
 node on its path: for a climber, the drive (grip) force; its power sum_j lambda_j w_j closes the
@@ -69,14 +72,17 @@ class TetherProblem:
         cl, cg = m.cell_local_dofs, m.cell_global_dofs
 
         def rows_q_v(c):
-            rows = np.concatenate([c[:, 0, 3:6], c[:, 1, 3:6], c[:, 0, W_DOF:W_DOF + 1], c[:, 1, W_DOF:W_DOF + 1]], axis=1)
+            rows = np.concatenate([c[:, 0, 3:6], c[:, 1, 3:6], c[:, 0, LAMBDA_DOF:LAMBDA_DOF + 1],
+                                   c[:, 1, LAMBDA_DOF:LAMBDA_DOF + 1]], axis=1)
+            cols_v = np.concatenate([c[:, 0, 3:6], c[:, 1, 3:6], c[:, 0, W_DOF:W_DOF + 1], c[:, 1, W_DOF:W_DOF + 1]], axis=1)
             cols_q = np.concatenate([c[:, 0, 0:3], c[:, 1, 0:3], c[:, 0, P_DOF:P_DOF + 1], c[:, 1, P_DOF:P_DOF + 1]], axis=1)
-            return rows, cols_q
+            return rows, cols_q, cols_v
 
-        self.e_rows_local, self.e_q_local = rows_q_v(cl)
-        self.e_rows_global, self.e_q_global = rows_q_v(cg)
-        self.e_rows_global = self.e_rows_global.astype(PETSc.IntType)
-        self.e_q_global = self.e_q_global.astype(PETSc.IntType)
+        self.e_rows_local, _, _ = rows_q_v(cl)
+        rows, cols_q, cols_v = rows_q_v(cg)
+        self.e_rows_global = rows.astype(PETSc.IntType)
+        self.e_q_global = cols_q.astype(PETSc.IntType)
+        self.e_v_global = cols_v.astype(PETSc.IntType)
         # Element rows of prescribed bodies' V equations are replaced by V - V_pres(t).
         fixed_node = np.zeros(m.nodes.count, dtype=bool)
         fixed_node[list(self.prescribed)] = True
@@ -183,8 +189,8 @@ class TetherProblem:
             fn[k, 3:6] = V[k] - Vp
         own = m.owned
         fn[:, P_DOF] = un[:, P_DOF] - P[own]
-        fn[:, W_DOF] = -un[:, LAMBDA_DOF]
-        fn[:, LAMBDA_DOF] = un[:, W_DOF] - Pd[own]
+        fn[:, W_DOF] = un[:, W_DOF] - Pd[own]
+        fn[:, LAMBDA_DOF] = -un[:, LAMBDA_DOF]
         np.add.at(f_loc, self.v_local, fn)
         self._local_f.setArray(f_loc)
         F.zeroEntries()
@@ -206,7 +212,7 @@ class TetherProblem:
             Jv = d[:, :, 8:] + shift * mass
             mask = self.e_mask[:, :, None]
             P.setValuesRCV(self.e_rows_global, self.e_q_global, np.ascontiguousarray(Jq * mask), addv=ADD)
-            P.setValuesRCV(self.e_rows_global, self.e_rows_global, np.ascontiguousarray(Jv * mask), addv=ADD)
+            P.setValuesRCV(self.e_rows_global, self.e_v_global, np.ascontiguousarray(Jv * mask), addv=ADD)
         un = u[self.v_local]
         nv = len(un)
         B = np.zeros((nv, DOFS_PER_NODE, DOFS_PER_NODE))
@@ -218,8 +224,8 @@ class TetherProblem:
         B[:, 3:6, 0:3] = np.where(free[:, None, None],
                                   self.v_mass[:, None, None] * self.field.hessian(un[:, 0:3] + self._origin), 0.0)
         B[:, P_DOF, P_DOF] = 1.0
-        B[:, W_DOF, LAMBDA_DOF] = -1.0
-        B[:, LAMBDA_DOF, W_DOF] = 1.0
+        B[:, W_DOF, W_DOF] = 1.0
+        B[:, LAMBDA_DOF, LAMBDA_DOF] = -1.0
         P.setValuesRCV(self.v_global, self.v_global, B, addv=ADD)
         P.assemble()
         if J != P:
