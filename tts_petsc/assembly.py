@@ -44,11 +44,11 @@ class TetherProblem:
     field : gravity field (:mod:`tts_petsc.physics.gravity`)
     node_mass : (n_nodes,) lumped masses (satellites, climbers), kg
     prescribed : dict node id -> callable t -> (X, V) for bodies on a prescribed path
-    reference : callable t -> (X_ref, V_ref, A_ref); the X and V dofs hold X - X_ref(t) and
-        V - V_ref(t) (see :class:`~tts_petsc.physics.orbital.ReferenceOrbit`)
+    frame : :class:`~tts_petsc.physics.orbital.RotatingFrame`; the X dofs hold positions relative
+        to its origin and the V dofs inertial velocities, both in rotating axes
     """
 
-    def __init__(self, scene, mesh, field, node_mass, prescribed, reference):
+    def __init__(self, scene, mesh, field, node_mass, prescribed, frame):
         self.scene = scene
         self.mesh = mesh
         self.field = field
@@ -59,7 +59,10 @@ class TetherProblem:
         self.node_mass = np.asarray(node_mass, dtype=float)
         self.prescribed = dict(prescribed)
         self.climbers = scene.climbers
-        self.reference = reference
+        self.frame = frame
+        self._origin = frame.origin
+        self._omega = frame.omega_vec
+        self._Wx = frame.cross_matrix()
         self._jumps = [velocity_jumps(c) for c in scene.climbers]
         self._local = mesh.create_local_vector()
         self._local_dot = mesh.create_local_vector()
@@ -122,21 +125,18 @@ class TetherProblem:
     def _step(ts):
         return ts.getTimeStep() if ts is not None else None
 
-    def _absolute_local(self, t, U, Udot):
-        """Local (ghosted) copies of U and dU/dt with the reference orbit's velocity and
-        acceleration added back.  Positions stay relative (element differences are then exact);
-        the reference position is added only where gravity is evaluated."""
+    def _local_arrays(self, U, Udot):
+        """Local (ghosted) copies of U and dU/dt."""
         dm = self.mesh.dm
         dm.globalToLocal(U, self._local)
         dm.globalToLocal(Udot, self._local_dot)
-        u = self._local.getArray(readonly=True).copy()
-        ud = self._local_dot.getArray(readonly=True).copy()
-        Xr, Vr, Ar = self.reference(t)
-        u2, ud2 = u.reshape(-1, DOFS_PER_NODE), ud.reshape(-1, DOFS_PER_NODE)
-        u2[:, 3:6] += Vr
-        ud2[:, 0:3] += Vr
-        ud2[:, 3:6] += Ar
-        return u, ud
+        return self._local.getArray(readonly=True), self._local_dot.getArray(readonly=True)
+
+    def _prescribed_rotating(self, node, t):
+        """A prescribed body's position and velocity in rotating axes (position absolute)."""
+        X, V = self.prescribed[node](t)
+        Rt = self.frame.rotation(t)
+        return X @ Rt, V @ Rt
 
     @staticmethod
     def element_arrays(uc, udc=None):
@@ -150,17 +150,24 @@ class TetherProblem:
 
     def element_forces(self, q, v, a):
         """Sum of generalised element forces on the momentum rows, (nc, 8), N."""
-        f = el.inertia(self.mu_l, q, v, a)
+        f = el.inertia(self.mu_l, q, v, self.inertial_accelerations(v, a))
         f += el.elastic(self.EA, q)[0]
         f += el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin)[1]
         if self.eta > 0.0:
             f += el.damping_force(self.EA, self.eta, q, v)
         return f
 
+    def inertial_accelerations(self, v, a):
+        """Element accelerations in rotating axes -> inertial: dV/dt + omega x V (complex-safe)."""
+        out = a.astype(np.result_type(a, v))
+        out[:, 0:3] += np.cross(self._omega, v[:, 0:3])
+        out[:, 3:6] += np.cross(self._omega, v[:, 3:6])
+        return out
+
     def _velocity_dependent(self, x, a):
         """Forces that need complex-step derivatives: inertia (+ damping), x = [q, v]."""
         q, v = x[:, :8], x[:, 8:]
-        f = el.inertia(self.mu_l, q, v, a)
+        f = el.inertia(self.mu_l, q, v, self.inertial_accelerations(v, a))
         if self.eta > 0.0:
             f = f + el.damping_force(self.EA, self.eta, q, v)
         return f
@@ -168,8 +175,7 @@ class TetherProblem:
     # -- PETSc callbacks ---------------------------------------------------------------------------
     def ifunction(self, ts, t, U, Udot, F):
         m = self.mesh
-        u, ud = self._absolute_local(t, U, Udot)
-        self._origin = self.reference(t)[0]
+        u, ud = self._local_arrays(U, Udot)
         P, Pd, Pdd = self.material_targets(t, self._step(ts))
         f_loc = np.zeros(u.shape)
         if len(m.cell_local_dofs):
@@ -181,10 +187,10 @@ class TetherProblem:
         x, V = un[:, 0:3], un[:, 3:6]
         X = x + self._origin
         mass = self.v_mass[:, None]
-        fn[:, 0:3] = udn[:, 0:3] - V
-        fn[:, 3:6] = mass * (udn[:, 3:6] + self.field.gradient(X))
+        fn[:, 0:3] = udn[:, 0:3] + np.cross(self._omega, X) - V
+        fn[:, 3:6] = mass * (udn[:, 3:6] + np.cross(self._omega, V) + self.field.gradient(X))
         for k in np.flatnonzero(self.v_fixed):
-            Xp, Vp = self.prescribed[self.v_node[k]](t)
+            Xp, Vp = self._prescribed_rotating(self.v_node[k], t)
             fn[k, 0:3] = X[k] - Xp
             fn[k, 3:6] = V[k] - Vp
         own = m.owned
@@ -198,8 +204,7 @@ class TetherProblem:
 
     def ijacobian(self, ts, t, U, Udot, shift, J, P):
         m = self.mesh
-        u, ud = self._absolute_local(t, U, Udot)
-        self._origin = self.reference(t)[0]
+        u, ud = self._local_arrays(U, Udot)
         P.zeroEntries()
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
@@ -218,9 +223,9 @@ class TetherProblem:
         B = np.zeros((nv, DOFS_PER_NODE, DOFS_PER_NODE))
         eye = np.eye(3)
         free = ~self.v_fixed
-        B[:, 0:3, 0:3] = np.where(free[:, None, None], shift * eye, eye)
+        B[:, 0:3, 0:3] = np.where(free[:, None, None], shift * eye + self._Wx, eye)
         B[:, 0:3, 3:6] = np.where(free[:, None, None], -eye, 0.0)
-        B[:, 3:6, 3:6] = np.where(free[:, None, None], shift * self.v_mass[:, None, None] * eye, eye)
+        B[:, 3:6, 3:6] = np.where(free[:, None, None], self.v_mass[:, None, None] * (shift * eye + self._Wx), eye)
         B[:, 3:6, 0:3] = np.where(free[:, None, None],
                                   self.v_mass[:, None, None] * self.field.hessian(un[:, 0:3] + self._origin), 0.0)
         B[:, P_DOF, P_DOF] = 1.0

@@ -18,7 +18,7 @@ from .initial import build_nodes, initial_state
 from .io.results import ResultWriter
 from .mesh import LAMBDA_DOF, NORMAL, SUB, MAIN, TetherMesh
 from .monitors import Diagnostics
-from .physics.orbital import NoReference, ReferenceOrbit
+from .physics.orbital import RotatingFrame
 from .solver import create_ts, effective_options
 
 
@@ -55,31 +55,21 @@ class Simulation:
         self.options = effective_options(scene.petsc_options(), comm)
         self.nodes = build_nodes(scene)
         full, mass, prescribed, self.omega, field_ = initial_state(scene, self.nodes)
-        if scene.gravity.model == "central":
-            self.reference = ReferenceOrbit(scene.orbit.radius, scene.orbit.mu)
-        else:
-            self.reference = NoReference()
+        origin = np.array([scene.orbit.radius, 0.0, 0.0]) if scene.gravity.model == "central" else np.zeros(3)
+        self.frame = RotatingFrame(origin, self.omega)
         self.mesh = TetherMesh(self.nodes, comm)
-        self.problem = TetherProblem(scene, self.mesh, field_, mass, prescribed, self.reference)
+        self.problem = TetherProblem(scene, self.mesh, field_, mass, prescribed, self.frame)
         self.diagnostics = Diagnostics(scene, self.nodes, mass, field_, prescribed)
         self.U = self.mesh.create_global_vector()
-        self.mesh.scatter(self.relative(0.0, full, -1.0), self.U)
+        self.mesh.scatter(self.frame.from_inertial(0.0, full), self.U)
         self.ts = create_ts(self.problem, self.mesh, scene, comm)
         owned = self.mesh.owned_nodes
         self._owned_climber_rows = np.flatnonzero(self.nodes.kind[owned] == 3)
 
-    def relative(self, t, full, sign):
-        """Add (sign=+1) or remove (sign=-1) the reference orbit from a node-ordered state."""
-        out = full.copy()
-        Xr, Vr, _ = self.reference(t)
-        out[:, 0:3] += sign * Xr
-        out[:, 3:6] += sign * Vr
-        return out
-
     def gather_absolute(self, t, U, root_only=True):
         """Node-ordered absolute state (n_nodes, 9) on rank 0 (None elsewhere)."""
         full = self.mesh.gather(U, root_only=root_only)
-        return None if full is None else self.relative(t, full, 1.0)
+        return None if full is None else self.frame.to_inertial(t, full)
 
     def drive_power(self, U):
         """sum_j lambda_j w_j over the climbers (W), reduced over ranks."""

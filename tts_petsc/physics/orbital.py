@@ -31,28 +31,44 @@ def libration_angles(R):
     return alpha, beta
 
 
-class ReferenceOrbit:
-    """Circular Kepler orbit of radius R in the inertial x-y plane, at (R, 0, 0) at t = 0.
+class RotatingFrame:
+    """Frame rotating at rate omega about the inertial z axis (the orbit normal); node positions
+    are stored relative to a point X0 fixed in it (X = Rz(omega t) (X0 + x)) and velocities as
+    inertial velocities in rotating axes (V = Rz(omega t) V_rot).
 
-    Node positions and velocities are stored relative to it (X = X_ref(t) + x), so that the
-    integrator acts on the tether's motion about the orbit rather than on the orbit itself: backward
-    Euler would otherwise dissipate the orbital energy (a relative 1e-6 per step at dt = 1 s), and
-    strain is computed from km-sized rather than 6.6e6 m coordinates.
+    With omega the orbital rate of the initial relative equilibrium, a tether at rest in the
+    orbital frame is a constant state: the integrator then acts only on the libration and the
+    tether's oscillations, not on the orbit (which backward Euler would dissipate, a relative 1e-6
+    of the orbital energy per step at dt = 1 s) nor on the rigid rotation (whose phase error would
+    strain the very stiff tether).  Strain is computed from km-sized coordinates, not 6.6e6 m ones.
+    The physics is unchanged: the element kernels see inertial velocities and accelerations
+    (dV/dt = dV_rot/dt + omega x V_rot), and central gravity is invariant under the rotation.
     """
 
-    def __init__(self, radius, mu):
-        self.radius, self.omega = float(radius), float(np.sqrt(mu / radius ** 3))
+    def __init__(self, origin, omega):
+        self.origin = np.asarray(origin, dtype=float)
+        self.omega = float(omega)
+        self.omega_vec = np.array([0.0, 0.0, self.omega])
 
-    def __call__(self, t):
+    def rotation(self, t):
         c, s = np.cos(self.omega * t), np.sin(self.omega * t)
-        X = self.radius * np.array([c, s, 0.0])
-        V = self.radius * self.omega * np.array([-s, c, 0.0])
-        return X, V, -self.omega ** 2 * X
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
+    def to_inertial(self, t, state):
+        """Node-ordered state with (x, V_rot) -> inertial (X, V)."""
+        out = state.copy()
+        Rt = self.rotation(t)
+        out[:, 0:3] = (self.origin + state[:, 0:3]) @ Rt.T
+        out[:, 3:6] = state[:, 3:6] @ Rt.T
+        return out
 
-class NoReference:
-    """Absolute coordinates (uniform gravity scenes)."""
+    def from_inertial(self, t, state):
+        out = state.copy()
+        Rt = self.rotation(t)
+        out[:, 0:3] = state[:, 0:3] @ Rt - self.origin
+        out[:, 3:6] = state[:, 3:6] @ Rt
+        return out
 
-    def __call__(self, t):
-        z = np.zeros(3)
-        return z, z, z
+    def cross_matrix(self):
+        w = self.omega_vec
+        return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])

@@ -1,0 +1,58 @@
+"""The assembled Jacobian dF/dU + shift dF/d(dU/dt) against central finite differences of the
+assembled residual, on perturbed states with a moving node, a slack element and damping."""
+import numpy as np
+import pytest
+from petsc4py import PETSc
+
+from tts_petsc.driver import Simulation
+from scenes import make_scene
+
+
+def dense(mat):
+    return mat.convert("dense").getDenseArray().copy()
+
+
+def residual(sim, t, u, ud):
+    U, Ud = sim.U.duplicate(), sim.U.duplicate()
+    U.setArray(u)
+    Ud.setArray(ud)
+    F = sim.U.duplicate()
+    sim.problem.ifunction(None, t, U, Ud, F)
+    return F.getArray().copy()
+
+
+@pytest.mark.parametrize("slack, damping", [(False, 0.0), (True, 0.0), (False, 0.5)])
+def test_jacobian_matches_finite_differences(slack, damping):
+    sim = Simulation(make_scene(tether={"damping": damping}))
+    rng = np.random.default_rng(11)
+    u = sim.U.getArray().copy().reshape(-1, 9)
+    u[:, 0:3] += rng.normal(scale=1e-3, size=(len(u), 3))
+    u[:, 3:6] += rng.normal(scale=0.1, size=(len(u), 3))
+    u[:, 8] = rng.normal(scale=10.0, size=len(u))
+    if slack:
+        u[2, 0] += 1.0           # sub satellite 1 m up: the 100 m element below the climber is slack
+    u = u.ravel()
+    ud = rng.normal(scale=1.0, size=u.shape)
+    t, shift = 37.0, 2.5
+    U, Ud = sim.U.duplicate(), sim.U.duplicate()
+    U.setArray(u)
+    Ud.setArray(ud)
+    J = sim.mesh.create_matrix()
+    sim.problem.ijacobian(None, t, U, Ud, shift, J, J)
+    Ja = dense(J)
+    Jfd = np.zeros_like(Ja)
+    # Absolute steps per dof kind (X, V, p, w, lambda): small enough not to cross the slack kink
+    # of the 100 m element (stretched by ~0.014 m), large enough for round-off.
+    steps = np.tile(np.r_[[1e-4] * 3, [1e-5] * 3, 1e-4, 1e-5, 1e-3], len(u) // 9)
+    for j in range(len(u)):
+        h = steps[j]
+        e = np.zeros_like(u)
+        e[j] = h
+        Jfd[:, j] = (residual(sim, t, u + e, ud + shift * e) - residual(sim, t, u - e, ud - shift * e)) / (2 * h)
+    # Row-wise relative error: rows carry different units (m/s, N, m).
+    scale = np.maximum(np.abs(Ja).max(axis=1, keepdims=True), 1e-300)
+    err = np.abs(Ja - Jfd) / scale
+    assert err.max() < 1e-6, (err.max(), np.unravel_index(err.argmax(), err.shape))
+    q = sim.problem.element_arrays(u.reshape(-1, 9)[sim.mesh.cell_vertices])[0]
+    from tts_petsc.physics.element import strain
+    assert (strain(q)[1] < 0) == slack
