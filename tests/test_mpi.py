@@ -33,9 +33,10 @@ TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
 # except the four below.  The two runs differ by round-off only (PETSc LU vs MUMPS, the summation
 # order of the assembly at the shared vertex), and the same differences appear between two
 # one-rank runs that differ only in the LU ordering (-pc_factor_mat_ordering_type natural vs nd);
-# tightening Newton (-snes_atol 1e-11) does not reduce them.  Measured max relative difference
-# (case2_up, t = 0..200 s): ~1e-9 for tension/strain, ~2.5e-10 for drive_force; every other
-# dataset <= 6e-11; libration_4el <= 1e-10 everywhere.
+# tightening Newton (-snes_atol 1e-11) does not reduce them.  Measured max relative difference,
+# case2_up (t = 0..200 s): 1.2e-9 tension/strain, 2.0e-10 drive_force (1.3e-10 between the two
+# one-rank orderings), 5e-11 libration/alpha, <= 1e-11 every other dataset; libration_4el:
+# bit-identical.
 TOL = 1e-10
 LOOSER_TOL = {
     # Strain from inertial positions: |X| ~ 6.6e6 m carries an ulp of 9.3e-10 m, over elements as
