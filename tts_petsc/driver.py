@@ -98,9 +98,10 @@ class Simulation:
         snes = ts.getSNES()
 
         def output(t, U):
-            full = self.gather_absolute(t, U)
+            relative = self.mesh.gather(U, root_only=True)
             if rank0:
-                frame = self.diagnostics.frame(full)
+                full = self.frame.to_inertial(t, relative)
+                frame = self.diagnostics.frame(full, relative)
                 frame["energy/drive_work"] = state["work"]
                 if writer:
                     writer.write_output(t, frame)

@@ -59,8 +59,11 @@ class Diagnostics:
         p = el.momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * V).sum(0)
         return r / M, p / M
 
-    def frame(self, state):
-        """Everything an output time records, as a dict of numpy arrays."""
+    def frame(self, state, relative=None):
+        """Everything an output time records, as a dict of numpy arrays.
+
+        ``relative``: the same state in coordinates relative to a nearby point (any rotation); the
+        strain is then computed from km-sized rather than orbit-sized coordinates."""
         X = state[:, 0:3]
         r_cm, v_cm = self.centre_of_mass(state)
         if self.scene.gravity.model == "uniform":
@@ -70,7 +73,7 @@ class Diagnostics:
         X_orb = (X - r_cm) @ axes.T
         chain = np.concatenate([[0], self.climber_nodes, [len(state) - 1]])
         alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
-        q, _ = element_arrays(state)
+        q, _ = element_arrays(state if relative is None else relative)
         tension = el.tension(self.EA, q)
         kinetic, strain, gravity = self.energies(state)
         cn = self.climber_nodes
