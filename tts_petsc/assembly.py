@@ -160,8 +160,11 @@ class TetherProblem:
     def inertial_accelerations(self, v, a):
         """Element accelerations in rotating axes -> inertial: dV/dt + omega x V (complex-safe)."""
         out = a.astype(np.result_type(a, v))
-        out[:, 0:3] += np.cross(self._omega, v[:, 0:3])
-        out[:, 3:6] += np.cross(self._omega, v[:, 3:6])
+        w = self._omega[2]                      # omega is along z: omega x V = w (-V_y, V_x, 0)
+        out[:, 0] -= w * v[:, 1]
+        out[:, 1] += w * v[:, 0]
+        out[:, 3] -= w * v[:, 4]
+        out[:, 4] += w * v[:, 3]
         return out
 
     def _velocity_dependent(self, x, a):
@@ -187,8 +190,8 @@ class TetherProblem:
         x, V = un[:, 0:3], un[:, 3:6]
         X = x + self._origin
         mass = self.v_mass[:, None]
-        fn[:, 0:3] = udn[:, 0:3] + np.cross(self._omega, X) - V
-        fn[:, 3:6] = mass * (udn[:, 3:6] + np.cross(self._omega, V) + self.field.gradient(X))
+        fn[:, 0:3] = udn[:, 0:3] + X @ self._Wx.T - V
+        fn[:, 3:6] = mass * (udn[:, 3:6] + V @ self._Wx.T + self.field.gradient(X))
         for k in np.flatnonzero(self.v_fixed):
             Xp, Vp = self._prescribed_rotating(self.v_node[k], t)
             fn[k, 0:3] = X[k] - Xp

@@ -193,7 +193,7 @@ def elastic(EA, q):
     g_d = (EA * ep / l)[:, None] * d
     g_l = 0.5 * EA * ep * ep + EA * l * ep * deps_dl
     # Hessian in (d, l).
-    H_dd = (EA * chi / (l2 * l))[:, None, None] * np.einsum("ki,kj->kij", d, d) \
+    H_dd = (EA * chi / (l2 * l))[:, None, None] * (d[:, :, None] * d[:, None, :]) \
         + (EA * ep / l)[:, None, None] * np.eye(3)
     H_dl = (-EA * (chi * dd / (l2 * l2) + ep / l2))[:, None] * d
     H_ll = EA * (ep * dd / (l2 * l) + chi * dd * dd / (l2 * l2 * l))
@@ -203,19 +203,21 @@ def elastic(EA, q):
     grad[:, XB] = g_d
     grad[:, PA] = -g_l
     grad[:, PB] = g_l
-    # B maps q to (d, l): d = Xb - Xa, l = pb - pa.
-    B = np.zeros((4, 8))
-    B[0:3, 0:3] = -np.eye(3)
-    B[0:3, 3:6] = np.eye(3)
-    B[3, 6] = -1.0
-    B[3, 7] = 1.0
     H = np.zeros((ne, 4, 4))
     H[:, 0:3, 0:3] = H_dd
     H[:, 0:3, 3] = H_dl
     H[:, 3, 0:3] = H_dl
     H[:, 3, 3] = H_ll
-    hess = np.einsum("ai,kab,bj->kij", B, H, B)
+    hess = _B_DL.T @ H @ _B_DL
     return grad, hess
+
+
+#: Maps element coordinates q to (d, l): d = X_b - X_a, l = p_b - p_a.
+_B_DL = np.zeros((4, 8))
+_B_DL[0:3, 0:3] = -np.eye(3)
+_B_DL[0:3, 3:6] = np.eye(3)
+_B_DL[3, 6] = -1.0
+_B_DL[3, 7] = 1.0
 
 
 def damping_force(EA, eta, q, v):

@@ -14,6 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 
+_EYE = np.eye(3)
+
+
 @dataclass(frozen=True)
 class CentralField:
     mu: float  #: gravitational parameter, m^3/s^2
@@ -31,7 +34,7 @@ class CentralField:
         r = np.sqrt(r2)
         c1 = self.mu / (r2 * r)
         c2 = 3.0 * self.mu / (r2 * r2 * r)
-        return c1[..., None, None] * np.eye(3) - c2[..., None, None] * (X[..., :, None] * X[..., None, :])
+        return c1[..., None, None] * _EYE - c2[..., None, None] * (X[..., :, None] * X[..., None, :])
 
 
 @dataclass(frozen=True)
