@@ -280,7 +280,7 @@ def plot_energy(res: Result, path: Path) -> Path:
     total_change = e["total"] - e["total"][0]
     fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(9, 7), layout="constrained",
                                       gridspec_kw={"height_ratios": [2, 1]})
-    top.plot(res.time, e["kinetic"], label="kinetic")
+    top.plot(res.time, e["kinetic"] - e["kinetic"][0], label="kinetic - kinetic(0)")
     top.plot(res.time, e["strain"], label="strain")
     top.plot(res.time, e["gravity"] - e["gravity"][0], label="gravity - gravity(0)")
     top.plot(res.time, total_change, label="total - total(0)")
