@@ -44,13 +44,22 @@ def split_petsc_arguments(argv):
         arg = argv[i]
         if arg.startswith("-") and not arg.startswith("--") and arg not in known and len(arg) > 2:
             petsc.append(arg)
-            if i + 1 < len(argv) and not argv[i + 1].startswith("-") and "=" not in argv[i + 1]:
+            if i + 1 < len(argv) and "=" not in argv[i + 1] and \
+                    (not argv[i + 1].startswith("-") or _is_number(argv[i + 1])):
                 petsc.append(argv[i + 1])
                 i += 1
         else:
             own.append(arg)
         i += 1
     return own, petsc
+
+
+def _is_number(text):
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
 
 
 def _check_output(directory: Path, force: bool):

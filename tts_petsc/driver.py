@@ -19,7 +19,7 @@ from .io.results import ResultWriter
 from .mesh import LAMBDA_DOF, NORMAL, SUB, MAIN, TetherMesh
 from .monitors import Diagnostics
 from .physics.orbital import RotatingFrame
-from .solver import create_ts, effective_options
+from .solver import create_ts, effective_options, remove_options
 
 
 class SolverError(RuntimeError):
@@ -52,7 +52,6 @@ class Simulation:
     def __init__(self, scene, comm=PETSc.COMM_WORLD):
         self.scene = scene
         self.comm = comm
-        self.options = effective_options(scene.petsc_options(), comm)
         self.nodes = build_nodes(scene)
         full, mass, prescribed, self.omega, field_ = initial_state(scene, self.nodes)
         origin = np.array([scene.orbit.radius, 0.0, 0.0]) if scene.gravity.model == "central" else np.zeros(3)
@@ -62,7 +61,11 @@ class Simulation:
         self.diagnostics = Diagnostics(scene, self.nodes, mass, field_, prescribed)
         self.U = self.mesh.create_global_vector()
         self.mesh.scatter(self.frame.from_inertial(0.0, full), self.U)
-        self.ts = create_ts(self.problem, self.mesh, scene, comm)
+        self.options, inserted = effective_options(scene.petsc_options(), comm)
+        try:
+            self.ts = create_ts(self.problem, self.mesh, scene, comm)
+        finally:
+            remove_options(inserted)
         owned = self.mesh.owned_nodes
         self._owned_climber_rows = np.flatnonzero(self.nodes.kind[owned] == 3)
 

@@ -31,18 +31,28 @@ DEFAULTS = {
 }
 
 
-def effective_options(scene_options: dict, comm) -> dict:
+def effective_options(scene_options: dict, comm):
     """Insert defaults and scene options into the PETSc options database below anything the
-    command line set; return the options in force (for provenance)."""
+    command line set.  Returns the options in force (for provenance) and the keys inserted, which
+    the caller removes once its solver objects are configured (so that the next scene in the same
+    process starts from the command line again)."""
     opts = PETSc.Options()
     layered = dict(DEFAULTS)
     if comm.size > 1:
         layered["pc_factor_mat_solver_type"] = "mumps"
     layered.update(scene_options)
+    inserted = []
     for key, value in layered.items():
         if not opts.hasName(key):
             opts.setValue(key, value)
-    return {k: v for k, v in opts.getAll().items()}
+            inserted.append(key)
+    return dict(opts.getAll()), inserted
+
+
+def remove_options(keys):
+    opts = PETSc.Options()
+    for key in keys:
+        opts.delValue(key)
 
 
 def create_ts(problem, mesh, scene, comm):

@@ -1,0 +1,39 @@
+"""`tts-petsc bench`: tiny versions of both benchmarks print their tables (no timing asserts)."""
+import re
+
+from petsc4py import PETSc
+
+from tts_petsc import bench
+
+
+def test_case2_prints_cost_breakdown_and_accuracy(capsys):
+    before = PETSc.Options().getAll()
+    bench.case2(scale=0.005)                          # 49 s of Case 2, reference dt = 0.25 s
+    out = capsys.readouterr().out
+    assert PETSc.Options().getAll() == before         # per-run options do not leak
+    for label in ("machine:", "software:", "wall time", "steps", "Newton iterations", "time per step",
+                  "outside TSStep"):
+        assert label in out
+    for event in ("TSStep", "SNESSolve", "SNESFunctionEval", "SNESJacobianEval", "KSPSolve",
+                  "MatLUFactorNum"):
+        assert re.search(rf"^\s+{event}\s+\d+\s+[\d.]+", out, re.M), event
+    assert re.search(r"main-climber\s+[\d.e+-]+ deg\s+[\d.e+-]+ deg", out)
+    assert re.search(r"climber-sub\s+[\d.e+-]+ deg\s+[\d.e+-]+ deg", out)
+
+
+def test_tradeoff_prints_one_table_per_study(capsys, monkeypatch):
+    monkeypatch.setenv(bench.SCALE_ENV, "0.01")        # 30 s simulated
+    bench.tradeoff(dts=(1.0, 5.0), dt_ref=0.5, elements=(2,), elements_ref=4, dt_elements=1.0,
+                   dt_element_error=(2.0,))
+    out = capsys.readouterr().out
+    header = bench.table_header()
+    assert header.split()[:4] == ["study", "integrator", "dt", "s"]
+    assert out.count(header) == 5                     # reference, (a), (b), (c), (c) dt error
+    rows = [line.split() for line in out.splitlines() if re.match(r"(a:dt|b:integr|c:elems|c:dt) ", line)]
+    studies = [r[0] for r in rows]
+    assert studies.count("a:dt") == 2 and studies.count("b:integr") == 6
+    assert studies.count("c:elems") == 1 and studies.count("c:dt") == 1
+    assert {r[1] for r in rows if r[0] == "b:integr"} == set(bench.INTEGRATORS)
+    for r in rows:
+        assert len(r) == len(bench.COLUMNS), r        # study integrator dt elements wall steps err E
+        float(r[6]), float(r[7])

@@ -1,0 +1,396 @@
+"""Benchmarks: ``tts-petsc bench case2`` and ``tts-petsc bench tradeoff`` (README "Benchmarks").
+
+``case2``
+    The paper's Case 2 scene (``runs/paper/case2_up.toml``: BDF2, dt = 1 s, 9,800 s) without
+    outputs written: wall time, steps, Newton iterations, time per step, where the time goes
+    (PETSc log events, and the time outside ``TSStep``: monitors and outputs), and the libration
+    error against a converged run (dt = 0.25 s) per line, over the whole run and over t < 9000 s.
+
+``tradeoff``
+    Libration error against wall time over (a) the time step, (b) the integrator, (c) the element
+    count (a tether without climbers: a fixed mesh cannot let a climber cross a normal node).
+
+The environment variable ``TTS_BENCH_SCALE`` (default 1) multiplies every simulated time span
+(the tests run a tiny version).  Output times are common to all runs of a study, so errors are
+differences at equal times.  PETSc options given on the command line apply to every run except
+the ones a study sets (the integrator).
+"""
+from __future__ import annotations
+
+import os
+import platform
+import sys
+import time as wallclock
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from petsc4py import PETSc
+
+from .driver import SolverError, Simulation
+from .scene import load_scene, scene_from_dict
+
+SCALE_ENV = "TTS_BENCH_SCALE"
+CASE2_SCENE = Path(__file__).resolve().parent.parent / "runs" / "paper" / "case2_up.toml"
+CASE2_NEAR_MAIN = 9000.0        # s: after this the climber is within 900 m of the main satellite
+LOG_EVENTS = ("TSStep", "SNESSolve", "SNESFunctionEval", "SNESJacobianEval", "KSPSetUp", "KSPSolve",
+              "PCSetUp", "MatLUFactorSym", "MatLUFactorNum", "MatSolve")
+INTEGRATORS = {
+    "beuler": {"ts_type": "beuler"},
+    "bdf2": {"ts_type": "bdf", "ts_bdf_order": "2"},
+    "theta0.6": {"ts_type": "theta", "ts_theta_theta": "0.6"},
+}
+COLUMNS = ("study", "integrator", "dt s", "elements", "wall s", "steps", "max|d alpha| deg",
+           "|E-E0-W| J")
+_WIDTHS = (10, 10, 6, 8, 8, 7, 16, 11)
+
+
+def _print(*args):
+    if PETSc.COMM_WORLD.rank == 0:
+        print(*args, flush=True)
+
+
+def time_scale() -> float:
+    """``TTS_BENCH_SCALE`` as a positive float (default 1)."""
+    text = os.environ.get(SCALE_ENV, "1.0")
+    try:
+        scale = float(text)
+    except ValueError:
+        scale = -1.0
+    if not (scale > 0 and np.isfinite(scale)):
+        raise SystemExit(f"tts-petsc: error: {SCALE_ENV}={text!r}: must be a positive number")
+    return scale
+
+
+# ---------------------------------------------------------------------------------------------
+# Runs
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Run:
+    """One benchmark run: cost, output-time series, or the failure message."""
+    label: dict
+    wall: float = float("nan")
+    steps: int = 0
+    newton: int = 0
+    times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    alpha: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))    # (nt, lines), rad
+    energy_residual: float = float("nan")                                  # max |E - E0 - W|, J
+    events: dict = field(default_factory=dict)
+    options: dict = field(default_factory=dict)                            # in force for the run
+    error: str | None = None
+
+
+def _restore_options(snapshot: dict):
+    """Put the options database back as ``snapshot`` (``Options.getAll()``) had it."""
+    opts = PETSc.Options()
+    current = opts.getAll()
+    for key in current:
+        if key not in snapshot:
+            opts.delValue(key)
+    for key, value in snapshot.items():
+        if current.get(key) != value:
+            opts.setValue(key, value)
+
+
+def _perf(names):
+    info = {}
+    for name in names:
+        p = PETSc.Log.Event(name).getPerfInfo()
+        info[name] = (int(p["count"]), float(p["time"]))
+    return info
+
+
+def run_scene(data: dict, options: dict, label: dict, events=(), force=True) -> Run:
+    """Run the scene ``data`` (a ``Scene.to_dict()``-style dict) with the PETSc ``options`` as its
+    ``[petsc]`` table; with ``force`` they are also put into the database, winning over the command
+    line.  The database is restored afterwards.  No files are written."""
+    run = Run(label=label)
+    data = dict(data, petsc=dict(options))
+    snapshot = PETSc.Options().getAll()
+    opts = PETSc.Options()
+    sim = None
+    try:
+        if force:
+            for key, value in options.items():
+                opts[key] = value
+        sim = Simulation(scene_from_dict(data))
+        run.options = dict(sim.options)
+        before = _perf(events)
+        try:
+            result = sim.run(None, progress=False, keep_frames=True)
+        except SolverError as error:
+            run.error = str(error).splitlines()[0]
+            run.steps = int(sim.ts.getStepNumber())
+            return run
+        after = _perf(events)
+        run.events = {k: (after[k][0] - before[k][0], after[k][1] - before[k][1]) for k in events}
+        run.wall, run.steps, run.newton = result.wall_time, result.steps, result.newton_iterations
+        if result.frames:
+            run.times = np.asarray(result.times, float)
+            run.alpha = np.array([f["libration/alpha"] for f in result.frames], float)
+            energy = np.array([f["energy/total"] for f in result.frames], float)
+            work = np.array([f["energy/drive_work"] for f in result.frames], float)
+            run.energy_residual = float(np.max(np.abs(energy - energy[0] - work)))
+        return run
+    finally:
+        if sim is not None:
+            sim.ts.destroy()
+        _restore_options(snapshot)
+
+
+def alpha_error(run: Run, ref: Run, t_max: float | None = None) -> np.ndarray:
+    """Per-line max over common output times (t < t_max if given) of |alpha - alpha_ref|, degrees."""
+    if run.error or ref.error or not len(run.times) or not len(ref.times):
+        return np.full(max(run.alpha.shape[1] if run.alpha.ndim == 2 else 0, 1), np.nan)
+    k = np.clip(np.searchsorted(ref.times, run.times), 0, len(ref.times) - 1)
+    k_low = np.clip(k - 1, 0, len(ref.times) - 1)
+    k = np.where(np.abs(ref.times[k_low] - run.times) < np.abs(ref.times[k] - run.times), k_low, k)
+    keep = np.abs(ref.times[k] - run.times) <= 1e-6 * np.maximum(1.0, np.abs(run.times))
+    if t_max is not None:
+        keep &= run.times < t_max
+    if not keep.any():
+        return np.full(run.alpha.shape[1], np.nan)
+    d = run.alpha[keep] - ref.alpha[k[keep]]
+    d = (d + np.pi) % (2 * np.pi) - np.pi
+    return np.degrees(np.abs(d).max(axis=0))
+
+
+# ---------------------------------------------------------------------------------------------
+# Printing
+# ---------------------------------------------------------------------------------------------
+
+
+def machine_lines() -> list[str]:
+    """nproc, CPU model and library versions, one item a line."""
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        nproc = len(os.sched_getaffinity(0))
+    except AttributeError:
+        nproc = os.cpu_count()
+    import petsc4py
+    petsc = ".".join(str(v) for v in PETSc.Sys.getVersion())
+    return [f"machine: {nproc} cores available ({os.cpu_count()} online), {cpu}, {platform.machine()}, "
+            f"{platform.system()} {platform.release()}",
+            f"software: Python {platform.python_version()}, numpy {np.__version__}, PETSc {petsc}, "
+            f"petsc4py {petsc4py.__version__}, {PETSc.COMM_WORLD.size} MPI rank(s)"]
+
+
+def _fmt(value, spec):
+    if value is None:
+        return "-"
+    if isinstance(value, float) and not np.isfinite(value):
+        return "-"
+    return format(value, spec)
+
+
+def table_header() -> str:
+    return "  ".join(name.rjust(w) if i >= 2 else name.ljust(w)
+                     for i, (name, w) in enumerate(zip(COLUMNS, _WIDTHS)))
+
+
+def table_row(run: Run, error_deg, note: str = "") -> str:
+    lab = run.label
+    cells = [lab["study"], lab["integrator"], _fmt(float(lab["dt"]), "g"), str(lab["elements"]),
+             _fmt(run.wall, ".2f"), str(run.steps) if not run.error else f"{run.steps}!",
+             note or _fmt(float(error_deg), ".3e"), _fmt(run.energy_residual, ".3e")]
+    line = "  ".join(c.rjust(w) if i >= 2 else c.ljust(w) for i, (c, w) in enumerate(zip(cells, _WIDTHS)))
+    if run.error:
+        line += f"   FAILED: {run.error}"
+    return line
+
+
+def _scaled_time(data: dict, end: float, dt: float, output: float) -> dict:
+    return dict(data, time={"end": end, "dt": dt, "output": output})
+
+
+# ---------------------------------------------------------------------------------------------
+# bench case2
+# ---------------------------------------------------------------------------------------------
+
+
+def case2(scale: float | None = None, dt_ref: float = 0.25, scene_path=CASE2_SCENE):
+    """The paper's Case 2 run: cost, where the time goes, libration error against dt_ref."""
+    scale = time_scale() if scale is None else scale
+    started = wallclock.perf_counter()
+    scene = load_scene(str(scene_path))
+    data = scene.to_dict()
+    end = scene.time.end * scale
+    data = _scaled_time(data, end, scene.time.dt, scene.time.output)
+    options = scene.petsc_options()
+    _print("tts-petsc bench case2")
+    for line in machine_lines():
+        _print(line)
+    _print(f"scene: {scene_path.name if hasattr(scene_path, 'name') else scene_path}: "
+           f"{scene.tether.elements} elements, {len(scene.climbers)} climber(s), t = 0 .. {end:g} s, "
+           f"dt = {scene.time.dt:g} s, output every {scene.time.output:g} s (kept in memory, no files)")
+    PETSc.Log.begin()
+    label = {"study": "case2", "integrator": "bdf2", "dt": scene.time.dt, "elements": scene.tether.elements}
+    run = run_scene(data, options, label, events=LOG_EVENTS, force=False)
+    if run.error:
+        _print(f"FAILED after {run.steps} steps: {run.error}")
+        return run, None
+    _print("PETSc options in force: " + " ".join(f"-{k} {v}".rstrip() for k, v in sorted(run.options.items())))
+    _print("")
+    _print(f"wall time            {run.wall:9.3f} s")
+    _print(f"steps                {run.steps:9d}")
+    _print(f"Newton iterations    {run.newton:9d}   ({run.newton / max(run.steps, 1):.3f} per step)")
+    _print(f"time per step        {1e3 * run.wall / max(run.steps, 1):9.4f} ms")
+    _print("")
+    _print("where the time goes (PETSc log events over the run, indented under the event that "
+           "contains them)")
+    _print(f"  {'event':<30}{'count':>8}{'time s':>10}{'% wall':>8}{'us/call':>10}")
+    ev = run.events
+
+    def row(name, depth, seconds=None, count=None, note=""):
+        if seconds is None:
+            count, seconds = ev[name]
+        calls = f"{count:>8d}" if count else f"{'':>8}"
+        per = f"{1e6 * seconds / count:>10.1f}" if count else f"{'':>10}"
+        _print(f"  {'  ' * depth + name:<30}{calls}{seconds:>10.3f}{100 * seconds / run.wall:>8.1f}{per}{note}")
+
+    row("TSStep", 0)
+    row("SNESSolve", 1)
+    for name in ("SNESFunctionEval", "SNESJacobianEval", "KSPSetUp", "PCSetUp"):
+        row(name, 2)
+    for name in ("MatLUFactorSym", "MatLUFactorNum"):
+        row(name, 3)
+    row("KSPSolve", 2)
+    row("MatSolve", 3)
+    inner = sum(ev[k][1] for k in ("SNESFunctionEval", "SNESJacobianEval", "KSPSetUp", "PCSetUp", "KSPSolve"))
+    row("rest of SNESSolve", 2, ev["SNESSolve"][1] - inner, note="   (line search, norms, options)")
+    row("rest of TSStep", 1, ev["TSStep"][1] - ev["SNESSolve"][1], note="   (BDF history, predictor)")
+    row("outside TSStep", 0, run.wall - ev["TSStep"][1], note="   (monitors, outputs, TS set-up)")
+    _print(f"  ({'%.0f' % (1e6 * (ev['SNESFunctionEval'][1] + ev['SNESJacobianEval'][1]) / max(run.steps, 1))} us "
+           f"per step in the Python residual and Jacobian callbacks)")
+
+    ref_label = dict(label, dt=dt_ref)
+    ref = run_scene(_scaled_time(data, end, dt_ref, scene.time.output), options, ref_label)
+    _print("")
+    if ref.error:
+        _print(f"reference run (dt = {dt_ref:g} s) FAILED after {ref.steps} steps: {ref.error}")
+        return run, ref
+    whole = alpha_error(run, ref)
+    early = alpha_error(run, ref, CASE2_NEAR_MAIN)
+    lines = ["main-climber", "climber-sub"] if run.alpha.shape[1] == 2 else \
+        [f"line {i}" for i in range(run.alpha.shape[1])]
+    _print(f"accuracy: libration angle alpha against a converged run (BDF2, dt = {dt_ref:g} s: "
+           f"{ref.steps} steps, {ref.wall:.1f} s wall), max over the {len(run.times)} output times")
+    _print(f"  {'line':<14}{'whole run':>14}{'t < %g s' % CASE2_NEAR_MAIN:>14}")
+    for i, name in enumerate(lines):
+        _print(f"  {name:<14}{whole[i]:>10.2e} deg{early[i]:>10.2e} deg")
+    _print(f"  energy residual max |E - E0 - W|: {run.energy_residual:.3e} J "
+           f"(reference: {ref.energy_residual:.3e} J)")
+    _print(f"(the last {9800 - CASE2_NEAR_MAIN:g} s have the climber within 900 m of the main "
+           f"satellite, where the short line's angle is very sensitive)")
+    _print(f"bench case2: {wallclock.perf_counter() - started:.1f} s in all")
+    return run, ref
+
+
+# ---------------------------------------------------------------------------------------------
+# bench tradeoff
+# ---------------------------------------------------------------------------------------------
+
+
+def tradeoff(scale: float | None = None, dts=(0.5, 1.0, 2.0, 5.0, 10.0), integrators=tuple(INTEGRATORS),
+             dt_ref=0.125, elements=(2, 4, 8, 16), elements_ref=32, dt_elements=0.25,
+             dt_element_error=(0.5, 1.0), end=3000.0, output=10.0, scene_path=CASE2_SCENE):
+    """Speed against accuracy over the time step, the integrator and the element count."""
+    scale = time_scale() if scale is None else scale
+    started = wallclock.perf_counter()
+    end = end * scale
+    base = load_scene(str(scene_path)).to_dict()
+    _print("tts-petsc bench tradeoff")
+    for line in machine_lines():
+        _print(line)
+    _print(f"error: max over output times (every {output:g} s) of |alpha - alpha_ref| over all lines, "
+           f"degrees; energy: max over output times of |E - E0 - W|, J")
+    runs = {}
+
+    # (a), (b): Case 2 with its climber
+    climb = _scaled_time(base, end, dt_ref, output)
+    _print("")
+    _print(f"(a) time step and (b) integrator: Case 2 (2 elements, climber going up at 1 m/s from "
+           f"p = 9900 m), t = 0 .. {end:g} s; reference BDF2 dt = {dt_ref:g} s")
+    _print(table_header())
+    ref = run_scene(climb, INTEGRATORS["bdf2"], {"study": "ref", "integrator": "bdf2", "dt": dt_ref,
+                                                 "elements": base["tether"]["elements"]})
+    _print(table_row(ref, 0.0, note="(reference)"))
+    if ref.error:
+        _print("reference failed: studies (a) and (b) have no error measure")
+    _print("")
+    _print("(a) time step, BDF2")
+    _print(table_header())
+    for dt in dts:
+        r = run_scene(_scaled_time(base, end, dt, output), INTEGRATORS["bdf2"],
+                      {"study": "a:dt", "integrator": "bdf2", "dt": dt, "elements": base["tether"]["elements"]})
+        runs[("bdf2", dt)] = r
+        _print(table_row(r, alpha_error(r, ref).max()))
+    _print("")
+    _print("(b) integrator (bdf2 rows repeated from (a))")
+    _print(table_header())
+    for name in integrators:
+        for dt in dts:
+            r = runs.get((name, dt))
+            if r is None:
+                r = run_scene(_scaled_time(base, end, dt, output), INTEGRATORS[name],
+                              {"study": "b:integr", "integrator": name, "dt": dt,
+                               "elements": base["tether"]["elements"]})
+                runs[(name, dt)] = r
+            else:
+                r = Run(**{**r.__dict__, "label": dict(r.label, study="b:integr")})
+            _print(table_row(r, alpha_error(r, ref).max()))
+
+    # (c): no climber, librating tether
+    free = dict(base, name="case2_libration", climbers=[],
+                initial=dict(base["initial"], pitch_deg=5.0))
+    _print("")
+    _print(f"(c) element count: Case 2 tether with no climber, initial pitch 5 deg, t = 0 .. {end:g} s, "
+           f"BDF2 dt = {dt_elements:g} s; reference {elements_ref} elements at the same dt")
+    _print(table_header())
+
+    def free_run(n, dt, study):
+        return run_scene(_scaled_time(dict(free, tether=dict(free["tether"], elements=n)), end, dt, output),
+                         INTEGRATORS["bdf2"], {"study": study, "integrator": "bdf2", "dt": dt, "elements": n})
+
+    eref = free_run(elements_ref, dt_elements, "ref")
+    _print(table_row(eref, 0.0, note="(reference)"))
+    for n in elements:
+        r = free_run(n, dt_elements, "c:elems")
+        _print(table_row(r, alpha_error(r, eref).max()))
+    _print("")
+    _print(f"(c) time-step error of the element study: {elements_ref} elements at larger dt against "
+           f"dt = {dt_elements:g} s")
+    _print(table_header())
+    dt_err = {}
+    for dt in dt_element_error:
+        r = free_run(elements_ref, dt, "c:dt")
+        dt_err[dt] = alpha_error(r, eref).max()
+        _print(table_row(r, dt_err[dt]))
+    if dt_err:
+        dt0 = min(dt_err)
+        ratio = dt0 / dt_elements
+        _print(f"estimated time-step error of the dt = {dt_elements:g} s runs (BDF2, second order, "
+               f"Richardson from dt = {dt0:g} s): {dt_err[dt0] / (ratio ** 2 - 1):.3e} deg")
+    _print("")
+    _print(f"bench tradeoff: {wallclock.perf_counter() - started:.1f} s in all")
+    return runs
+
+
+def main(which: str) -> None:
+    """Entry point of ``tts-petsc bench WHICH`` (PETSc already initialised)."""
+    if which == "case2":
+        case2()
+    elif which == "tradeoff":
+        tradeoff()
+    else:
+        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2 or tradeoff")
+    sys.stdout.flush()
