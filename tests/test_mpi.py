@@ -29,25 +29,18 @@ CASES = {
 }
 TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
 
-# Per dataset: max |a - b| <= TOL * max |a|.  The acceptance's relative 1e-10 for every dataset,
-# except the four below.  The two runs differ by round-off only (PETSc LU vs MUMPS, the summation
-# order of the assembly at the shared vertex), and the same differences appear between two
-# one-rank runs that differ only in the LU ordering (-pc_factor_mat_ordering_type natural vs nd);
-# tightening Newton (-snes_atol 1e-11) does not reduce them.  Measured max relative difference,
-# case2_up (t = 0..200 s): 1.2e-9 tension/strain, 2.0e-10 drive_force (1.3e-10 between the two
-# one-rank orderings), 5e-11 libration/alpha, <= 1e-11 every other dataset; libration_4el:
-# bit-identical.
+# Per dataset: max |a - b| <= TOL * max |a|: the acceptance's relative 1e-10 for every dataset
+# but one.  The runs differ by round-off only (PETSc LU vs MUMPS, the summation order of the
+# assembly at the shared vertex).  Measured (case2_up, t = 0..200 s): drive_force 2.0e-10,
+# libration/alpha 5e-11, <= 1e-11 every other dataset (tension and strain are computed from
+# rotating-frame coordinates); libration_4el: bit-identical.
 TOL = 1e-10
 LOOSER_TOL = {
-    # Strain from inertial positions: |X| ~ 6.6e6 m carries an ulp of 9.3e-10 m, over elements as
-    # short as 100 m (the climber 100 m above the sub satellite) -> 1e-11 absolute strain per ulp,
-    # against a strain of 1.5e-4.
-    "tether/element_strain": 1e-8,
-    "tether/element_tension": 1e-8,
-    "climbers/tension_adjacent": 1e-8,
-    # The multiplier (~2 N) is what is left of terms of ~1e5 N in its row (gravity potential and
-    # kinetic energy per unit length): its round-off is a few 1e-10 of itself.
-    "climbers/drive_force": 2e-9,
+    # The climber's multiplier (~2 N) is what is left of terms of ~1e5 N in its row (the kinetic
+    # energy per unit length rho A |V|^2 / 2 of the adjacent elements, V ~ 7.8 km/s): its round-off
+    # is ~2e-10 of itself, twice the acceptance's 1e-10 (the same difference appears between two
+    # one-rank runs with different LU orderings).
+    "climbers/drive_force": 5e-10,
 }
 SKIP = {"solver/wall_time"}
 
