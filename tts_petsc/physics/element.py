@@ -119,23 +119,23 @@ def mass_matrix(mu_l, q):
     return (m / 6.0)[:, None, None] * (2.0 * Maa + 2.0 * Mbb + Mab + Mab.transpose(0, 2, 1))
 
 
-def kinetic_energy(mu_l, q, v):
-    """Kinetic energy of each element, J."""
+def _nodal_material_velocities(q, v):
+    """Element length l, nodal positions and the material velocities U_a, U_b at the nodes."""
     Xa, Xb, pa, pb = split(q)
     l = pb - pa
     e = (Xb - Xa) / l[:, None]
-    Ua = v[:, XA] - v[:, PA][:, None] * e
-    Ub = v[:, XB] - v[:, PB][:, None] * e
+    return l, Xa, Xb, v[:, XA] - v[:, PA][:, None] * e, v[:, XB] - v[:, PB][:, None] * e
+
+
+def kinetic_energy(mu_l, q, v):
+    """Kinetic energy of each element, J."""
+    l, Xa, Xb, Ua, Ub = _nodal_material_velocities(q, v)
     return mu_l * l / 6.0 * (_dot(Ua, Ua) + _dot(Ua, Ub) + _dot(Ub, Ub))
 
 
 def momentum(mu_l, q, v):
     """Linear momentum of each element's material, (ne, 3), kg m/s."""
-    Xa, Xb, pa, pb = split(q)
-    l = pb - pa
-    e = (Xb - Xa) / l[:, None]
-    Ua = v[:, XA] - v[:, PA][:, None] * e
-    Ub = v[:, XB] - v[:, PB][:, None] * e
+    l, Xa, Xb, Ua, Ub = _nodal_material_velocities(q, v)
     return (mu_l * l)[:, None] * 0.5 * (Ua + Ub)
 
 
@@ -144,11 +144,7 @@ def angular_momentum(mu_l, q, v):
 
     Exact for the linear fields: int (N1 Xa + N2 Xb) x (N1 Ua + N2 Ub) rho A dp.
     """
-    Xa, Xb, pa, pb = split(q)
-    l = pb - pa
-    e = (Xb - Xa) / l[:, None]
-    Ua = v[:, XA] - v[:, PA][:, None] * e
-    Ub = v[:, XB] - v[:, PB][:, None] * e
+    l, Xa, Xb, Ua, Ub = _nodal_material_velocities(q, v)
     c = (mu_l * l / 6.0)[:, None]
     return c * (2 * np.cross(Xa, Ua) + np.cross(Xa, Ub) + np.cross(Xb, Ua) + 2 * np.cross(Xb, Ub))
 
