@@ -16,7 +16,7 @@ from . import __version__
 from .assembly import TetherProblem
 from .initial import build_nodes, initial_state
 from .io.results import ResultWriter
-from .mesh import LAMBDA_DOF, NORMAL, SUB, MAIN, TetherMesh
+from .mesh import CLIMBER, LAMBDA_DOF, TetherMesh
 from .monitors import Diagnostics
 from .physics.orbital import RotatingFrame
 from .solver import create_ts, effective_options, remove_options
@@ -67,12 +67,7 @@ class Simulation:
         finally:
             remove_options(inserted)
         owned = self.mesh.owned_nodes
-        self._owned_climber_rows = np.flatnonzero(self.nodes.kind[owned] == 3)
-
-    def gather_absolute(self, t, U, root_only=True):
-        """Node-ordered absolute state (n_nodes, 9) on rank 0 (None elsewhere)."""
-        full = self.mesh.gather(U, root_only=root_only)
-        return None if full is None else self.frame.to_inertial(t, full)
+        self._owned_climber_rows = np.flatnonzero(self.nodes.kind[owned] == CLIMBER)
 
     def drive_power(self, U):
         """sum_j lambda_j w_j over the climbers (W), reduced over ranks."""

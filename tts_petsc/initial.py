@@ -82,10 +82,6 @@ def _line_state(scene, nodes, field, mass, s):
     return X, q
 
 
-def _top_radius(scene):
-    return scene.orbit.radius
-
-
 def _positions(scene, r):
     """Positions of nodes at radii r on the x axis (central) or depths r below the origin (uniform)."""
     X = np.zeros((len(r), 3))
