@@ -239,3 +239,64 @@ class TetherProblem:
         if J != P:
             J.assemble()
         return True
+
+    # -- consistent initial values -------------------------------------------------------------------
+    def consistent_initial_rates(self, t, U):
+        """Make the multipliers of U consistent at time t and return a consistent dU/dt.
+
+        F is linear in lambda and in dV/dt, so one linear solve gives both: rows X, p, w are
+        already satisfied (dX/dt = V - omega x X is set directly), rows V and lambda determine
+        dV/dt and lambda.  Without it lambda(0) = 0 is inconsistent: the first output's drive
+        force is wrong, BDF2's start is first order, and Crank-Nicolson's multiplier oscillates.
+        """
+        m = self.mesh
+        Udot = U.duplicate()
+        arr = U.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
+        ud = np.zeros_like(arr)
+        X = arr[:, 0:3] + self._origin
+        ud[:, 0:3] = arr[:, 3:6] - X @ self._Wx.T
+        Udot.setArray(ud.ravel())
+        lam_mask = np.zeros_like(arr)
+        lam_mask[:, LAMBDA_DOF] = 1.0
+        acc_mask = np.zeros_like(arr)
+        acc_mask[:, 3:6] = 1.0
+        fixed = np.isin(m.owned_nodes, list(self.prescribed))
+        acc_mask[fixed, 3:6] = 0.0          # prescribed bodies: V rows are V - V_pres(t)
+        U0 = U.copy()
+        U0.getArray().reshape(-1, DOFS_PER_NODE)[:, LAMBDA_DOF] = 0.0
+        F = U.duplicate()
+        self.ifunction(None, t, U0, Udot, F)
+        J_u = m.create_matrix()
+        J_1 = m.create_matrix()
+        self.ijacobian(None, t, U0, Udot, 0.0, J_u, J_u)
+        self.ijacobian(None, t, U0, Udot, 1.0, J_1, J_1)
+        J_1.axpy(-1.0, J_u)                                  # dF/d(dU/dt)
+        L = U.duplicate()
+        L.setArray(lam_mask.ravel())
+        A = U.duplicate()
+        A.setArray(acc_mask.ravel())
+        J_u.diagonalScale(None, L)                           # lambda columns of dF/dU
+        J_1.diagonalScale(None, A)                           # dV/dt columns of dF/d(dU/dt)
+        J_u.axpy(1.0, J_1)
+        rstart = U.getOwnershipRange()[0]
+        fixed_rows = np.flatnonzero((lam_mask + acc_mask).ravel() == 0.0) + rstart
+        J_u.zeroRows(fixed_rows.astype(PETSc.IntType), diag=1.0)
+        rhs = F.copy()
+        rhs.scale(-1.0)
+        rhs.getArray()[fixed_rows - rstart] = 0.0
+        ksp = PETSc.KSP().create(comm=m.comm)
+        ksp.setOperators(J_u)
+        ksp.setType("preonly")
+        pc = ksp.getPC()
+        pc.setType("lu")
+        if m.comm.size > 1:
+            pc.setFactorSolverType("mumps")
+        Z = U.duplicate()
+        ksp.solve(rhs, Z)
+        z = Z.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
+        U.getArray().reshape(-1, DOFS_PER_NODE)[:, LAMBDA_DOF] = z[:, LAMBDA_DOF]
+        ud[:, 3:6] = z[:, 3:6]
+        Udot.setArray(ud.ravel())
+        for obj in (ksp, J_u, J_1, F, rhs, Z, L, A, U0):
+            obj.destroy()
+        return Udot

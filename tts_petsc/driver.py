@@ -61,6 +61,7 @@ class Simulation:
         self.diagnostics = Diagnostics(scene, self.nodes, mass, field_, prescribed)
         self.U = self.mesh.create_global_vector()
         self.mesh.scatter(self.frame.from_inertial(0.0, full), self.U)
+        self.Udot0 = self.problem.consistent_initial_rates(0.0, self.U)
         self.options, inserted = effective_options(scene.petsc_options(), comm)
         try:
             self.ts = create_ts(self.problem, self.mesh, scene, comm)
