@@ -29,19 +29,13 @@ CASES = {
 }
 TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
 
-# Per dataset: max |a - b| <= TOL * max |a|: the acceptance's relative 1e-10 for every dataset
-# but one.  The runs differ by round-off only (PETSc LU vs MUMPS, the summation order of the
-# assembly at the shared vertex).  Measured (case2_up, t = 0..200 s): drive_force 2.0e-10,
-# libration/alpha 5e-11, <= 1e-11 every other dataset (tension and strain are computed from
-# rotating-frame coordinates); libration_4el: bit-identical.
+# Per dataset: max |a - b| <= TOL * max |a|: the acceptance's relative 1e-10, for every dataset.
+# Both runs use MUMPS for the LU (the default whenever PETSc has it); they then differ by the
+# summation order at the shared vertex only.  Measured (case2_up, t = 0..200 s): drive_force
+# 6e-12, tension 1e-12, alpha 0; libration_4el: bit-identical.  (With PETSc's own LU on one rank
+# the drive force differed by 2e-10: it is what is left of terms of ~1e5 N in its row.)
 TOL = 1e-10
-LOOSER_TOL = {
-    # The climber's multiplier (~2 N) is what is left of terms of ~1e5 N in its row (the kinetic
-    # energy per unit length rho A |V|^2 / 2 of the adjacent elements, V ~ 7.8 km/s): its round-off
-    # is ~2e-10 of itself, twice the acceptance's 1e-10 (the same difference appears between two
-    # one-rank runs with different LU orderings).
-    "climbers/drive_force": 5e-10,
-}
+LOOSER_TOL = {}
 SKIP = {"solver/wall_time"}
 
 

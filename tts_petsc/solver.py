@@ -4,8 +4,8 @@ Precedence (lowest first): the defaults below, the scene's ``[petsc]`` table, th
 ``setFromOptions()`` is called last, so the command line always wins.
 
 Defaults follow the paper (Sec. III): backward Euler, full Newton steps, at most 10 iterations,
-relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (LU; MUMPS in
-parallel).  The absolute residual tolerance 1e-8 sits just above the round-off floor of the
+relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (LU by MUMPS
+when PETSc has it, on any number of ranks).  The absolute residual tolerance 1e-8 sits just above the round-off floor of the
 residual (terms of 1e4 N cancel in the momentum rows).
 
 Integrators valid for this index-2 DAE (see README "Solver options"): ``beuler`` (default),
@@ -38,7 +38,9 @@ def effective_options(scene_options: dict, comm):
     process starts from the command line again)."""
     opts = PETSc.Options()
     layered = dict(DEFAULTS)
-    if comm.size > 1:
+    if PETSc.Sys.hasExternalPackage("mumps"):
+        # The same LU on any number of ranks: results then agree to ~1e-11 between 1 and 2 ranks
+        # (PETSc's own LU on one rank vs MUMPS on two differs by ~2e-10 in the drive force).
         layered["pc_factor_mat_solver_type"] = "mumps"
     layered.update(scene_options)
     inserted = []
