@@ -29,6 +29,7 @@ from petsc4py import PETSc
 
 from .mesh import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF, CLIMBER
 from .physics import element as el
+from .physics.gravity import LinearPotential
 from .physics.profiles import climber_path, impulse_acceleration, velocity_jumps
 
 ADD = PETSc.InsertMode.ADD_VALUES
@@ -63,6 +64,15 @@ class TetherProblem:
         self._origin = frame.origin
         self._omega = frame.omega_vec
         self._Wx = frame.cross_matrix()
+        # Element inertia is evaluated with velocities relative to c = omega x X0 (the inertial
+        # velocity of the frame's origin): Lagrange's equations of the whole tether are
+        # unchanged if T is replaced by T' = int rho A |v - c|^2 / 2 and a potential
+        # int rho A (dc/dt) . X is added (dc/dt = omega x c); the two differ by a total time
+        # derivative and by -|c|^2 M_tether / 2, which only moves the end nodes' multipliers.
+        # The kernels then see km- and m/s-sized numbers: V - c = u + omega x x.
+        self._Wx2 = self._Wx @ self._Wx
+        cdot = np.cross(self._omega, np.cross(self._omega, self._origin))
+        self._frame_field = LinearPotential(tuple(cdot)) if np.any(cdot) else None
         self._jumps = [velocity_jumps(c) for c in scene.climbers]
         self._local = mesh.create_local_vector()
         self._local_dot = mesh.create_local_vector()
@@ -136,7 +146,8 @@ class TetherProblem:
         """A prescribed body's position and velocity in rotating axes (position absolute)."""
         X, V = self.prescribed[node](t)
         Rt = self.frame.rotation(t)
-        return X @ Rt, V @ Rt
+        Xr = X @ Rt
+        return Xr, V @ Rt - Xr @ self._Wx.T
 
     @staticmethod
     def element_arrays(uc, udc=None):
@@ -150,27 +161,34 @@ class TetherProblem:
 
     def element_forces(self, q, v, a):
         """Sum of generalised element forces on the momentum rows, (nc, 8), N."""
-        f = el.inertia(self.mu_l, q, v, self.inertial_accelerations(v, a))
-        f += el.elastic(self.EA, q)[0]
-        f += el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin)[1]
+        f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a))
+        if self._frame_field is not None:
+            f += el.gravity(self.mu_l, self._frame_field, q, 1, hessian=False)[1]
+        f += el.elastic(self.EA, q, hessian=False)[0]
+        f += el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin, hessian=False)[1]
         if self.eta > 0.0:
             f += el.damping_force(self.EA, self.eta, q, v)
         return f
 
-    def inertial_accelerations(self, v, a):
-        """Element accelerations in rotating axes -> inertial: dV/dt + omega x V (complex-safe)."""
-        out = a.astype(np.result_type(a, v))
-        w = self._omega[2]                      # omega is along z: omega x V = w (-V_y, V_x, 0)
-        out[:, 0] -= w * v[:, 1]
-        out[:, 1] += w * v[:, 0]
-        out[:, 3] -= w * v[:, 4]
-        out[:, 4] += w * v[:, 3]
-        return out
+    def shifted_motion(self, q, v, a):
+        """Element velocities and accelerations relative to the frame origin's motion (rotating
+        axes), from positions x and velocities u relative to the rotating frame:
+        V - c = u + omega x x and dV/dt - dc/dt = du/dt + 2 omega x u + omega x (omega x x).
+        Complex-safe."""
+        dtype = np.result_type(q, v, a)
+        vs = v.astype(dtype)
+        acc = a.astype(dtype)
+        W, W2 = self._Wx, self._Wx2
+        for X, V in ((slice(0, 3), slice(0, 3)), (slice(3, 6), slice(3, 6))):
+            x, u = q[:, X], v[:, V]
+            vs[:, V] = u + x @ W.T
+            acc[:, V] = a[:, V] + 2.0 * (u @ W.T) + x @ W2.T
+        return vs, acc
 
     def _velocity_dependent(self, x, a):
         """Forces that need complex-step derivatives: inertia (+ damping), x = [q, v]."""
         q, v = x[:, :8], x[:, 8:]
-        f = el.inertia(self.mu_l, q, v, self.inertial_accelerations(v, a))
+        f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a))
         if self.eta > 0.0:
             f = f + el.damping_force(self.EA, self.eta, q, v)
         return f
@@ -190,8 +208,8 @@ class TetherProblem:
         x, V = un[:, 0:3], un[:, 3:6]
         X = x + self._origin
         mass = self.v_mass[:, None]
-        fn[:, 0:3] = udn[:, 0:3] + X @ self._Wx.T - V
-        fn[:, 3:6] = mass * (udn[:, 3:6] + V @ self._Wx.T + self.field.gradient(X))
+        fn[:, 0:3] = udn[:, 0:3] - V
+        fn[:, 3:6] = mass * (udn[:, 3:6] + 2.0 * (V @ self._Wx.T) + X @ self._Wx2.T + self.field.gradient(X))
         for k in np.flatnonzero(self.v_fixed):
             Xp, Vp = self._prescribed_rotating(self.v_node[k], t)
             fn[k, 0:3] = X[k] - Xp
@@ -215,6 +233,8 @@ class TetherProblem:
             x = np.concatenate([q, v], axis=1)
             d = el.complex_step_jacobian(self._velocity_dependent, x, a)
             Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] + el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin)[2]
+            if self._frame_field is not None:
+                Jq += el.gravity(self.mu_l, self._frame_field, q, 1)[2]
             mass = el.mass_matrix(self.mu_l, q)
             mass[:, :, 6:8] = 0.0          # dw/dt comes from the path, not from dU/dt
             Jv = d[:, :, 8:] + shift * mass
@@ -226,11 +246,11 @@ class TetherProblem:
         B = np.zeros((nv, DOFS_PER_NODE, DOFS_PER_NODE))
         eye = np.eye(3)
         free = ~self.v_fixed
-        B[:, 0:3, 0:3] = np.where(free[:, None, None], shift * eye + self._Wx, eye)
+        B[:, 0:3, 0:3] = np.where(free[:, None, None], shift * eye, eye)
         B[:, 0:3, 3:6] = np.where(free[:, None, None], -eye, 0.0)
-        B[:, 3:6, 3:6] = np.where(free[:, None, None], self.v_mass[:, None, None] * (shift * eye + self._Wx), eye)
+        B[:, 3:6, 3:6] = np.where(free[:, None, None], self.v_mass[:, None, None] * (shift * eye + 2.0 * self._Wx), eye)
         B[:, 3:6, 0:3] = np.where(free[:, None, None],
-                                  self.v_mass[:, None, None] * self.field.hessian(un[:, 0:3] + self._origin), 0.0)
+                                  self.v_mass[:, None, None] * (self.field.hessian(un[:, 0:3] + self._origin) + self._Wx2), 0.0)
         B[:, P_DOF, P_DOF] = 1.0
         B[:, W_DOF, W_DOF] = 1.0
         B[:, LAMBDA_DOF, LAMBDA_DOF] = -1.0
@@ -245,7 +265,7 @@ class TetherProblem:
         """Make the multipliers of U consistent at time t and return a consistent dU/dt.
 
         F is linear in lambda and in dV/dt, so one linear solve gives both: rows X, p, w are
-        already satisfied (dX/dt = V - omega x X is set directly), rows V and lambda determine
+        already satisfied (dx/dt = u is set directly), rows V and lambda determine
         dV/dt and lambda.  Without it lambda(0) = 0 is inconsistent: the first output's drive
         force is wrong, BDF2's start is first order, and Crank-Nicolson's multiplier oscillates.
         """
@@ -253,8 +273,7 @@ class TetherProblem:
         Udot = U.duplicate()
         arr = U.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
         ud = np.zeros_like(arr)
-        X = arr[:, 0:3] + self._origin
-        ud[:, 0:3] = arr[:, 3:6] - X @ self._Wx.T
+        ud[:, 0:3] = arr[:, 3:6]
         Udot.setArray(ud.ravel())
         lam_mask = np.zeros_like(arr)
         lam_mask[:, LAMBDA_DOF] = 1.0
@@ -289,7 +308,7 @@ class TetherProblem:
         ksp.setType("preonly")
         pc = ksp.getPC()
         pc.setType("lu")
-        if PETSc.Sys.hasExternalPackage("mumps"):
+        if m.comm.size > 1:
             pc.setFactorSolverType("mumps")
         Z = U.duplicate()
         ksp.solve(rhs, Z)

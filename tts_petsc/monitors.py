@@ -38,7 +38,7 @@ class Diagnostics:
         X, V = state[:, 0:3], state[:, 3:6]
         kinetic = el.kinetic_energy(self.mu_l, q, v).sum() + 0.5 * (self.mass * (V * V).sum(1)).sum()
         strain = el.strain_energy(self.EA, q).sum()
-        gravity = el.gravity(self.mu_l, self.field, q, self.scene.gravity.quadrature)[0].sum() \
+        gravity = el.gravity(self.mu_l, self.field, q, self.scene.gravity.quadrature, hessian=False)[0].sum() \
             + (self.mass * self.field.potential(X)).sum()
         return kinetic, strain, gravity
 

@@ -4,14 +4,9 @@ Precedence (lowest first): the defaults below, the scene's ``[petsc]`` table, th
 ``setFromOptions()`` is called last, so the command line always wins.
 
 Defaults follow the paper (Sec. III): backward Euler, full Newton steps, at most 10 iterations,
-relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (LU by MUMPS
-when PETSc has it, on any number of ranks).  The absolute residual tolerance 1e-8 sits just above the round-off floor of the
-residual (terms of 1e4 N cancel in the momentum rows).
-
-Integrators valid for this index-2 DAE (see README "Solver options"): ``beuler`` (default),
-``bdf`` (``-ts_bdf_order`` 1-2), and ``theta`` with ``-ts_theta_theta`` > 0.5 (strictly
-damping the algebraic modes).  Crank-Nicolson / midpoint (theta = 0.5) leave the multiplier
-undamped, and Rosenbrock/ARK IMEX schemes assume index 1.
+relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (LU; MUMPS in
+parallel).  The absolute residual tolerance 1e-9 sits a decade above the residual's round-off floor
+(~1e-10: positions and velocities are stored relative to the rotating frame).
 """
 from __future__ import annotations
 
@@ -24,7 +19,7 @@ DEFAULTS = {
     "snes_linesearch_type": "basic",
     "snes_max_it": "10",
     "snes_rtol": "1e-11",
-    "snes_atol": "1e-8",
+    "snes_atol": "1e-9",
     "snes_stol": "1e-11",
     "ksp_type": "preonly",
     "pc_type": "lu",
@@ -38,9 +33,7 @@ def effective_options(scene_options: dict, comm):
     process starts from the command line again)."""
     opts = PETSc.Options()
     layered = dict(DEFAULTS)
-    if PETSc.Sys.hasExternalPackage("mumps"):
-        # The same LU on any number of ranks: results then agree to ~1e-11 between 1 and 2 ranks
-        # (PETSc's own LU on one rank vs MUMPS on two differs by ~2e-10 in the drive force).
+    if comm.size > 1:
         layered["pc_factor_mat_solver_type"] = "mumps"
     layered.update(scene_options)
     inserted = []

@@ -70,31 +70,33 @@ def inertia(mu_l, q, v, a):
     -------
     (ne, 8) array, N.
     """
-    Xa, Xb, pa, pb = split(q)
-    Va, Vb, wa, wb = v[:, XA], v[:, XB], v[:, PA], v[:, PB]
-    Aa, Ab, za, zb = a[:, XA], a[:, XB], a[:, PA], a[:, PB]
-    l = pb - pa
-    e = (Xb - Xa) / l[:, None]
-    ldot = wb - wa
-    edot = ((Vb - Va) - ldot[:, None] * e) / l[:, None]
-    Ua = Va - wa[:, None] * e
-    Ub = Vb - wb[:, None] * e
-    Ua_dot = Aa - za[:, None] * e - wa[:, None] * edot
-    Ub_dot = Ab - zb[:, None] * e - wb[:, None] * edot
-    m = (mu_l * l)[:, None]
-    mdot = (mu_l * ldot)[:, None]
-    Pa = m / 6.0 * (2.0 * Ua + Ub)
-    Pb = m / 6.0 * (Ua + 2.0 * Ub)
-    Pa_dot = mdot / 6.0 * (2.0 * Ua + Ub) + m / 6.0 * (2.0 * Ua_dot + Ub_dot)
-    Pb_dot = mdot / 6.0 * (Ua + 2.0 * Ub) + m / 6.0 * (Ua_dot + 2.0 * Ub_dot)
-    W = wa[:, None] * Pa + wb[:, None] * Pb          # -dT/de
-    T = 0.5 * (_dot(Ua, Pa) + _dot(Ub, Pb))
-    dT_dl = (T + _dot(W, e)) / l                       # dT/dl at fixed X, v
+    ne = q.shape[0]
+    l = q[:, PB] - q[:, PA]
+    e = (q[:, XB] - q[:, XA]) / l[:, None]
+    V = v[:, 0:6].reshape(ne, 2, 3)                   # nodes a, b stacked
+    w = v[:, 6:8]
+    A = a[:, 0:6].reshape(ne, 2, 3)
+    z = a[:, 6:8]
+    ldot = w[:, 1] - w[:, 0]
+    edot = ((V[:, 1] - V[:, 0]) - ldot[:, None] * e) / l[:, None]
+    U = V - w[:, :, None] * e[:, None, :]
+    U_dot = A - z[:, :, None] * e[:, None, :] - w[:, :, None] * edot[:, None, :]
+    m = (mu_l * l / 6.0)[:, None, None]
+    mdot = (mu_l * ldot / 6.0)[:, None, None]
+    # [[2, 1], [1, 2]] acting on the node axis: U + (U_a + U_b).
+    MU = U + U.sum(axis=1, keepdims=True)
+    P = m * MU                                        # dT/dU_a, dT/dU_b
+    P_dot = mdot * MU + m * (U_dot + U_dot.sum(axis=1, keepdims=True))
+    W = (w[:, :, None] * P).sum(axis=1)               # -dT/de
+    T = 0.5 * (U * P).sum(axis=(1, 2))
+    dT_dl = (T + _dot(W, e)) / l                      # dT/dl at fixed X, v
+    Wl = W / l[:, None]
     out = np.empty(q.shape, dtype=np.result_type(q, v, a))
-    out[:, XA] = Pa_dot - W / l[:, None]
-    out[:, XB] = Pb_dot + W / l[:, None]
-    out[:, PA] = -(_dot(edot, Pa) + _dot(e, Pa_dot)) + dT_dl
-    out[:, PB] = -(_dot(edot, Pb) + _dot(e, Pb_dot)) - dT_dl
+    out[:, XA] = P_dot[:, 0] - Wl
+    out[:, XB] = P_dot[:, 1] + Wl
+    proj = -((edot[:, None, :] * P).sum(axis=-1) + (e[:, None, :] * P_dot).sum(axis=-1))
+    out[:, PA] = proj[:, 0] + dT_dl
+    out[:, PB] = proj[:, 1] - dT_dl
     return out
 
 
@@ -172,9 +174,10 @@ def strain_energy(EA, q):
     return 0.5 * EA * l * eps * eps
 
 
-def elastic(EA, q):
-    """Gradient ``dE_s/dq`` (ne, 8) and Hessian (ne, 8, 8) of the strain energy (Eqs. 15, 18, App. C
-    with the transported-energy correction of the module docstring), N and N/m."""
+def elastic(EA, q, hessian=True):
+    """Gradient ``dE_s/dq`` (ne, 8) and Hessian (ne, 8, 8; None unless ``hessian``) of the strain
+    energy (Eqs. 15, 18, App. C with the transported-energy correction of the module docstring),
+    N and N/m."""
     Xa, Xb, pa, pb = split(q)
     d = Xb - Xa
     l = pb - pa
@@ -188,17 +191,19 @@ def elastic(EA, q):
     deps_dl = -dd / (l2 * l)
     g_d = (EA * ep / l)[:, None] * d
     g_l = 0.5 * EA * ep * ep + EA * l * ep * deps_dl
-    # Hessian in (d, l).
-    H_dd = (EA * chi / (l2 * l))[:, None, None] * (d[:, :, None] * d[:, None, :]) \
-        + (EA * ep / l)[:, None, None] * np.eye(3)
-    H_dl = (-EA * (chi * dd / (l2 * l2) + ep / l2))[:, None] * d
-    H_ll = EA * (ep * dd / (l2 * l) + chi * dd * dd / (l2 * l2 * l))
     ne = q.shape[0]
     grad = np.empty((ne, 8))
     grad[:, XA] = -g_d
     grad[:, XB] = g_d
     grad[:, PA] = -g_l
     grad[:, PB] = g_l
+    if not hessian:
+        return grad, None
+    # Hessian in (d, l).
+    H_dd = (EA * chi / (l2 * l))[:, None, None] * (d[:, :, None] * d[:, None, :]) \
+        + (EA * ep / l)[:, None, None] * np.eye(3)
+    H_dl = (-EA * (chi * dd / (l2 * l2) + ep / l2))[:, None] * d
+    H_ll = EA * (ep * dd / (l2 * l) + chi * dd * dd / (l2 * l2 * l))
     H = np.zeros((ne, 4, 4))
     H[:, 0:3, 0:3] = H_dd
     H[:, 0:3, 3] = H_dl
@@ -242,9 +247,9 @@ def gauss_points(n):
     return 0.5 * (x + 1.0), 0.5 * w
 
 
-def gravity(mu_l, field, q, quadrature, origin=None):
-    """Gravity potential V_g (ne,), gradient dV_g/dq (ne, 8) and Hessian (ne, 8, 8) of each element
-    (Eq. 16, App. D), by Gauss quadrature along the element.
+def gravity(mu_l, field, q, quadrature, origin=None, hessian=True):
+    """Gravity potential V_g (ne,), gradient dV_g/dq (ne, 8) and Hessian (ne, 8, 8; None unless
+    ``hessian``) of each element (Eq. 16, App. D), by Gauss quadrature along the element.
 
     ``field`` provides ``potential(X)``, ``gradient(X)`` (= -acceleration) and ``hessian(X)``;
     positions in q are relative to ``origin`` (default 0).
@@ -259,7 +264,6 @@ def gravity(mu_l, field, q, quadrature, origin=None):
         Xg = Xg + origin
     phi = field.potential(Xg)                                      # (ne, nq)
     gphi = field.gradient(Xg)                                      # (ne, nq, 3)
-    Hphi = field.hessian(Xg)                                       # (ne, nq, 3, 3)
     c = mu_l * l
     V = c * (phi @ wq)
     wa_ = wq * (1.0 - s)
@@ -272,6 +276,9 @@ def gravity(mu_l, field, q, quadrature, origin=None):
     grad[:, XB] = c[:, None] * gB
     grad[:, PA] = -V / l
     grad[:, PB] = V / l
+    if not hessian:
+        return V, grad, None
+    Hphi = field.hessian(Xg)                                       # (ne, nq, 3, 3)
     hess = np.zeros((ne, 8, 8))
     hess[:, XA, XA] = c[:, None, None] * np.einsum("q,kqij->kij", wa_ * (1.0 - s), Hphi)
     hess[:, XB, XB] = c[:, None, None] * np.einsum("q,kqij->kij", wb_ * s, Hphi)

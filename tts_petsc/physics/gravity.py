@@ -58,3 +58,19 @@ def field_for(gravity, orbit):
     if gravity.model == "uniform":
         return UniformField(gravity.g)
     return CentralField(orbit.mu, orbit.radius)
+
+
+@dataclass(frozen=True)
+class LinearPotential:
+    """phi = c . X for a constant vector c (m/s^2): a spatially uniform field, used for the
+    fictitious force of a uniformly moving-and-accelerating reference (see assembly)."""
+    c: tuple
+
+    def potential(self, X):
+        return X @ np.asarray(self.c)
+
+    def gradient(self, X):
+        return np.broadcast_to(np.asarray(self.c, dtype=float), np.shape(X)).copy()
+
+    def hessian(self, X):
+        return np.zeros(np.shape(X) + (3,))

@@ -33,8 +33,8 @@ def libration_angles(R):
 
 class RotatingFrame:
     """Frame rotating at rate omega about the inertial z axis (the orbit normal); node positions
-    are stored relative to a point X0 fixed in it (X = Rz(omega t) (X0 + x)) and velocities as
-    inertial velocities in rotating axes (V = Rz(omega t) V_rot).
+    are stored relative to a point X0 fixed in it (X = Rz(omega t) (X0 + x)) and velocities
+    relative to the frame (V = Rz(omega t) (u + omega x (X0 + x))).
 
     With omega the orbital rate of the initial relative equilibrium, a tether at rest in the
     orbital frame is a constant state: the integrator then acts only on the libration and the
@@ -42,7 +42,7 @@ class RotatingFrame:
     of the orbital energy per step at dt = 1 s) nor on the rigid rotation (whose phase error would
     strain the very stiff tether).  Strain is computed from km-sized coordinates, not 6.6e6 m ones.
     The physics is unchanged: the element kernels see inertial velocities and accelerations
-    (dV/dt = dV_rot/dt + omega x V_rot), and central gravity is invariant under the rotation.
+    (Coriolis and centrifugal terms added), and central gravity is invariant under the rotation.
     """
 
     def __init__(self, origin, omega):
@@ -58,15 +58,17 @@ class RotatingFrame:
         """Node-ordered state with (x, V_rot) -> inertial (X, V)."""
         out = state.copy()
         Rt = self.rotation(t)
-        out[:, 0:3] = (self.origin + state[:, 0:3]) @ Rt.T
-        out[:, 3:6] = state[:, 3:6] @ Rt.T
+        X = self.origin + state[:, 0:3]
+        out[:, 0:3] = X @ Rt.T
+        out[:, 3:6] = (state[:, 3:6] + np.cross(self.omega_vec, X)) @ Rt.T
         return out
 
     def from_inertial(self, t, state):
         out = state.copy()
         Rt = self.rotation(t)
-        out[:, 0:3] = state[:, 0:3] @ Rt - self.origin
-        out[:, 3:6] = state[:, 3:6] @ Rt
+        X = state[:, 0:3] @ Rt
+        out[:, 0:3] = X - self.origin
+        out[:, 3:6] = state[:, 3:6] @ Rt - np.cross(self.omega_vec, X)
         return out
 
     def cross_matrix(self):
