@@ -31,7 +31,7 @@ def test_tradeoff_prints_one_table_per_study(capsys, monkeypatch):
     assert out.count(header) == 5                     # reference, (a), (b), (c), (c) dt error
     rows = [line.split() for line in out.splitlines() if re.match(r"(a:dt|b:integr|c:elems|c:dt) ", line)]
     studies = [r[0] for r in rows]
-    assert studies.count("a:dt") == 2 and studies.count("b:integr") == 6
+    assert studies.count("a:dt") == 2 and studies.count("b:integr") == 2 * len(bench.INTEGRATORS)
     assert studies.count("c:elems") == 1 and studies.count("c:dt") == 1
     assert {r[1] for r in rows if r[0] == "b:integr"} == set(bench.INTEGRATORS)
     for r in rows:

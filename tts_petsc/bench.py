@@ -39,6 +39,7 @@ INTEGRATORS = {
     "beuler": {"ts_type": "beuler"},
     "bdf2": {"ts_type": "bdf", "ts_bdf_order": "2"},
     "theta0.6": {"ts_type": "theta", "ts_theta_theta": "0.6"},
+    "midpoint": {"ts_type": "theta", "ts_theta_theta": "0.5"},
 }
 COLUMNS = ("study", "integrator", "dt s", "elements", "wall s", "steps", "max|d alpha| deg",
            "|E-E0-W| J")
