@@ -32,11 +32,28 @@ class MeshError(SceneError):
 def build_nodes(scene):
     """Node list for ``tether.elements`` elements with one moving node per climber.
 
-    The mesh is fixed (no divide/merge): normal nodes sit on a uniform grid, each climber replaces
-    the nearest interior grid node, and no normal node may lie on a climber's path.
+    With ``[remesh]``: normal nodes on a uniform grid of ``tether.elements`` elements, each climber
+    inserted as an extra moving node (replacing a grid node it coincides with).  Without it the mesh
+    is fixed: each climber replaces the nearest interior grid node, and no normal node may lie on a
+    climber's path.
     """
     L, n = scene.tether.length, scene.tether.elements
     q = len(scene.climbers)
+    if scene.remesh is not None:
+        p = list(np.linspace(0.0, L, n + 1))
+        kind = [MAIN] + [NORMAL] * (n - 1) + [SUB]
+        climber = [-1] * (n + 1)
+        for j, c in enumerate(scene.climbers):
+            hit = [i for i in range(1, n) if abs(p[i] - c.start) < 1e-9 * L and kind[i] == NORMAL]
+            if hit:
+                kind[hit[0]], climber[hit[0]] = CLIMBER, j
+            else:
+                p.append(c.start)
+                kind.append(CLIMBER)
+                climber.append(j)
+        order = np.argsort(p, kind="stable")
+        return NodeList(material=np.asarray(p)[order], kind=np.asarray(kind)[order],
+                        climber=np.asarray(climber)[order])
     if n < q + 1:
         raise MeshError(f"tether.elements = {n}: {q} climber(s) need at least {q + 1} elements",
                         key="tether.elements")

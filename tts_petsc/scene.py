@@ -218,6 +218,29 @@ class Initial:
 
 
 @dataclass(frozen=True)
+class Remesh:
+    """Dividing and merging elements next to climbers (paper Sec. II.D).  Absent: fixed mesh.
+
+    Attributes
+    ----------
+    standard_length : float
+        L_s, length of a new constant-length element, m.
+    max_length : float
+        L_max: a variable-length element longer than this is divided, m.
+    min_length : float
+        L_min: a variable-length element shorter than this is merged with its neighbour, m.
+    tolerance : float
+        delta_e: the node to remove must lie within this distance of the line through its
+        neighbours, m.
+    """
+
+    standard_length: float
+    max_length: float
+    min_length: float
+    tolerance: float = 1e-3
+
+
+@dataclass(frozen=True)
 class Time:
     """Time grid.
 
@@ -263,6 +286,7 @@ class Scene:
     time: Time
     petsc: tuple[tuple[str, str], ...] = ()
     source: str = ""
+    remesh: Remesh | None = None
 
     def to_dict(self) -> dict:
         """Plain, JSON-able nested dict of the effective scene (defaults and overrides applied).
@@ -280,6 +304,7 @@ class Scene:
             "initial": dataclasses.asdict(self.initial),
             "time": dataclasses.asdict(self.time),
             "petsc": self.petsc_options(),
+            **({"remesh": dataclasses.asdict(self.remesh)} if self.remesh else {}),
         }
 
     def petsc_options(self) -> dict[str, str]:
@@ -416,6 +441,12 @@ _SECTIONS: dict[str, tuple[type, dict[str, _Spec]]] = {
         "pitch_deg": _number("any", "degrees"),
         "roll_deg": _number("any", "degrees"),
     }),
+    "remesh": (Remesh, {
+        "standard_length": _number(">0", "m"),
+        "max_length": _number(">0", "m"),
+        "min_length": _number(">0", "m"),
+        "tolerance": _number(">0", "m"),
+    }),
     "time": (Time, {
         "end": _number(">0", "s"),
         "dt": _number(">0", "s"),
@@ -423,7 +454,7 @@ _SECTIONS: dict[str, tuple[type, dict[str, _Spec]]] = {
     }),
 }
 _TOP_LEVEL = ("name", "orbit", "gravity", "main", "sub", "tether", "climbers", "initial",
-              "time", "petsc")
+              "time", "petsc", "remesh")
 _PETSC_NAME = re.compile(r"[A-Za-z0-9_]+")
 _CLIMBER_PARAMETERS = "mass, start, direction, speed, distance"
 
@@ -635,6 +666,24 @@ def _build_scene(data: Any, source: str) -> Scene:
         raise _bad("time.output", time.output, f"must be at least time.dt = "
                                                f"{_num(time.dt)} s (output interval)")
 
+    remesh = None
+    if "remesh" in data:
+        _, values = _read_table("remesh", data["remesh"], "remesh", "[remesh]")
+        remesh = Remesh(**values)
+        if not remesh.min_length < remesh.standard_length < remesh.max_length:
+            raise _bad("remesh.standard_length", remesh.standard_length,
+                       f"must lie between remesh.min_length = {_num(remesh.min_length)} and "
+                       f"remesh.max_length = {_num(remesh.max_length)} m")
+        if remesh.min_length + remesh.max_length <= 2.0 * remesh.standard_length:
+            raise _bad("remesh.max_length", remesh.max_length,
+                       f"must satisfy min_length + max_length > 2 standard_length (paper Sec. II.D: "
+                       f"otherwise a divide and a merge can follow each other); here "
+                       f"{_num(remesh.min_length)} + {_num(remesh.max_length)} <= "
+                       f"2 x {_num(remesh.standard_length)}")
+        if remesh.max_length >= length:
+            raise _bad("remesh.max_length", remesh.max_length,
+                       f"must be shorter than the tether ({_num(length)} m)")
+
     return Scene(
         name=name,
         orbit=Orbit(**orbit_values),
@@ -647,6 +696,7 @@ def _build_scene(data: Any, source: str) -> Scene:
         time=time,
         petsc=_read_petsc(data.get("petsc", {})),
         source=source,
+        remesh=remesh,
     )
 
 

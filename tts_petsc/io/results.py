@@ -89,6 +89,20 @@ class ResultWriter:
         self.file.flush()
         self._last_flush = wallclock.perf_counter()
 
+    def write_remesh(self, events):
+        """``/remesh``: one row per divide or merge (time, kind, material coordinate of the node
+        inserted or removed, total energy before and after, node count after)."""
+        if not events:
+            return
+        group = self.file.require_group("remesh")
+        for key in ("time", "material_coordinate", "energy_before", "energy_after", "nodes_after"):
+            if key in group:
+                del group[key]
+            group.create_dataset(key, data=np.array([e[key] for e in events], dtype=float))
+        if "kind" in group:
+            del group["kind"]
+        group.create_dataset("kind", data=np.array([e["kind"] for e in events], dtype=h5py.string_dtype()))
+
     def set(self, **attrs):
         self.flush()
         for key, value in attrs.items():

@@ -1,0 +1,124 @@
+"""Dividing and merging elements next to climbers (paper Sec. II.D): criteria and state transfer.
+
+Pure functions on a node list and a node-ordered absolute state (n_nodes, 9); the driver rebuilds
+the DMPlex, vectors, matrices and TS from their result.
+
+* Divide: the element behind a climber (growing) is longer than L_max: a normal node is inserted
+  at distance L_s from its far node, with the state of the material point there: position by
+  linear interpolation, velocity = the material velocity (1 - s) U_a + s U_b with
+  U = V - w X' (the convective term of NOTES; interpolating nodal velocities would miss it).
+  Exact: strain and kinetic energy are unchanged (a straight element split at a material point).
+* Merge: the element ahead of a climber (shrinking) is shorter than L_min and its far node is a
+  normal node within delta_e of the line through its neighbours: that node is removed.  The
+  velocity of the node before it is then corrected so that the tether's linear momentum is
+  unchanged: otherwise the removed node's (transverse) velocity defect dv changes the kinetic
+  energy at first order, V_orbit . rho A l dv (tens of joules at 7.8 km/s for dv ~ 1 mm/s), and
+  the change would depend on the frame.  What remains is the energy the removed kink and its
+  velocity defect held: of order (E A / l) delta_e^2 + rho A l dv^2.  If the
+  element becomes shorter than a quarter of L_min before the kink is small enough, the node is
+  removed anyway (a "forced" merge): the element length must not reach zero.
+
+No chatter: a new element after a divide has length L_max - L_s > L_min, and after a merge
+L_s + L_min < L_max (with the paper's ratios), so the same node is never divided and merged back.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mesh import CLIMBER, NORMAL, NodeList
+from .physics import element as el
+
+
+@dataclass(frozen=True)
+class Action:
+    kind: str                 #: "divide", "merge" or "forced-merge"
+    element: int              #: divide: element index to split; merge: node index to remove
+    material: float           #: material coordinate of the inserted or removed node, m
+
+
+def plan(nodes: NodeList, state, remesh, climbers):
+    """The first divide or merge the current state calls for, or None."""
+    p = state[:, 6]
+    for i in np.flatnonzero(nodes.kind == CLIMBER):
+        sign = climbers[nodes.climber[i]].sign
+        moving = state[i, 7] != 0.0
+        behind, ahead = (i + 1, i - 1) if sign < 0 else (i - 1, i + 1)
+        # Divide the growing element behind the climber.
+        length_behind = abs(p[behind] - p[i])
+        if moving and length_behind > remesh.max_length:
+            p_new = p[behind] + sign * remesh.standard_length
+            return Action("divide", min(i, behind), float(p_new))
+        # Merge the shrinking element ahead into the next one.
+        length_ahead = abs(p[ahead] - p[i])
+        far = ahead + (ahead - i)
+        if moving and nodes.kind[ahead] == NORMAL and 0 <= far < nodes.count and length_ahead < remesh.min_length:
+            if kink_distance(state[far, 0:3], state[ahead, 0:3], state[i, 0:3]) <= remesh.tolerance:
+                return Action("merge", int(ahead), float(p[ahead]))
+            if length_ahead < 0.25 * remesh.min_length:
+                return Action("forced-merge", int(ahead), float(p[ahead]))
+    return None
+
+
+def kink_distance(X_prev, X_node, X_next):
+    """Distance of X_node from the straight line through X_prev and X_next, m."""
+    d = X_next - X_prev
+    r = X_node - X_prev
+    return float(np.linalg.norm(np.cross(d, r)) / np.linalg.norm(d))
+
+
+def divide(nodes: NodeList, state, element: int, p_new: float):
+    """Insert a normal node at material coordinate p_new inside ``element`` (module doc)."""
+    a, b = element, element + 1
+    pa, pb = state[a, 6], state[b, 6]
+    s = (p_new - pa) / (pb - pa)
+    if not 0.0 < s < 1.0:
+        raise ValueError(f"divide at p = {p_new} outside element [{pa}, {pb}]")
+    e = (state[b, 0:3] - state[a, 0:3]) / (pb - pa)
+    Ua = state[a, 3:6] - state[a, 7] * e
+    Ub = state[b, 3:6] - state[b, 7] * e
+    row = np.zeros(state.shape[1])
+    row[0:3] = (1 - s) * state[a, 0:3] + s * state[b, 0:3]
+    row[3:6] = (1 - s) * Ua + s * Ub
+    row[6] = p_new
+    new_state = np.insert(state, b, row, axis=0)
+    new_nodes = NodeList(material=np.insert(nodes.material, b, p_new),
+                         kind=np.insert(nodes.kind, b, NORMAL),
+                         climber=np.insert(nodes.climber, b, -1))
+    return new_nodes, new_state
+
+
+def total_momentum(mu_l, node_mass, state):
+    """Linear momentum of the tether material and the lumped masses, kg m/s."""
+    from .monitors import element_arrays
+    q, v = element_arrays(state)
+    return el.momentum(mu_l, q, v).sum(0) + (node_mass[:, None] * state[:, 3:6]).sum(0)
+
+
+def merge(nodes: NodeList, state, node: int, mu_l, node_mass, toward: int):
+    """Remove the normal node ``node``; correct the velocity of its neighbour on the far side
+    (``toward`` = -1 or +1: the side away from the climber) so that momentum is conserved."""
+    if nodes.kind[node] != NORMAL:
+        raise ValueError(f"only normal nodes are merged away, not node {node}")
+    keep = np.ones(nodes.count, dtype=bool)
+    keep[node] = False
+    P_before = total_momentum(mu_l, node_mass, state)
+    new_state = state[keep].copy()
+    new_mass = node_mass[keep]
+    k = node + toward if toward < 0 else node      # index of the far neighbour after removal
+    P_after = total_momentum(mu_l, new_mass, new_state)
+    p = new_state[:, 6]
+    weight = new_mass[k] + 0.5 * mu_l * ((p[k] - p[k - 1]) if k > 0 else 0.0) \
+        + 0.5 * mu_l * ((p[k + 1] - p[k]) if k + 1 < len(p) else 0.0)
+    new_state[k, 3:6] += (P_before - P_after) / weight
+    return (NodeList(material=nodes.material[keep], kind=nodes.kind[keep], climber=nodes.climber[keep]),
+            new_state)
+
+
+def apply(action: Action, nodes: NodeList, state, mu_l, node_mass, climbers):
+    if action.kind == "divide":
+        return divide(nodes, state, action.element, action.material)
+    i = action.element
+    climber_side = +1 if i + 1 < nodes.count and nodes.kind[i + 1] == CLIMBER else -1
+    return merge(nodes, state, i, mu_l, node_mass, -climber_side)
