@@ -167,19 +167,23 @@ def equilibrium_radii(scene, nodes, field, mass, tol=1e-10, max_iter=50):
         top = R if fixed_top else R + (mass @ p + scene.tether.linear_density * L * L / 2) / M
     r = _stretched_guess(scene, nodes, mass, top, omega)
     n = nodes.count
+    # Round-off floor of the node forces: positions ~R carry an ulp of R * 2.2e-16, which strains
+    # the shortest element by ulp / l_min.
+    floor = 10.0 * scene.tether.axial_stiffness * 2.2e-16 * max(R, L) / np.diff(p).min()
+    force_tol = max(tol * 10 * mass.max(), floor)
     for _ in range(max_iter):
         f, K = _radial_forces(scene, nodes, field, mass, r, omega)
         if not np.all(np.diff(r) * (1 if uniform else -1) > 0):
             raise RuntimeError("static equilibrium of the initial tether: nodes out of order")
         if fixed_top:
             fr = f[1:]
-            if np.abs(fr).max() <= tol * max(1.0, np.abs(mass).max() * 10):
+            if np.abs(fr).max() <= force_tol:
                 break
             dr = np.linalg.solve(K[1:, 1:], fr)
             r[1:] += dr if not uniform else dr
         else:
             res = np.concatenate([f, [centre_of_mass_radius(scene, nodes, mass, r) - R]])
-            if np.abs(res[:-1]).max() <= tol * 10 * mass.max() and abs(res[-1]) < 1e-9:
+            if np.abs(res[:-1]).max() <= force_tol and abs(res[-1]) < 1e-9:
                 break
             A = np.zeros((n + 1, n + 1))
             A[:n, :n] = -K
