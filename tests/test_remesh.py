@@ -96,3 +96,21 @@ def test_ten_elements_agree_with_two_element_trajectory(crossing_run):
         # R_{j,k} of the paper: relative difference of the climber positions w.r.t. the CM.
         R = np.linalg.norm(a - b) / np.linalg.norm(b)
         assert R < 0.01, (t, R)
+
+
+@pytest.mark.slow
+def test_convergence_index_10_vs_20_elements_below_half_a_percent():
+    """Table 3: R_{10,20} (relative difference of the climber's position in the orbital frame
+    between 10 and 20 elements, both remeshed) stays below 0.5 % -- here over the first 2,000 s
+    (the paper's first two times); the full-run table is in README ("Reproducing the paper")."""
+    positions = []
+    for n in (10, 20):
+        scene = load_scene(f"runs/paper/discretization_{n}.toml", ["time.end=2000", "time.output=100"])
+        r = Simulation(scene).run(None, keep_frames=True)
+        assert r.remesh_events
+        positions.append({t: f["climbers/position_orbital"][0] for t, f in zip(r.times, r.frames)})
+    for t in (100.0, 2000.0):
+        a, b = positions[0][t], positions[1][t]
+        R = 100 * np.linalg.norm(b - a) / np.linalg.norm(a)
+        assert R < 0.5, (t, R)
+        assert R > 0.0          # the meshes really differ
