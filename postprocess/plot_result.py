@@ -68,6 +68,7 @@ class Result:
     energy: dict[str, np.ndarray]  # name -> (nt,) J
     node_offset: np.ndarray  # (nt+1,)
     node_p: np.ndarray  # (sum nodes,) m
+    node_xo: np.ndarray  # (sum nodes, 3) m, orbital frame
     element_offset: np.ndarray  # (nt+1,)
     element_tension: np.ndarray  # (sum elements,) N
 
@@ -174,6 +175,7 @@ def _load(path: Path) -> Result:
             },
             node_offset=node_offset,
             node_p=node_p,
+            node_xo=_dataset(f, "/tether/position_orbital", (node_p.shape[0], 3)),
             element_offset=element_offset,
             element_tension=element_tension,
         )
@@ -225,6 +227,58 @@ def plot_climber_trajectory(res: Result, path: Path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")
     ax.set_title(f"Climber trajectory in the orbital frame - {res.title}")
+    return _save(fig, path)
+
+
+def plot_libration_vs_material(results: list[Result], path: Path) -> Path:
+    """alpha_i (deg) against the first climber's material coordinate (paper Figs. 14, 17)."""
+    main = results[0]
+    n_lines = main.alpha.shape[1]
+    fig, axes = plt.subplots(n_lines, 1, sharex=True, squeeze=False, figsize=(8, 2.4 * n_lines + 1.0),
+                             layout="constrained")
+    for res, label in zip(results, _unique_labels(results)):
+        for i in range(n_lines):
+            axes[i, 0].plot(res.climber_p[:, 0], np.degrees(res.alpha[:, i]), label=label)
+    for i, line in enumerate(main.line_labels()):
+        axes[i, 0].set_ylabel(f"{line}\nalpha (deg)")
+        axes[i, 0].grid(True, alpha=0.3)
+    axes[-1, 0].set_xlabel("material coordinate of climber 0 (m)")
+    axes[0, 0].legend(fontsize="small")
+    fig.suptitle(f"Libration against climber position - {main.title}")
+    return _save(fig, path)
+
+
+def plot_climber_speed(results: list[Result], path: Path) -> Path:
+    """Climber speed dp/dt (m/s) against time, from the material coordinates (paper Fig. 16)."""
+    fig, ax = plt.subplots(figsize=(8, 4), layout="constrained")
+    for res, label in zip(results, _unique_labels(results)):
+        for j in range(res.n_climbers):
+            speed = np.gradient(res.climber_p[:, j], res.time)
+            ax.plot(res.time, speed, label=f"{label}, climber {j}")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("dp/dt (m/s)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title("Climber speed along the tether")
+    return _save(fig, path)
+
+
+def plot_tether_geometry(res: Result, path: Path, count: int = 8) -> Path:
+    """The tether in the orbital frame (X_o magnified against Z_o) at several output times
+    (paper Figs. 7, 13, 21); climbers marked."""
+    fig, ax = plt.subplots(figsize=(7, 7), layout="constrained")
+    picks = np.unique(np.linspace(0, len(res.time) - 1, count).astype(int))
+    for k in picks:
+        X = res.node_xo[res.node_offset[k]:res.node_offset[k + 1]]
+        (line,) = ax.plot(X[:, 0], X[:, 2], ".-", label=f"t = {res.time[k]:g} s")
+        if res.n_climbers:
+            ax.plot(res.climber_xo[k, :, 0], res.climber_xo[k, :, 2], "o", color=line.get_color())
+    ax.invert_yaxis()
+    ax.set_xlabel(r"$X_o$ (m)")
+    ax.set_ylabel(r"$Z_o$ (m, downward)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title(f"Tether geometry in the orbital frame - {res.title}")
     return _save(fig, path)
 
 
@@ -317,11 +371,14 @@ def plot_all(result: Result, compare: list[Result], outdir: Path) -> list[Path]:
         plot_satellite_displacement(result, outdir / "satellite_displacement.png"),
         plot_tension_profile(result, outdir / "tension_profile.png"),
         plot_energy(result, outdir / "energy.png"),
+        plot_tether_geometry(result, outdir / "tether_geometry.png"),
     ]
     if result.n_climbers:
         written += [
             plot_climber_trajectory(result, outdir / "climber_trajectory.png"),
             plot_climber_tension(result, outdir / "climber_tension.png"),
+            plot_libration_vs_material([result, *compare], outdir / "libration_vs_material.png"),
+            plot_climber_speed([result, *compare], outdir / "climber_speed.png"),
         ]
     return written
 

@@ -21,6 +21,9 @@ FIGURES = {
     "tension_profile.png",
     "climber_tension.png",
     "energy.png",
+    "tether_geometry.png",
+    "libration_vs_material.png",
+    "climber_speed.png",
 }
 TETHER_LENGTH = 1000.0
 
