@@ -26,6 +26,20 @@ CASES = {
     "case2_up": (REPO / "runs" / "paper" / "case2_up.toml", ["time.end=200"]),
     # 4 elements, 2 per rank, normal node 2 shared by the ranks.
     "libration_4el": (REPO / "tests" / "data" / "libration_4el.toml", []),
+    # Remeshing: 10 elements of 1 km, merges at 435 s and 1,504 s and a divide at 1,551 s; the
+    # mesh is rebuilt and redistributed each time, so the shared vertex changes.
+    "remesh_10": (REPO / "runs" / "paper" / "case2_up.toml",
+                  ["time.end=1600", "time.output=10", "tether.elements=10", "remesh.standard_length=1000",
+                   "remesh.max_length=1650", "remesh.min_length=490"]),
+}
+# Looser limits per case, each with its reason (the acceptance's 1e-10 is not met there).
+CASE_TOL = {
+    # Elements as short as 10 m after a merge next to the climber: their tension is known to
+    # E A x 2 ulp(5 km) / l ~ 3e-8 N in double precision, the drive force (its remainder) likewise.
+    # Measured: drive force 3e-9, tension and strain energy 1.5e-9 relative (positions agree to
+    # ~10 ulp of 5 km, times E A / l).
+    "remesh_10": {"climbers/drive_force": 1e-8, "tether/element_tension": 1e-8,
+                  "tether/element_strain": 1e-8, "climbers/tension_adjacent": 1e-8, "energy/strain": 1e-8},
 }
 TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
 
@@ -123,7 +137,10 @@ def test_two_ranks_match_one_rank(case, tmp_path):
             continue
         a, b = a.astype(float), b.astype(float)
         diff, scale = np.abs(a - b).max(), np.abs(a).max()
-        tol = LOOSER_TOL.get(name, TOL)
+        tol = CASE_TOL.get(case, {}).get(name, LOOSER_TOL.get(name, TOL))
         if diff > tol * scale:
             failures.append(f"{name}: max |diff| {diff:.3e} > {tol:g} * max |a| ({scale:.3e})")
     assert not failures, f"{case}: 1 rank vs 2 ranks:\n" + "\n".join(failures)
+    if "remesh/kind" in one:
+        assert list(one["remesh/kind"]) == list(two["remesh/kind"])
+        assert np.array_equal(one["remesh/time"], two["remesh/time"])

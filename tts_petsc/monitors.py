@@ -33,11 +33,13 @@ class Diagnostics:
         order = np.argsort(nodes.climber[self.climber_nodes])
         self.climber_nodes = self.climber_nodes[order]          # indexed by climber number
 
-    def energies(self, state):
+    def energies(self, state, relative=None):
+        """Kinetic, strain and gravitational energy (J); strain from ``relative`` coordinates
+        when given (km- rather than orbit-sized numbers)."""
         q, v = element_arrays(state)
         X, V = state[:, 0:3], state[:, 3:6]
         kinetic = el.kinetic_energy(self.mu_l, q, v).sum() + 0.5 * (self.mass * (V * V).sum(1)).sum()
-        strain = el.strain_energy(self.EA, q).sum()
+        strain = el.strain_energy(self.EA, q if relative is None else element_arrays(relative)[0]).sum()
         gravity = el.gravity(self.mu_l, self.field, q, self.scene.gravity.quadrature, hessian=False)[0].sum() \
             + (self.mass * self.field.potential(X)).sum()
         return kinetic, strain, gravity
@@ -75,7 +77,7 @@ class Diagnostics:
         alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
         q, _ = element_arrays(state if relative is None else relative)
         tension = el.tension(self.EA, q)
-        kinetic, strain, gravity = self.energies(state)
+        kinetic, strain, gravity = self.energies(state, relative)
         cn = self.climber_nodes
         return {
             "libration/alpha": alpha, "libration/beta": beta,
