@@ -32,28 +32,16 @@ CASES = {
                   ["time.end=1600", "time.output=10", "tether.elements=10", "remesh.standard_length=1000",
                    "remesh.max_length=1650", "remesh.min_length=490"]),
 }
-# Looser limits per case, each with its reason (the acceptance's 1e-10 is not met there).
-CASE_TOL = {
-    # Elements as short as 10 m after a merge next to the climber: their tension is known to
-    # E A x 2 ulp(5 km) / l ~ 3e-8 N in double precision, the drive force (its remainder) likewise.
-    # Measured: drive force 3e-9, tension and strain energy 1.5e-9 relative (positions agree to
-    # ~10 ulp of 5 km, times E A / l).
-    "remesh_10": {"climbers/drive_force": 1e-8, "tether/element_tension": 1e-8,
-                  "tether/element_strain": 1e-8, "climbers/tension_adjacent": 1e-8, "energy/strain": 1e-8},
-}
 TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
 
-# Per dataset: max |a - b| <= TOL * max |a|: the acceptance's relative 1e-10, for every dataset
-# but the climber's drive force.  Both runs use MUMPS for the LU.  Measured (case2_up,
-# t = 0..200 s): tension 5e-11, alpha 0, everything else <= 1e-11; libration_4el: bit-identical.
-# The drive force differs by 2e-10 to 5e-10 relative (4e-10 to 9e-10 N of ~2 N): 1e-13 at the
-# first outputs, growing over the run; the same size with a Newton forced to 3 iterations every
-# step, so it is not the Newton tolerance.  Not understood yet; the acceptance's 1e-10 is NOT met
-# for this dataset and the limit below says so.
+# Per dataset: max |a - b| <= 1e-10 * max |a| (the acceptance's relative 1e-10), every dataset and
+# every case, remeshing included.  Both runs use MUMPS for the LU; they then differ by the
+# summation order at the shared vertex only.  What made this hold: positions stored as node
+# displacements from reference positions in the rotating frame (element differences
+# (O_b - O_a) + (x_b - x_a) resolve the strain of a 10 m element to ~1e-16, where positions of
+# ~5 km resolved it to 1e-13, a 1e-8 N floor on tensions and on the drive force), and a Newton
+# tolerance (-snes_atol 1e-10) a decade above the residual's round-off floor.
 TOL = 1e-10
-LOOSER_TOL = {
-    "climbers/drive_force": 1e-9,
-}
 # Newton may take one iteration more on one side where the residual lands at -snes_atol
 # (converged_reason then says FNORM_ABS instead of FNORM_RELATIVE); the state is compared above.
 SKIP = {"solver/wall_time", "solver/newton_iterations", "solver/linear_iterations", "solver/converged_reason"}
@@ -137,7 +125,7 @@ def test_two_ranks_match_one_rank(case, tmp_path):
             continue
         a, b = a.astype(float), b.astype(float)
         diff, scale = np.abs(a - b).max(), np.abs(a).max()
-        tol = CASE_TOL.get(case, {}).get(name, LOOSER_TOL.get(name, TOL))
+        tol = TOL
         if diff > tol * scale:
             failures.append(f"{name}: max |diff| {diff:.3e} > {tol:g} * max |a| ({scale:.3e})")
     assert not failures, f"{case}: 1 rank vs 2 ranks:\n" + "\n".join(failures)

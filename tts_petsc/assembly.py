@@ -45,11 +45,15 @@ class TetherProblem:
     field : gravity field (:mod:`tts_petsc.physics.gravity`)
     node_mass : (n_nodes,) lumped masses (satellites, climbers), kg
     prescribed : dict node id -> callable t -> (X, V) for bodies on a prescribed path
-    frame : :class:`~tts_petsc.physics.orbital.RotatingFrame`; the X dofs hold positions relative
-        to its origin and the V dofs inertial velocities, both in rotating axes
+    frame : :class:`~tts_petsc.physics.orbital.RotatingFrame`
+    node_reference : (n_nodes, 3) reference position O_i of each node in the rotating frame
+        (relative to the frame's origin), m.  The X dofs hold x_i = X_rot,i - O_i (small), the V
+        dofs the velocity relative to the rotating frame.  Element differences are formed as
+        (O_b - O_a) + (x_b - x_a): the strain of a 10 m element is then resolved to ~1e-16 rather
+        than to ulp(5 km) / 10 m = 1e-13 (which would set a 1e-8 N floor on its tension).
     """
 
-    def __init__(self, scene, mesh, field, node_mass, prescribed, frame):
+    def __init__(self, scene, mesh, field, node_mass, prescribed, frame, node_reference):
         self.scene = scene
         self.mesh = mesh
         self.field = field
@@ -62,6 +66,7 @@ class TetherProblem:
         self.climbers = scene.climbers
         self.frame = frame
         self._origin = frame.origin
+        self.node_reference = np.asarray(node_reference, dtype=float)
         self._omega = frame.omega_vec
         self._Wx = frame.cross_matrix()
         # Element inertia is evaluated with velocities relative to c = omega x X0 (the inertial
@@ -111,6 +116,12 @@ class TetherProblem:
         self.v_fixed = fixed_node[self.v_node]
         self.v_climber = m.nodes.climber[self.v_node]
         self.v_p0 = m.nodes.material[self.v_node]
+        O = self.node_reference[m.vertex_node]
+        self.v_O = O[own]
+        self._cell_Oa = O[m.cell_vertices[:, 0]]
+        self._cell_dO = O[m.cell_vertices[:, 1]] - self._cell_Oa
+        self._cell_gravity_origin = (self._origin + self._cell_Oa)[:, None, :]
+        self._cell_frame_origin = self._cell_Oa[:, None, :]
 
     # -- helpers -----------------------------------------------------------------------------------
     def material_targets(self, t, h=None):
@@ -149,10 +160,11 @@ class TetherProblem:
         Xr = X @ Rt
         return Xr, V @ Rt - Xr @ self._Wx.T
 
-    @staticmethod
-    def element_arrays(uc, udc=None):
-        """(q, v, a) in element-local order from (nc, 2, 9) gathered node blocks."""
-        q = np.concatenate([uc[:, 0, 0:3], uc[:, 1, 0:3], uc[:, 0, P_DOF:P_DOF + 1], uc[:, 1, P_DOF:P_DOF + 1]], axis=1)
+    def element_arrays(self, uc, udc=None):
+        """(q, v, a) in element-local order from (nc, 2, 9) gathered node blocks of the local
+        cells; positions in q relative to each element's first node's reference O_a."""
+        q = np.concatenate([uc[:, 0, 0:3], uc[:, 1, 0:3] + self._cell_dO, uc[:, 0, P_DOF:P_DOF + 1],
+                            uc[:, 1, P_DOF:P_DOF + 1]], axis=1)
         v = np.concatenate([uc[:, 0, 3:6], uc[:, 1, 3:6], uc[:, 0, W_DOF:W_DOF + 1], uc[:, 1, W_DOF:W_DOF + 1]], axis=1)
         if udc is None:
             return q, v
@@ -161,18 +173,19 @@ class TetherProblem:
 
     def element_forces(self, q, v, a):
         """Sum of generalised element forces on the momentum rows, (nc, 8), N."""
-        f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a))
+        f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a, self._cell_Oa))
         if self._frame_field is not None:
-            f += el.gravity(self.mu_l, self._frame_field, q, 1, hessian=False)[1]
+            f += el.gravity(self.mu_l, self._frame_field, q, 1, self._cell_frame_origin, hessian=False)[1]
         f += el.elastic(self.EA, q, hessian=False)[0]
-        f += el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin, hessian=False)[1]
+        f += el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin, hessian=False)[1]
         if self.eta > 0.0:
             f += el.damping_force(self.EA, self.eta, q, v)
         return f
 
-    def shifted_motion(self, q, v, a):
+    def shifted_motion(self, q, v, a, Oa):
         """Element velocities and accelerations relative to the frame origin's motion (rotating
-        axes), from positions x and velocities u relative to the rotating frame:
+        axes), from positions x = Oa + q_X (relative to the frame's origin) and velocities u
+        relative to the rotating frame:
         V - c = u + omega x x and dV/dt - dc/dt = du/dt + 2 omega x u + omega x (omega x x).
         Complex-safe."""
         dtype = np.result_type(q, v, a)
@@ -180,15 +193,15 @@ class TetherProblem:
         acc = a.astype(dtype)
         W, W2 = self._Wx, self._Wx2
         for X, V in ((slice(0, 3), slice(0, 3)), (slice(3, 6), slice(3, 6))):
-            x, u = q[:, X], v[:, V]
+            x, u = q[:, X] + Oa, v[:, V]
             vs[:, V] = u + x @ W.T
             acc[:, V] = a[:, V] + 2.0 * (u @ W.T) + x @ W2.T
         return vs, acc
 
-    def _velocity_dependent(self, x, a):
+    def _velocity_dependent(self, x, a, Oa):
         """Forces that need complex-step derivatives: inertia (+ damping), x = [q, v]."""
         q, v = x[:, :8], x[:, 8:]
-        f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a))
+        f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a, Oa))
         if self.eta > 0.0:
             f = f + el.damping_force(self.EA, self.eta, q, v)
         return f
@@ -206,7 +219,7 @@ class TetherProblem:
         un, udn = u[self.v_local], ud[self.v_local]
         fn = np.zeros(un.shape)
         x, V = un[:, 0:3], un[:, 3:6]
-        X = x + self._origin
+        X = self._origin + self.v_O + x
         mass = self.v_mass[:, None]
         fn[:, 0:3] = udn[:, 0:3] - V
         fn[:, 3:6] = mass * (udn[:, 3:6] + 2.0 * (V @ self._Wx.T) + X @ self._Wx2.T + self.field.gradient(X))
@@ -231,10 +244,11 @@ class TetherProblem:
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
             a[:, 6:8] = self.material_targets(t, self._step(ts))[2][m.cell_vertices]
             x = np.concatenate([q, v], axis=1)
-            d = el.complex_step_jacobian(self._velocity_dependent, x, a)
-            Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] + el.gravity(self.mu_l, self.field, q, self.quadrature, self._origin)[2]
+            d = el.complex_step_jacobian(self._velocity_dependent, x, a, self._cell_Oa)
+            Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] \
+                + el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin)[2]
             if self._frame_field is not None:
-                Jq += el.gravity(self.mu_l, self._frame_field, q, 1)[2]
+                Jq += el.gravity(self.mu_l, self._frame_field, q, 1, self._cell_frame_origin)[2]
             mass = el.mass_matrix(self.mu_l, q)
             mass[:, :, 6:8] = 0.0          # dw/dt comes from the path, not from dU/dt
             Jv = d[:, :, 8:] + shift * mass
@@ -250,7 +264,7 @@ class TetherProblem:
         B[:, 0:3, 3:6] = np.where(free[:, None, None], -eye, 0.0)
         B[:, 3:6, 3:6] = np.where(free[:, None, None], self.v_mass[:, None, None] * (shift * eye + 2.0 * self._Wx), eye)
         B[:, 3:6, 0:3] = np.where(free[:, None, None],
-                                  self.v_mass[:, None, None] * (self.field.hessian(un[:, 0:3] + self._origin) + self._Wx2), 0.0)
+                                  self.v_mass[:, None, None] * (self.field.hessian(un[:, 0:3] + self.v_O + self._origin) + self._Wx2), 0.0)
         B[:, P_DOF, P_DOF] = 1.0
         B[:, W_DOF, W_DOF] = 1.0
         B[:, LAMBDA_DOF, LAMBDA_DOF] = -1.0

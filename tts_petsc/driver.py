@@ -76,11 +76,16 @@ class Simulation:
             prescribed[0] = self._motions["main"]
         if "sub" in self._motions:
             prescribed[nodes.count - 1] = self._motions["sub"]
+        # Each node's reference position is its rotating-frame position now; the state holds the
+        # (small) displacement from it (see TetherProblem).
+        rotating = self.frame.from_inertial(t, full)
+        self.reference = rotating[:, 0:3].copy()
+        rotating[:, 0:3] = 0.0
         self.mesh = TetherMesh(nodes, comm)
-        self.problem = TetherProblem(scene, self.mesh, self.field, mass, prescribed, self.frame)
+        self.problem = TetherProblem(scene, self.mesh, self.field, mass, prescribed, self.frame, self.reference)
         self.diagnostics = Diagnostics(scene, nodes, mass, self.field, prescribed)
         self.U = self.mesh.create_global_vector()
-        self.mesh.scatter(self.frame.from_inertial(t, full), self.U)
+        self.mesh.scatter(rotating, self.U)
         self.Udot0 = self.problem.consistent_initial_rates(t, self.U)
         self.options, inserted = effective_options(scene.petsc_options(), comm)
         try:
@@ -91,9 +96,15 @@ class Simulation:
         owned = self.mesh.owned_nodes
         self._owned_climber_rows = np.flatnonzero(self.nodes.kind[owned] == CLIMBER)
 
+    def _rotating(self, displaced):
+        """Node-ordered state with displacements -> positions relative to the frame's origin."""
+        out = displaced.copy()
+        out[:, 0:3] += self.reference
+        return out
+
     def absolute_state(self, t, U):
         """Node-ordered absolute state on every rank."""
-        return self.frame.to_inertial(t, self.mesh.gather(U))
+        return self.frame.to_inertial(t, self._rotating(self.mesh.gather(U)))
 
     def drive_power(self, U):
         """sum_j lambda_j w_j over the climbers (W), reduced over ranks."""
@@ -137,10 +148,10 @@ class Simulation:
         start = wallclock.perf_counter()
 
         def output(t, U):
-            relative = self.mesh.gather(U, root_only=True)
+            displaced = self.mesh.gather(U, root_only=True)
             if rank0:
-                full = self.frame.to_inertial(t, relative)
-                frame = self.diagnostics.frame(full, relative)
+                full = self.frame.to_inertial(t, self._rotating(displaced))
+                frame = self.diagnostics.frame(full, displaced, self.reference)
                 frame["energy/drive_work"] = state["work"]
                 if writer:
                     writer.write_output(t, frame)

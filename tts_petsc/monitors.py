@@ -33,13 +33,21 @@ class Diagnostics:
         order = np.argsort(nodes.climber[self.climber_nodes])
         self.climber_nodes = self.climber_nodes[order]          # indexed by climber number
 
-    def energies(self, state, relative=None):
-        """Kinetic, strain and gravitational energy (J); strain from ``relative`` coordinates
-        when given (km- rather than orbit-sized numbers)."""
+    @staticmethod
+    def local_elements(displaced, reference):
+        """Element coordinates with differences formed as (O_b - O_a) + (x_b - x_a) from node
+        displacements x and reference positions O (precise strain of short elements)."""
+        q, _ = element_arrays(displaced)
+        q[:, 3:6] += reference[1:] - reference[:-1]
+        return q
+
+    def energies(self, state, local=None):
+        """Kinetic, strain and gravitational energy (J); strain from the element coordinates
+        ``local`` when given (see :meth:`local_elements`)."""
         q, v = element_arrays(state)
         X, V = state[:, 0:3], state[:, 3:6]
         kinetic = el.kinetic_energy(self.mu_l, q, v).sum() + 0.5 * (self.mass * (V * V).sum(1)).sum()
-        strain = el.strain_energy(self.EA, q if relative is None else element_arrays(relative)[0]).sum()
+        strain = el.strain_energy(self.EA, q if local is None else local).sum()
         gravity = el.gravity(self.mu_l, self.field, q, self.scene.gravity.quadrature, hessian=False)[0].sum() \
             + (self.mass * self.field.potential(X)).sum()
         return kinetic, strain, gravity
@@ -61,11 +69,11 @@ class Diagnostics:
         p = el.momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * V).sum(0)
         return r / M, p / M
 
-    def frame(self, state, relative=None):
+    def frame(self, state, displaced=None, reference=None):
         """Everything an output time records, as a dict of numpy arrays.
 
-        ``relative``: the same state in coordinates relative to a nearby point (any rotation); the
-        strain is then computed from km-sized rather than orbit-sized coordinates."""
+        ``displaced`` and ``reference``: the same state as node displacements from reference
+        positions (rotating frame); strains are then computed from small numbers."""
         X = state[:, 0:3]
         r_cm, v_cm = self.centre_of_mass(state)
         if self.scene.gravity.model == "uniform":
@@ -75,9 +83,10 @@ class Diagnostics:
         X_orb = (X - r_cm) @ axes.T
         chain = np.concatenate([[0], self.climber_nodes, [len(state) - 1]])
         alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
-        q, _ = element_arrays(state if relative is None else relative)
+        local = None if displaced is None else self.local_elements(displaced, reference)
+        q = element_arrays(state)[0] if local is None else local
         tension = el.tension(self.EA, q)
-        kinetic, strain, gravity = self.energies(state, relative)
+        kinetic, strain, gravity = self.energies(state, local)
         cn = self.climber_nodes
         return {
             "libration/alpha": alpha, "libration/beta": beta,

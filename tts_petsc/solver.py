@@ -5,8 +5,8 @@ Precedence (lowest first): the defaults below, the scene's ``[petsc]`` table, th
 
 Defaults follow the paper (Sec. III): backward Euler, full Newton steps, at most 10 iterations,
 relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (LU; MUMPS in
-parallel).  The absolute residual tolerance 1e-9 sits a decade above the residual's round-off floor
-(~1e-10: positions and velocities are stored relative to the rotating frame).
+parallel).  The absolute residual tolerance 1e-10 sits a decade above the residual's round-off floor
+(~1e-11: positions are node displacements from reference positions in the rotating frame).
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ DEFAULTS = {
     "snes_linesearch_type": "basic",
     "snes_max_it": "10",
     "snes_rtol": "1e-11",
-    "snes_atol": "1e-9",
+    "snes_atol": "1e-10",
     "snes_stol": "1e-11",
     "ksp_type": "preonly",
     "pc_type": "lu",
