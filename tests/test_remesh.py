@@ -23,7 +23,7 @@ def energies(nodes, state, scene, field):
 @pytest.fixture(scope="module")
 def crossing_run():
     """Case 2 climber (1 m/s up from p = 9,900 m) over 2,000 s on 10 elements of L_s = 1,000 m."""
-    scene = load_scene("runs/paper/case2_up.toml", REMESH_10 + ["time.end=2000", "time.output=50"])
+    scene = load_scene("runs/paper/case2_up.toml", REMESH_10 + ["time.end=2000", "time.output=1"])
     sim = Simulation(scene)
     result = sim.run(None, keep_frames=True)
     return scene, sim, result
@@ -78,6 +78,18 @@ def test_divides_and_merges_happen_where_expected(crossing_run):
     q, _ = element_arrays(full)
     np.testing.assert_allclose(MU_L * (q[:, 7] - q[:, 6]).sum(), 28.8, rtol=1e-14)
     assert np.all(np.diff(full[:, 6]) > 0)
+    # No chatter: a material coordinate is not divided and merged back in quick succession.
+    for e1, e2 in zip(events, events[1:]):
+        if e1["material_coordinate"] == e2["material_coordinate"]:
+            assert e2["time"] - e1["time"] > 100.0, (e1, e2)
+    # No restart transient: the drive force continues smoothly through each rebuild (its second
+    # difference between outputs 1 s apart is ~1e-5 N without remeshing; the backward Euler
+    # restart step and the changed element next to the climber leave < 5e-3 N of ~1.5 N).
+    times = np.array(result.times)
+    lam = np.array([f["climbers/drive_force"][0] for f in result.frames])
+    for e in events:
+        k = int(np.argmin(np.abs(times - e["time"])))
+        assert abs(lam[k + 1] - (2 * lam[k] - lam[k - 1])) < 5e-3, (e, lam[k - 1:k + 2])
     # The energy balance still closes through the remeshing.
     f0, f1 = result.frames[0], result.frames[-1]
     assert abs(f1["energy/total"] - f0["energy/total"] - f1["energy/drive_work"]) < 0.5
@@ -88,8 +100,9 @@ def test_ten_elements_agree_with_two_element_trajectory(crossing_run):
     discretisation differences (Table 3: R_{2,4} up to 9 %, R_{4,10} ~1 %) of the 2-element
     (fixed mesh) run, and much closer at the start."""
     scene, sim, result = crossing_run
-    coarse = Simulation(load_scene("runs/paper/case2_up.toml", ["time.end=2000", "time.output=50"])).run(
+    coarse = Simulation(load_scene("runs/paper/case2_up.toml", ["time.end=2000", "time.output=1"])).run(
         None, keep_frames=True)
+    assert len(coarse.frames) == len(result.frames)
     for t, f, g in zip(result.times, result.frames, coarse.frames):
         a = f["climbers/position_orbital"][0]
         b = g["climbers/position_orbital"][0]
