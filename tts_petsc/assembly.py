@@ -122,6 +122,16 @@ class TetherProblem:
         self._cell_dO = O[m.cell_vertices[:, 1]] - self._cell_Oa
         self._cell_gravity_origin = (self._origin + self._cell_Oa)[:, None, :]
         self._cell_frame_origin = self._cell_Oa[:, None, :]
+        if self._frame_field is not None:
+            # The frame's fictitious potential rho A cdot . X is linear: its forces are
+            # F_Xa = F_Xb = rho A l cdot / 2, F_pb = -F_pa = rho A cdot . (x_a + x_b) / 2, and its
+            # Hessian is a constant (X-p blocks +-rho A cdot / 2).
+            cdot = np.asarray(self._frame_field.c)
+            H = np.zeros((8, 8))
+            for X in (slice(0, 3), slice(3, 6)):
+                H[X, 7] = H[7, X] = 0.5 * self.mu_l * cdot
+                H[X, 6] = H[6, X] = -0.5 * self.mu_l * cdot
+            self._frame_hessian = H
 
     # -- helpers -----------------------------------------------------------------------------------
     def material_targets(self, t, h=None):
@@ -175,11 +185,21 @@ class TetherProblem:
         """Sum of generalised element forces on the momentum rows, (nc, 8), N."""
         f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a, self._cell_Oa))
         if self._frame_field is not None:
-            f += el.gravity(self.mu_l, self._frame_field, q, 1, self._cell_frame_origin, hessian=False)[1]
+            f += self._frame_forces(q)
         f += el.elastic(self.EA, q, hessian=False)[0]
         f += el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin, hessian=False)[1]
         if self.eta > 0.0:
             f += el.damping_force(self.EA, self.eta, q, v)
+        return f
+
+    def _frame_forces(self, q):
+        """Generalised forces of the fictitious potential rho A cdot . X (see __init__)."""
+        cdot = np.asarray(self._frame_field.c)
+        l = q[:, 7] - q[:, 6]
+        f = np.zeros(q.shape)
+        f[:, 0:3] = f[:, 3:6] = (0.5 * self.mu_l * l)[:, None] * cdot
+        pot = self.mu_l * ((0.5 * (q[:, 0:3] + q[:, 3:6]) + self._cell_Oa) @ cdot)
+        f[:, 6], f[:, 7] = -pot, pot
         return f
 
     def shifted_motion(self, q, v, a, Oa):
@@ -248,7 +268,7 @@ class TetherProblem:
             Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] \
                 + el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin)[2]
             if self._frame_field is not None:
-                Jq += el.gravity(self.mu_l, self._frame_field, q, 1, self._cell_frame_origin)[2]
+                Jq += self._frame_hessian
             mass = el.mass_matrix(self.mu_l, q)
             mass[:, :, 6:8] = 0.0          # dw/dt comes from the path, not from dU/dt
             Jv = d[:, :, 8:] + shift * mass
