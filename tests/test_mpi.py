@@ -35,8 +35,8 @@ CASES = {
 TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
 
 # Per dataset: max |a - b| <= 1e-10 * max |a| (the acceptance's relative 1e-10), every dataset and
-# every case, remeshing included.  Both runs use MUMPS for the LU; they then differ by the
-# summation order at the shared vertex only.  What made this hold: positions stored as node
+# every case, remeshing included, with the program's defaults on both (MUMPS for the LU on any
+# number of ranks); the runs then differ by the summation order at the shared vertex only.  What made this hold: positions stored as node
 # displacements from reference positions in the rotating frame (element differences
 # (O_b - O_a) + (x_b - x_a) resolve the strain of a 10 m element to ~1e-16, where positions of
 # ~5 km resolved it to 1e-13, a 1e-8 N floor on tensions and on the drive force), and a Newton
@@ -104,10 +104,7 @@ def test_two_ranks_match_one_rank(case, tmp_path):
     results = {}
     for ranks in (1, 2):
         out = tmp_path / f"np{ranks}"
-        # The same LU (MUMPS, the parallel default) on one rank, so that the comparison is of the
-        # parallel code path itself (distribution, ghost assembly, gathering).
-        same_lu = ["-pc_factor_mat_solver_type", "mumps"] if ranks == 1 else []
-        run(["-m", "tts_petsc", "run", str(scene), "-o", str(out), "--quiet", *overrides, *same_lu], ranks)
+        run(["-m", "tts_petsc", "run", str(scene), "-o", str(out), "--quiet", *overrides], ranks)
         results[ranks] = datasets(out / "result.h5")
     (one, attrs1), (two, attrs2) = results[1], results[2]
 

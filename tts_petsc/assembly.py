@@ -342,7 +342,7 @@ class TetherProblem:
         ksp.setType("preonly")
         pc = ksp.getPC()
         pc.setType("lu")
-        if m.comm.size > 1:
+        if PETSc.Sys.hasExternalPackage("mumps"):
             pc.setFactorSolverType("mumps")
         Z = U.duplicate()
         ksp.solve(rhs, Z)

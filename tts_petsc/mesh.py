@@ -92,7 +92,8 @@ class TetherMesh:
             section.setFieldDof(v, 0, 8)
             section.setFieldDof(v, 1, 1)
         section.setUp()
-        dm.setSection(section)
+        # petsc4py >= 3.19 names it setLocalSection; 3.18 has setSection.
+        (dm.setLocalSection if hasattr(dm, "setLocalSection") else dm.setSection)(section)
         self.section = section
         self.global_section = dm.getGlobalSection()
 
