@@ -36,7 +36,7 @@ def effective_options(scene_options: dict, comm):
     if PETSc.Sys.hasExternalPackage("mumps"):
         # The same LU on any number of ranks, so that 1 and 2 ranks agree to 1e-10 (PETSc's own
         # LU on one rank and MUMPS on two differ by up to 7e-10 in the drive force: the round-off
-        # of two different factorisations).  It costs ~13 % on the 2-element Case 2.
+        # of two different factorisations).  It costs ~18 % on the 2-element Case 2.
         layered["pc_factor_mat_solver_type"] = "mumps"
     layered.update(scene_options)
     inserted = []
