@@ -35,8 +35,9 @@ CASES = {
 TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
 
 # Per dataset: max |a - b| <= 1e-10 * max |a| (the acceptance's relative 1e-10), every dataset and
-# every case, remeshing included, with the program's defaults on both (MUMPS for the LU on any
-# number of ranks); the runs then differ by the summation order at the shared vertex only.  What made this hold: positions stored as node
+# every case, remeshing included, with the program's defaults on both (PETSc's LU; on 2 ranks
+# through PCREDUNDANT, the same factorisation); the runs then differ by the summation order at
+# the shared vertex only (measured: <= 1e-15 relative).  What made this hold: positions stored as node
 # displacements from reference positions in the rotating frame (element differences
 # (O_b - O_a) + (x_b - x_a) resolve the strain of a 10 m element to ~1e-16, where positions of
 # ~5 km resolved it to 1e-13, a 1e-8 N floor on tensions and on the drive force), and a Newton

@@ -341,9 +341,7 @@ class TetherProblem:
         ksp.setOperators(J_u)
         ksp.setType("preonly")
         pc = ksp.getPC()
-        pc.setType("lu")
-        if PETSc.Sys.hasExternalPackage("mumps"):
-            pc.setFactorSolverType("mumps")
+        pc.setType("lu" if m.comm.size == 1 else "redundant")
         Z = U.duplicate()
         ksp.solve(rhs, Z)
         z = Z.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)

@@ -4,8 +4,8 @@ Precedence (lowest first): the defaults below, the scene's ``[petsc]`` table, th
 ``setFromOptions()`` is called last, so the command line always wins.
 
 Defaults follow the paper (Sec. III): backward Euler, full Newton steps, at most 10 iterations,
-relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (LU by MUMPS when
-PETSc has it, on any number of ranks).  The absolute residual tolerance 1e-10 sits a decade above the residual's round-off floor
+relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (PETSc's LU; in
+parallel the same LU on every rank through PCREDUNDANT).  The absolute residual tolerance 1e-10 sits a decade above the residual's round-off floor
 (~1e-11: positions are node displacements from reference positions in the rotating frame).
 """
 from __future__ import annotations
@@ -33,11 +33,14 @@ def effective_options(scene_options: dict, comm):
     process starts from the command line again)."""
     opts = PETSc.Options()
     layered = dict(DEFAULTS)
-    if PETSc.Sys.hasExternalPackage("mumps"):
-        # The same LU on any number of ranks, so that 1 and 2 ranks agree to 1e-10 (PETSc's own
-        # LU on one rank and MUMPS on two differ by up to 7e-10 in the drive force: the round-off
-        # of two different factorisations).  It costs ~18 % on the 2-element Case 2.
-        layered["pc_factor_mat_solver_type"] = "mumps"
+    if comm.size > 1:
+        # The tether's system is small: every rank factors the whole matrix with PETSc's LU
+        # (PCREDUNDANT), the same factorisation as on one rank, so 1 and 2 ranks agree to
+        # round-off in the assembly (~1e-16).  MUMPS would give 7e-10 differences in the drive
+        # force and cost 250 us per step on Case 2; large meshes will want it (or an iterative
+        # solver) through the options.
+        layered["pc_type"] = "redundant"
+        layered["redundant_pc_type"] = "lu"
     layered.update(scene_options)
     inserted = []
     for key, value in layered.items():
