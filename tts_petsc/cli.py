@@ -7,6 +7,7 @@ dash (``-ts_type bdf``, ``-log_view``) go to the PETSc options database and win 
 """
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -104,6 +105,9 @@ def main(argv=None) -> None:
     PETSc.Sys.Print(f"tts-petsc: {scene.name}: {sim.nodes.count - 1} elements, {len(scene.climbers)} "
                     f"climber(s), t = 0 .. {scene.time.end:g} s, dt = {scene.time.dt:g} s, "
                     f"{PETSc.COMM_WORLD.size} rank(s), TS {sim.ts.getType()}")
+    # A batch system's SIGTERM (time limit) ends the run like Ctrl-C: outputs flushed, status
+    # "interrupted".
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         result = sim.run(output, progress=not args.quiet)
     except SolverError as error:
@@ -115,6 +119,10 @@ def main(argv=None) -> None:
                 if scene.remesh is not None else "")
     PETSc.Sys.Print(f"tts-petsc: {result.status}: {result.steps} steps, {result.newton_iterations} "
                     f"Newton iterations{remeshed}, {result.wall_time:.2f} s wall; outputs in {output}/")
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _init_petsc(petsc_args):
