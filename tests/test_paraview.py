@@ -288,3 +288,35 @@ def test_heavy_data_is_not_locked_between_writes(tmp_path):
         result = subprocess.run([sys.executable, "-c", script, str(writer.h5_path)],
                                 capture_output=True, text=True, timeout=60)
         assert (result.returncode, result.stdout.strip()) == (0, "1"), result.stderr
+
+
+@paraview_test
+def test_paraview_reads_a_remeshed_simulation_exactly(tmp_path):
+    """End to end: a real run whose mesh is merged (12 -> 11 nodes at 435 s) and divided; ParaView
+    (Xdmf3ReaderS) finds at every output the tether points (orbital frame) and element tensions
+    that result.h5 holds, with the node count changing where /remesh says."""
+    import h5py
+    import numpy as np
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "tts_petsc", "run", "runs/paper/case2_up.toml", "-o", str(out),
+                           "--quiet", "time.end=600", "time.output=50", "tether.elements=10",
+                           "remesh.standard_length=1000", "remesh.max_length=1650", "remesh.min_length=490"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    probe, _ = run_probe(out / "tether.xdmf", "Xdmf3ReaderS", tmp_path)
+    with h5py.File(out / "result.h5") as f:
+        times = f["time"][:]
+        noff, eoff = f["tether/node_offset"][:], f["tether/element_offset"][:]
+        X = f["tether/position_orbital"][:]
+        T = f["tether/element_tension"][:]
+        assert len(f["remesh/kind"]) >= 1
+    assert [s["time"] for s in probe["steps"]] == list(times)
+    counts = []
+    for k, step in enumerate(probe["steps"]):
+        (leaf,) = step["leaves"]
+        points = np.array(leaf["points"])
+        np.testing.assert_array_equal(points, X[noff[k]:noff[k + 1]])
+        np.testing.assert_array_equal(np.asarray(leaf["cell_data"]["tension"]["values"]).ravel(),
+                                      T[eoff[k]:eoff[k + 1]])
+        counts.append(len(points))
+    assert counts[0] == 12 and counts[-1] == 11        # the merge at 435 s is visible in ParaView
