@@ -2,7 +2,6 @@
 assembled residual, on perturbed states with a moving node, a slack element and damping."""
 import numpy as np
 import pytest
-from petsc4py import PETSc
 
 from tts_petsc.driver import Simulation
 from scenes import make_scene

@@ -94,7 +94,6 @@ def test_static_tension_in_orbit_matches_gravity_gradient():
     z = -f0["tether/position_orbital"][:, 2]            # up from the CM, m
     mid = 0.5 * (p[1:] + p[:-1])
     mu_l = 2.88e-3
-    zmid = np.interp(mid, p, z)
 
     def load_below(s):
         """3 omega^2 z load of everything with material coordinate > s (toward the sub satellite)."""

@@ -7,7 +7,6 @@ from tts_petsc import remesh
 from tts_petsc.driver import Simulation
 from tts_petsc.initial import node_masses
 from tts_petsc.monitors import element_arrays
-from tts_petsc.physics import element as el
 from tts_petsc.scene import load_scene
 
 MU_L, EA = 2.88e-3, 1.44e5

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from petsc4py import PETSc
 
-from .mesh import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF, CLIMBER
+from .mesh import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF
 from .physics import element as el
 from .physics.gravity import LinearPotential
 from .physics.profiles import climber_path, impulse_acceleration, velocity_jumps

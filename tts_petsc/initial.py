@@ -92,7 +92,7 @@ def node_masses(scene, nodes):
     return m
 
 
-def _line_state(scene, nodes, field, mass, s):
+def _line_state(scene, nodes, s):
     """Element arrays q for nodes at distances s below the top along the local vertical."""
     X = _positions(scene, s)
     q = np.concatenate([X[:-1], X[1:], nodes.material[:-1, None], nodes.material[1:, None]], axis=1)
@@ -111,7 +111,7 @@ def _positions(scene, r):
 
 def _radial_forces(scene, nodes, field, mass, r, omega):
     """Net outward radial force on every node (central), or upward force (uniform), N."""
-    X, q = _line_state(scene, nodes, field, mass, r)
+    X, q = _line_state(scene, nodes, r)
     mu_l, EA = scene.tether.linear_density, scene.tether.axial_stiffness
     g_el, H_el = el.elastic(EA, q)
     _, g_g, H_g = el.gravity(mu_l, field, q, scene.gravity.quadrature)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import CLIMBER, MAIN, SUB, LAMBDA_DOF
+from .mesh import CLIMBER, LAMBDA_DOF
 from .physics import element as el
 from .physics.orbital import libration_angles, orbital_axes
 
@@ -103,8 +103,3 @@ class Diagnostics:
             "tether/velocity_inertial": state[:, 3:6], "tether/material_coordinate": state[:, 6],
             "tether/element_tension": tension, "tether/element_strain": el.strain(q),
         }
-
-    def drive_power(self, state):
-        """sum_j lambda_j w_j over the climbers' moving nodes, W."""
-        cn = self.climber_nodes
-        return float((state[cn, LAMBDA_DOF] * state[cn, 7]).sum())

@@ -61,7 +61,7 @@ def create_ts(problem, mesh, scene, comm):
     ts = PETSc.TS().create(comm=comm)
     ts.setDM(mesh.dm)
     ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
-    ts.setEquationType(PETSc.TS.EquationType.DAE_IMPLICIT_INDEX2)
+    ts.setEquationType(PETSc.TS.EquationType.DAE_IMPLICIT_INDEX1)
     F = mesh.create_global_vector()
     J = mesh.create_matrix()
     ts.setIFunction(problem.ifunction, F)
