@@ -213,6 +213,16 @@ def plot_libration(results: list[Result], path: Path) -> Path:
     return _save(fig, path)
 
 
+def _orbital_plane_axes(ax, title: str) -> None:
+    """X_o against Z_o, Z_o downward as in the paper's figures."""
+    ax.invert_yaxis()
+    ax.set_xlabel(r"$X_o$ (m)")
+    ax.set_ylabel(r"$Z_o$ (m, downward)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title(title)
+
+
 def plot_climber_trajectory(res: Result, path: Path) -> Path:
     """Climbers in the orbital frame, X_o vs Z_o, Z_o downward."""
     fig, ax = plt.subplots(figsize=(7, 6), layout="constrained")
@@ -221,12 +231,7 @@ def plot_climber_trajectory(res: Result, path: Path) -> Path:
         (line,) = ax.plot(x, z, label=f"climber {j}")
         ax.plot(x[0], z[0], "o", color=line.get_color(), label=f"climber {j} at t = {res.time[0]:g} s")
         ax.plot(x[-1], z[-1], "s", color=line.get_color(), label=f"climber {j} at t = {res.time[-1]:g} s")
-    ax.invert_yaxis()
-    ax.set_xlabel(r"$X_o$ (m)")
-    ax.set_ylabel(r"$Z_o$ (m, downward)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    ax.set_title(f"Climber trajectory in the orbital frame - {res.title}")
+    _orbital_plane_axes(ax, f"Climber trajectory in the orbital frame - {res.title}")
     return _save(fig, path)
 
 
@@ -273,12 +278,7 @@ def plot_tether_geometry(res: Result, path: Path, count: int = 8) -> Path:
         (line,) = ax.plot(X[:, 0], X[:, 2], ".-", label=f"t = {res.time[k]:g} s")
         if res.n_climbers:
             ax.plot(res.climber_xo[k, :, 0], res.climber_xo[k, :, 2], "o", color=line.get_color())
-    ax.invert_yaxis()
-    ax.set_xlabel(r"$X_o$ (m)")
-    ax.set_ylabel(r"$Z_o$ (m, downward)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    ax.set_title(f"Tether geometry in the orbital frame - {res.title}")
+    _orbital_plane_axes(ax, f"Tether geometry in the orbital frame - {res.title}")
     return _save(fig, path)
 
 

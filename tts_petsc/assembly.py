@@ -114,14 +114,11 @@ class TetherProblem:
         self.v_node = m.vertex_node[own]
         self.v_mass = self.node_mass[self.v_node]
         self.v_fixed = fixed_node[self.v_node]
-        self.v_climber = m.nodes.climber[self.v_node]
-        self.v_p0 = m.nodes.material[self.v_node]
         O = self.node_reference[m.vertex_node]
         self.v_O = O[own]
         self._cell_Oa = O[m.cell_vertices[:, 0]]
         self._cell_dO = O[m.cell_vertices[:, 1]] - self._cell_Oa
         self._cell_gravity_origin = (self._origin + self._cell_Oa)[:, None, :]
-        self._cell_frame_origin = self._cell_Oa[:, None, :]
         if self._frame_field is not None:
             # The frame's fictitious potential rho A cdot . X is linear: its forces are
             # F_Xa = F_Xb = rho A l cdot / 2, F_pb = -F_pa = rho A cdot . (x_a + x_b) / 2, and its

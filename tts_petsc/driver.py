@@ -117,7 +117,7 @@ class Simulation:
         full = self.absolute_state(t, self.U)
         parts_before = self.diagnostics.energies(full)
         nodes, new_full = remesh.apply(action, self.nodes, full, self.scene.tether.linear_density,
-                                       self.problem.node_mass, self.scene.climbers)
+                                       self.problem.node_mass)
         self.ts.destroy()
         self._build(nodes, new_full, t)
         parts_after = self.diagnostics.energies(new_full)
@@ -205,8 +205,9 @@ class Simulation:
             t = ts_.getTime()
             if t >= scene.time.end - 1e-9 * scene.time.dt:
                 return
-            full = self.absolute_state(t, ts_.getSolution())
-            action = remesh.plan(self.nodes, full, scene.remesh, scene.climbers)
+            # Lengths, w and kink distances are rotation-invariant: rotating-frame positions do.
+            rotating = self._rotating(self.mesh.gather(ts_.getSolution()))
+            action = remesh.plan(self.nodes, rotating, scene.remesh, scene.climbers)
             if action is not None:
                 state["pending"] = action
                 ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)

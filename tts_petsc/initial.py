@@ -180,7 +180,7 @@ def equilibrium_radii(scene, nodes, field, mass, tol=1e-10, max_iter=50):
             if np.abs(fr).max() <= force_tol:
                 break
             dr = np.linalg.solve(K[1:, 1:], fr)
-            r[1:] += dr if not uniform else dr
+            r[1:] += dr
         else:
             res = np.concatenate([f, [centre_of_mass_radius(scene, nodes, mass, r) - R]])
             if np.abs(res[:-1]).max() <= force_tol and abs(res[-1]) < 1e-9:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .mesh import CLIMBER, NORMAL, NodeList
+from .monitors import element_arrays
 from .physics import element as el
 
 
@@ -91,7 +92,6 @@ def divide(nodes: NodeList, state, element: int, p_new: float):
 
 def total_momentum(mu_l, node_mass, state):
     """Linear momentum of the tether material and the lumped masses, kg m/s."""
-    from .monitors import element_arrays
     q, v = element_arrays(state)
     return el.momentum(mu_l, q, v).sum(0) + (node_mass[:, None] * state[:, 3:6]).sum(0)
 
@@ -116,7 +116,7 @@ def merge(nodes: NodeList, state, node: int, mu_l, node_mass, toward: int):
             new_state)
 
 
-def apply(action: Action, nodes: NodeList, state, mu_l, node_mass, climbers):
+def apply(action: Action, nodes: NodeList, state, mu_l, node_mass):
     if action.kind == "divide":
         return divide(nodes, state, action.element, action.material)
     i = action.element
