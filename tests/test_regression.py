@@ -1,0 +1,56 @@
+"""Every paper scene gives the stored regression numbers (``tests/regression/*.h5``) to 1e-10.
+
+The stored files were made by ``tests/regression/make_regression.py`` (short spans of each scene of
+``runs/paper/``, remesh events included); a refactoring must reproduce them dataset by dataset.
+A change that is meant to alter the numbers regenerates them on purpose with that script.
+"""
+import sys
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "regression"))
+import make_regression  # noqa: E402
+
+from tts_petsc.driver import simulate  # noqa: E402
+from tts_petsc.scene import load_scene  # noqa: E402
+
+TOL = 1e-10
+#: Solver statistics are not results: Newton may take one iteration more where the residual
+#: lands on -snes_atol after a round-off change.
+SKIP = {"solver/newton_iterations", "solver/linear_iterations", "solver/converged_reason"}
+
+
+def datasets(h5):
+    out = {}
+    h5.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+    return out
+
+
+@pytest.mark.parametrize("path", make_regression.scenes(), ids=lambda p: p.stem)
+def test_paper_scene_matches_regression_file(path):
+    stored_path = HERE / "regression" / f"{path.stem}.h5"
+    end = load_scene(path).time.end
+    scene = load_scene(path, make_regression.overrides(path.stem, end))
+    with tempfile.TemporaryDirectory() as tmp:
+        simulate(scene, output_dir=tmp)
+        with h5py.File(Path(tmp) / "result.h5", "r") as h5:
+            fresh = datasets(h5)
+    with h5py.File(stored_path, "r") as h5:
+        stored = datasets(h5)
+    assert sorted(set(stored) - SKIP) == sorted(set(fresh) - SKIP - set(make_regression.VOLATILE))
+    for name, ref in stored.items():
+        if name in SKIP:
+            continue
+        new = fresh[name]
+        assert new.shape == ref.shape, name
+        if ref.dtype.kind in "SO":
+            assert list(new) == list(ref), name
+            continue
+        scale = max(float(np.abs(ref).max(initial=0.0)), 1e-300)
+        err = float(np.abs(new - ref).max(initial=0.0))
+        assert err <= TOL * scale, f"{name}: max |diff| = {err:.3e}, scale {scale:.3e}"
