@@ -6,7 +6,7 @@ import pytest
 from tts_petsc import remesh
 from tts_petsc.driver import Simulation
 from tts_petsc.initial import node_masses
-from tts_petsc.monitors import element_arrays
+from tts_petsc.layout import element_arrays
 from tts_petsc.scene import load_scene
 
 MU_L, EA = 2.88e-3, 1.44e5
@@ -15,7 +15,7 @@ REMESH_10 = ["tether.elements=10", "remesh.standard_length=1000", "remesh.max_le
 
 
 def energies(nodes, state, scene, field):
-    from tts_petsc.monitors import Diagnostics
+    from tts_petsc.diagnostics import Diagnostics
     return np.array(Diagnostics(scene, nodes, node_masses(scene, nodes), field, {}).energies(state))
 
 
@@ -32,11 +32,11 @@ def test_divide_is_exact_on_a_simulated_state(crossing_run):
     """Splitting any element at a material point with the material-point velocity keeps strain
     and kinetic energy to round-off, and the tether mass exactly."""
     scene, sim, _ = crossing_run
-    full = sim.absolute_state(sim.ts.getTime(), sim.U)
-    for k in range(sim.nodes.count - 1):
+    full = sim.absolute_state()
+    for k in range(sim.state.nodes.count - 1):
         p_new = 0.3 * full[k, 6] + 0.7 * full[k + 1, 6]
-        nodes, new = remesh.divide(sim.nodes, full, k, p_new)
-        e0, e1 = energies(sim.nodes, full, scene, sim.field), energies(nodes, new, scene, sim.field)
+        nodes, new = remesh.divide(sim.state.nodes, full, k, p_new)
+        e0, e1 = energies(sim.state.nodes, full, scene, sim.field), energies(nodes, new, scene, sim.field)
         np.testing.assert_allclose(e1[0], e0[0], rtol=1e-14)                # kinetic, ~6e10 J
         np.testing.assert_allclose(e1[1], e0[1], rtol=1e-9)                 # strain, ~20 J
         assert abs(e1[2] - e0[2]) < 1e-3 * abs(e0[2]) + 1e-6                # gravity (quadrature)
@@ -73,7 +73,7 @@ def test_divides_and_merges_happen_where_expected(crossing_run):
         else:
             assert abs(e["energy_after"] - e["energy_before"]) < 1e-3
     # Mass after the whole sequence.
-    full = sim.absolute_state(sim.ts.getTime(), sim.U)
+    full = sim.absolute_state()
     q, _ = element_arrays(full)
     np.testing.assert_allclose(MU_L * (q[:, 7] - q[:, 6]).sum(), 28.8, rtol=1e-14)
     assert np.all(np.diff(full[:, 6]) > 0)

@@ -1,16 +1,33 @@
 """tts-petsc: NPFEM-ALE simulation of tether transportation systems with PETSc.
 
-Public API: :func:`load_scene`, :func:`simulate`, :class:`Result`, :class:`SceneError`.
+The Python API (README "Python API")::
+
+    import tts_petsc
+    scene = tts_petsc.load_scene("runs/paper/case2_up.toml", ["time.end=200"])
+    result = tts_petsc.simulate(scene, hooks=[my_hook], options={"ts_type": "bdf"})
+    result.status, result.times, result.alpha, result.figures
+
+Loading a scene does not import PETSc; :func:`simulate` initialises petsc4py on first use.
 """
 __version__ = "0.1.0"
+
+__all__ = ["load_scene", "scene_from_dict", "SceneError", "simulate", "Simulation", "Result", "RunState",
+           "Hook", "SolverError", "__version__"]
+
+_LAZY = {
+    "load_scene": "scene", "scene_from_dict": "scene", "SceneError": "scene",
+    "Result": "result", "RunState": "run_state", "Hook": "monitors",
+    "simulate": "driver", "Simulation": "driver", "SolverError": "driver",
+}
 
 
 def __getattr__(name):
     # Lazy imports: loading a scene must not initialise PETSc.
-    if name in ("load_scene", "SceneError", "scene_from_dict"):
-        from . import scene
-        return getattr(scene, name)
-    if name in ("simulate", "Result", "SolverError", "Simulation"):
-        from . import driver
-        return getattr(driver, name)
-    raise AttributeError(name)
+    if name in _LAZY:
+        import importlib
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'tts_petsc' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

@@ -1,6 +1,6 @@
 r"""The global DAE F(t, U, dU/dt) = 0 and its Jacobian: the one place where physics meets PETSc.
 
-Rows of node i (dofs as in :mod:`tts_petsc.mesh`):
+Rows of node i (dofs as in :mod:`tts_petsc.layout`):
 
 * X rows:       dX/dt - V = 0                    (prescribed body: X - X_pres(t) = 0)
 * V rows:       sum_e inertia_X + dE/dX + m_i (dV/dt + grad phi(X_i)) = 0   (Eq. 22, first row;
@@ -27,9 +27,9 @@ from __future__ import annotations
 import numpy as np
 from petsc4py import PETSc
 
-from .mesh import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF
+from .layout import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, V_DOFS, W_DOF, X_DOFS
 from .physics import element as el
-from .physics.gravity import LinearPotential
+from .physics import frame as fr
 from .physics.profiles import climber_path, impulse_acceleration, velocity_jumps
 
 ADD = PETSc.InsertMode.ADD_VALUES
@@ -45,7 +45,7 @@ class TetherProblem:
     field : gravity field (:mod:`tts_petsc.physics.gravity`)
     node_mass : (n_nodes,) lumped masses (satellites, climbers), kg
     prescribed : dict node id -> callable t -> (X, V) for bodies on a prescribed path
-    frame : :class:`~tts_petsc.physics.orbital.RotatingFrame`
+    frame : :class:`~tts_petsc.physics.frame.RotatingFrame`
     node_reference : (n_nodes, 3) reference position O_i of each node in the rotating frame
         (relative to the frame's origin), m.  The X dofs hold x_i = X_rot,i - O_i (small), the V
         dofs the velocity relative to the rotating frame.  Element differences are formed as
@@ -67,17 +67,13 @@ class TetherProblem:
         self.frame = frame
         self._origin = frame.origin
         self.node_reference = np.asarray(node_reference, dtype=float)
-        self._omega = frame.omega_vec
         self._Wx = frame.cross_matrix()
-        # Element inertia is evaluated with velocities relative to c = omega x X0 (the inertial
-        # velocity of the frame's origin): Lagrange's equations of the whole tether are
-        # unchanged if T is replaced by T' = int rho A |v - c|^2 / 2 and a potential
-        # int rho A (dc/dt) . X is added (dc/dt = omega x c); the two differ by a total time
-        # derivative and by -|c|^2 M_tether / 2, which only moves the end nodes' multipliers.
-        # The kernels then see km- and m/s-sized numbers: V - c = u + omega x x.
         self._Wx2 = self._Wx @ self._Wx
-        cdot = np.cross(self._omega, np.cross(self._omega, self._origin))
-        self._frame_field = LinearPotential(tuple(cdot)) if np.any(cdot) else None
+        # Inertia relative to the frame origin's motion (physics/frame.py): its fictitious
+        # potential rho A cdot . X, with cdot = omega x (omega x X0).
+        omega = frame.omega_vec
+        cdot = np.cross(omega, np.cross(omega, self._origin))
+        self._cdot = cdot if np.any(cdot) else None
         self._jumps = [velocity_jumps(c) for c in scene.climbers]
         self._local = mesh.create_local_vector()
         self._local_dot = mesh.create_local_vector()
@@ -90,10 +86,11 @@ class TetherProblem:
         cl, cg = m.cell_local_dofs, m.cell_global_dofs
 
         def rows_q_v(c):
-            rows = np.concatenate([c[:, 0, 3:6], c[:, 1, 3:6], c[:, 0, LAMBDA_DOF:LAMBDA_DOF + 1],
-                                   c[:, 1, LAMBDA_DOF:LAMBDA_DOF + 1]], axis=1)
-            cols_v = np.concatenate([c[:, 0, 3:6], c[:, 1, 3:6], c[:, 0, W_DOF:W_DOF + 1], c[:, 1, W_DOF:W_DOF + 1]], axis=1)
-            cols_q = np.concatenate([c[:, 0, 0:3], c[:, 1, 0:3], c[:, 0, P_DOF:P_DOF + 1], c[:, 1, P_DOF:P_DOF + 1]], axis=1)
+            a, b = c[:, 0], c[:, 1]
+            rows = np.concatenate([a[:, V_DOFS], b[:, V_DOFS], a[:, LAMBDA_DOF:LAMBDA_DOF + 1],
+                                   b[:, LAMBDA_DOF:LAMBDA_DOF + 1]], axis=1)
+            cols_v = np.concatenate([a[:, V_DOFS], b[:, V_DOFS], a[:, W_DOF:W_DOF + 1], b[:, W_DOF:W_DOF + 1]], axis=1)
+            cols_q = np.concatenate([a[:, X_DOFS], b[:, X_DOFS], a[:, P_DOF:P_DOF + 1], b[:, P_DOF:P_DOF + 1]], axis=1)
             return rows, cols_q, cols_v
 
         self.e_rows_local, _, _ = rows_q_v(cl)
@@ -105,8 +102,8 @@ class TetherProblem:
         fixed_node = np.zeros(m.nodes.count, dtype=bool)
         fixed_node[list(self.prescribed)] = True
         mask = np.ones(self.e_rows_local.shape)
-        mask[:, 0:3] *= ~fixed_node[m.cell_nodes[:, 0], None]
-        mask[:, 3:6] *= ~fixed_node[m.cell_nodes[:, 1], None]
+        mask[:, el.XA] *= ~fixed_node[m.cell_nodes[:, 0], None]
+        mask[:, el.XB] *= ~fixed_node[m.cell_nodes[:, 1], None]
         self.e_mask = mask
         own = m.owned
         self.v_local = m.vertex_local_dofs[own]
@@ -119,16 +116,8 @@ class TetherProblem:
         self._cell_Oa = O[m.cell_vertices[:, 0]]
         self._cell_dO = O[m.cell_vertices[:, 1]] - self._cell_Oa
         self._cell_gravity_origin = (self._origin + self._cell_Oa)[:, None, :]
-        if self._frame_field is not None:
-            # The frame's fictitious potential rho A cdot . X is linear: its forces are
-            # F_Xa = F_Xb = rho A l cdot / 2, F_pb = -F_pa = rho A cdot . (x_a + x_b) / 2, and its
-            # Hessian is a constant (X-p blocks +-rho A cdot / 2).
-            cdot = np.asarray(self._frame_field.c)
-            H = np.zeros((8, 8))
-            for X in (slice(0, 3), slice(3, 6)):
-                H[X, 7] = H[7, X] = 0.5 * self.mu_l * cdot
-                H[X, 6] = H[6, X] = -0.5 * self.mu_l * cdot
-            self._frame_hessian = H
+        if self._cdot is not None:
+            self._frame_hessian = fr.frame_hessian(self.mu_l, self._cdot)
 
     # -- helpers -----------------------------------------------------------------------------------
     def material_targets(self, t, h=None):
@@ -170,50 +159,34 @@ class TetherProblem:
     def element_arrays(self, uc, udc=None):
         """(q, v, a) in element-local order from (nc, 2, 9) gathered node blocks of the local
         cells; positions in q relative to each element's first node's reference O_a."""
-        q = np.concatenate([uc[:, 0, 0:3], uc[:, 1, 0:3] + self._cell_dO, uc[:, 0, P_DOF:P_DOF + 1],
-                            uc[:, 1, P_DOF:P_DOF + 1]], axis=1)
-        v = np.concatenate([uc[:, 0, 3:6], uc[:, 1, 3:6], uc[:, 0, W_DOF:W_DOF + 1], uc[:, 1, W_DOF:W_DOF + 1]], axis=1)
+        a_, b_ = uc[:, 0], uc[:, 1]
+        q = np.concatenate([a_[:, X_DOFS], b_[:, X_DOFS] + self._cell_dO, a_[:, P_DOF:P_DOF + 1],
+                            b_[:, P_DOF:P_DOF + 1]], axis=1)
+        v = self._rates(uc)
         if udc is None:
             return q, v
-        a = np.concatenate([udc[:, 0, 3:6], udc[:, 1, 3:6], udc[:, 0, W_DOF:W_DOF + 1], udc[:, 1, W_DOF:W_DOF + 1]], axis=1)
-        return q, v, a
+        return q, v, self._rates(udc)
+
+    @staticmethod
+    def _rates(uc):
+        """(V_a, V_b, w_a, w_b) of (nc, 2, 9) node blocks: velocities, or their rates."""
+        a_, b_ = uc[:, 0], uc[:, 1]
+        return np.concatenate([a_[:, V_DOFS], b_[:, V_DOFS], a_[:, W_DOF:W_DOF + 1], b_[:, W_DOF:W_DOF + 1]], axis=1)
 
     def element_forces(self, q, v, a):
         """Sum of generalised element forces on the momentum rows, (nc, 8), N."""
         f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a, self._cell_Oa))
-        if self._frame_field is not None:
-            f += self._frame_forces(q)
+        if self._cdot is not None:
+            f += fr.frame_forces(self.mu_l, self._cdot, q, self._cell_Oa)
         f += el.elastic(self.EA, q, hessian=False)[0]
         f += el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin, hessian=False)[1]
         if self.eta > 0.0:
             f += el.damping_force(self.EA, self.eta, q, v)
         return f
 
-    def _frame_forces(self, q):
-        """Generalised forces of the fictitious potential rho A cdot . X (see __init__)."""
-        cdot = np.asarray(self._frame_field.c)
-        l = q[:, 7] - q[:, 6]
-        f = np.zeros(q.shape)
-        f[:, 0:3] = f[:, 3:6] = (0.5 * self.mu_l * l)[:, None] * cdot
-        pot = self.mu_l * ((0.5 * (q[:, 0:3] + q[:, 3:6]) + self._cell_Oa) @ cdot)
-        f[:, 6], f[:, 7] = -pot, pot
-        return f
-
     def shifted_motion(self, q, v, a, Oa):
-        """Element velocities and accelerations relative to the frame origin's motion (rotating
-        axes), from positions x = Oa + q_X (relative to the frame's origin) and velocities u
-        relative to the rotating frame:
-        V - c = u + omega x x and dV/dt - dc/dt = du/dt + 2 omega x u + omega x (omega x x).
-        Complex-safe."""
-        dtype = np.result_type(q, v, a)
-        vs = v.astype(dtype)
-        acc = a.astype(dtype)
-        W, W2 = self._Wx, self._Wx2
-        for X, V in ((slice(0, 3), slice(0, 3)), (slice(3, 6), slice(3, 6))):
-            x, u = q[:, X] + Oa, v[:, V]
-            vs[:, V] = u + x @ W.T
-            acc[:, V] = a[:, V] + 2.0 * (u @ W.T) + x @ W2.T
-        return vs, acc
+        """:func:`tts_petsc.physics.frame.shifted_motion` in this problem's frame."""
+        return fr.shifted_motion(q, v, a, Oa, self._Wx, self._Wx2)
 
     def _velocity_dependent(self, x, a, Oa):
         """Forces that need complex-step derivatives: inertia (+ damping), x = [q, v]."""
@@ -231,19 +204,18 @@ class TetherProblem:
         f_loc = np.zeros(u.shape)
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
-            a[:, 6:8] = Pdd[m.cell_vertices]
+            a[:, el.PA:el.PB + 1] = Pdd[m.cell_vertices]
             np.add.at(f_loc, self.e_rows_local, self.element_forces(q, v, a) * self.e_mask)
         un, udn = u[self.v_local], ud[self.v_local]
         fn = np.zeros(un.shape)
-        x, V = un[:, 0:3], un[:, 3:6]
+        x, V = un[:, X_DOFS], un[:, V_DOFS]
         X = self._origin + self.v_O + x
-        mass = self.v_mass[:, None]
-        fn[:, 0:3] = udn[:, 0:3] - V
-        fn[:, 3:6] = mass * (udn[:, 3:6] + 2.0 * (V @ self._Wx.T) + X @ self._Wx2.T + self.field.gradient(X))
+        fn[:, X_DOFS] = udn[:, X_DOFS] - V
+        fn[:, V_DOFS] = fr.point_mass_force(self.v_mass, X, V, udn[:, V_DOFS], self._Wx, self._Wx2, self.field)
         for k in np.flatnonzero(self.v_fixed):
             Xp, Vp = self._prescribed_rotating(self.v_node[k], t)
-            fn[k, 0:3] = X[k] - Xp
-            fn[k, 3:6] = V[k] - Vp
+            fn[k, X_DOFS] = X[k] - Xp
+            fn[k, V_DOFS] = V[k] - Vp
         own = m.owned
         fn[:, P_DOF] = un[:, P_DOF] - P[own]
         fn[:, W_DOF] = un[:, W_DOF] - Pd[own]
@@ -259,15 +231,15 @@ class TetherProblem:
         P.zeroEntries()
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
-            a[:, 6:8] = self.material_targets(t, self._step(ts))[2][m.cell_vertices]
+            a[:, el.PA:el.PB + 1] = self.material_targets(t, self._step(ts))[2][m.cell_vertices]
             x = np.concatenate([q, v], axis=1)
             d = el.complex_step_jacobian(self._velocity_dependent, x, a, self._cell_Oa)
             Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] \
                 + el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin)[2]
-            if self._frame_field is not None:
+            if self._cdot is not None:
                 Jq += self._frame_hessian
             mass = el.mass_matrix(self.mu_l, q)
-            mass[:, :, 6:8] = 0.0          # dw/dt comes from the path, not from dU/dt
+            mass[:, :, el.PA:el.PB + 1] = 0.0          # dw/dt comes from the path, not from dU/dt
             Jv = d[:, :, 8:] + shift * mass
             mask = self.e_mask[:, :, None]
             P.setValuesRCV(self.e_rows_global, self.e_q_global, np.ascontiguousarray(Jq * mask), addv=ADD)
@@ -276,12 +248,13 @@ class TetherProblem:
         nv = len(un)
         B = np.zeros((nv, DOFS_PER_NODE, DOFS_PER_NODE))
         eye = np.eye(3)
-        free = ~self.v_fixed
-        B[:, 0:3, 0:3] = np.where(free[:, None, None], shift * eye, eye)
-        B[:, 0:3, 3:6] = np.where(free[:, None, None], -eye, 0.0)
-        B[:, 3:6, 3:6] = np.where(free[:, None, None], self.v_mass[:, None, None] * (shift * eye + 2.0 * self._Wx), eye)
-        B[:, 3:6, 0:3] = np.where(free[:, None, None],
-                                  self.v_mass[:, None, None] * (self.field.hessian(un[:, 0:3] + self.v_O + self._origin) + self._Wx2), 0.0)
+        free = ~self.v_fixed[:, None, None]
+        dF_dx, dF_du = fr.point_mass_jacobian(self.v_mass, un[:, X_DOFS] + self.v_O + self._origin, shift,
+                                              self._Wx, self._Wx2, self.field)
+        B[:, X_DOFS, X_DOFS] = np.where(free, shift * eye, eye)
+        B[:, X_DOFS, V_DOFS] = np.where(free, -eye, 0.0)
+        B[:, V_DOFS, V_DOFS] = np.where(free, dF_du, eye)
+        B[:, V_DOFS, X_DOFS] = np.where(free, dF_dx, 0.0)
         B[:, P_DOF, P_DOF] = 1.0
         B[:, W_DOF, W_DOF] = 1.0
         B[:, LAMBDA_DOF, LAMBDA_DOF] = -1.0
@@ -304,14 +277,14 @@ class TetherProblem:
         Udot = U.duplicate()
         arr = U.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
         ud = np.zeros_like(arr)
-        ud[:, 0:3] = arr[:, 3:6]
+        ud[:, X_DOFS] = arr[:, V_DOFS]
         Udot.setArray(ud.ravel())
         lam_mask = np.zeros_like(arr)
         lam_mask[:, LAMBDA_DOF] = 1.0
         acc_mask = np.zeros_like(arr)
-        acc_mask[:, 3:6] = 1.0
+        acc_mask[:, V_DOFS] = 1.0
         fixed = np.isin(m.owned_nodes, list(self.prescribed))
-        acc_mask[fixed, 3:6] = 0.0          # prescribed bodies: V rows are V - V_pres(t)
+        acc_mask[fixed, V_DOFS] = 0.0          # prescribed bodies: V rows are V - V_pres(t)
         U0 = U.copy()
         U0.getArray().reshape(-1, DOFS_PER_NODE)[:, LAMBDA_DOF] = 0.0
         F = U.duplicate()
@@ -343,7 +316,7 @@ class TetherProblem:
         ksp.solve(rhs, Z)
         z = Z.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
         U.getArray().reshape(-1, DOFS_PER_NODE)[:, LAMBDA_DOF] = z[:, LAMBDA_DOF]
-        ud[:, 3:6] = z[:, 3:6]
+        ud[:, V_DOFS] = z[:, V_DOFS]
         Udot.setArray(ud.ravel())
         for obj in (ksp, J_u, J_1, F, rhs, Z, L, A, U0):
             obj.destroy()

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from petsc4py import PETSc
 
-from .driver import SolverError, Simulation
+from .driver import Simulation
 from .scene import load_scene, scene_from_dict
 
 SCALE_ENV = "TTS_BENCH_SCALE"
@@ -83,18 +83,6 @@ class Run:
     error: str | None = None
 
 
-def _restore_options(snapshot: dict):
-    """Put the options database back as ``snapshot`` (``Options.getAll()``) had it."""
-    opts = PETSc.Options()
-    current = opts.getAll()
-    for key in current:
-        if key not in snapshot:
-            opts.delValue(key)
-    for key, value in snapshot.items():
-        if current.get(key) != value:
-            opts.setValue(key, value)
-
-
 def _perf(names):
     info = {}
     for name in names:
@@ -105,40 +93,30 @@ def _perf(names):
 
 def run_scene(data: dict, options: dict, label: dict, events=(), force=True) -> Run:
     """Run the scene ``data`` (a ``Scene.to_dict()``-style dict) with the PETSc ``options`` as its
-    ``[petsc]`` table; with ``force`` they are also put into the database, winning over the command
-    line.  The database is restored afterwards.  No files are written."""
+    ``[petsc]`` table; with ``force`` they are also this run's options, winning over the command
+    line (:class:`~tts_petsc.driver.Simulation` ``options``).  No files are written."""
     run = Run(label=label)
     data = dict(data, petsc=dict(options))
-    snapshot = PETSc.Options().getAll()
-    opts = PETSc.Options()
-    sim = None
+    sim = Simulation(scene_from_dict(data), options=options if force else None)
     try:
-        if force:
-            for key, value in options.items():
-                opts[key] = value
-        sim = Simulation(scene_from_dict(data))
         run.options = dict(sim.options)
         before = _perf(events)
-        try:
-            result = sim.run(None, progress=False, keep_frames=True)
-        except SolverError as error:
-            run.error = str(error).splitlines()[0]
-            run.steps = int(sim.ts.getStepNumber())
+        result = sim.run(None, progress=False, raise_on_failure=False)
+        if not result.ok:
+            run.error = result.reason
+            run.steps = result.steps
             return run
         after = _perf(events)
         run.events = {k: (after[k][0] - before[k][0], after[k][1] - before[k][1]) for k in events}
         run.wall, run.steps, run.newton = result.wall_time, result.steps, result.newton_iterations
-        if result.frames:
-            run.times = np.asarray(result.times, float)
-            run.alpha = np.array([f["libration/alpha"] for f in result.frames], float)
-            energy = np.array([f["energy/total"] for f in result.frames], float)
-            work = np.array([f["energy/drive_work"] for f in result.frames], float)
+        if len(result.times):
+            run.times = result.times
+            run.alpha = result.alpha
+            energy, work = result.energy_total, result.drive_work
             run.energy_residual = float(np.max(np.abs(energy - energy[0] - work)))
         return run
     finally:
-        if sim is not None:
-            sim.ts.destroy()
-        _restore_options(snapshot)
+        sim.ts.destroy()
 
 
 def alpha_error(run: Run, ref: Run, t_max: float | None = None) -> np.ndarray:

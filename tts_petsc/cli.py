@@ -102,7 +102,7 @@ def main(argv=None) -> None:
         sim = Simulation(scene)
     except SceneError as error:
         _error(str(error), 2)
-    PETSc.Sys.Print(f"tts-petsc: {scene.name}: {sim.nodes.count - 1} elements, {len(scene.climbers)} "
+    PETSc.Sys.Print(f"tts-petsc: {scene.name}: {sim.state.nodes.count - 1} elements, {len(scene.climbers)} "
                     f"climber(s), t = 0 .. {scene.time.end:g} s, dt = {scene.time.dt:g} s, "
                     f"{PETSc.COMM_WORLD.size} rank(s), TS {sim.ts.getType()}")
     # A batch system's SIGTERM (time limit) ends the run like Ctrl-C: outputs flushed, status

@@ -1,42 +1,45 @@
-"""The time loop: build the discretisation, integrate with PETSc TS, write outputs at the scene's
-cadence, and return a :class:`Result` with a status.
+"""The time loop: build the discretisation, step it with PETSc TS, call the hooks, remesh
+between steps, and return a :class:`~tts_petsc.result.Result` with a status.
+
+:meth:`Simulation.run` reads as the algorithm::
+
+    start hooks, first output
+    until the end time:
+        one time step                     (TS, SNES Newton, KSP)
+        step hooks                        (solver statistics, drive work, progress, remesh plan)
+        output hooks if an output is due  (series, energy balance, files, user hooks)
+        divide or merge if one is planned (rebuild mesh, problem and TS from the run state)
+    finish hooks
+
+Everything the loop carries from one step to the next is in :attr:`Simulation.state`, a
+:class:`~tts_petsc.run_state.RunState`; the discretisation (mesh, problem, vectors, TS) is
+rebuilt from it after a remesh.
 """
 from __future__ import annotations
 
-import json
 import subprocess
 import time as wallclock
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from petsc4py import PETSc
 
 from . import __version__
+from . import monitors
 from .assembly import TetherProblem
-from . import remesh
-from .initial import build_nodes, initial_state, node_masses
-from .io.results import ResultWriter
-from .mesh import CLIMBER, LAMBDA_DOF, NodeList, TetherMesh
-from .monitors import Diagnostics
-from .physics.orbital import RotatingFrame
+from .diagnostics import Diagnostics
+from .initial import CircularMotion, build_nodes, initial_state, node_masses
+from .layout import CLIMBER, LAMBDA_DOF, P_DOF, W_DOF, X_DOFS, NodeList
+from .mesh import TetherMesh
+from .physics.frame import RotatingFrame
+from .physics.gravity import field_for, model_for
+from .result import Result
+from .run_state import RunState
 from .solver import create_ts, effective_options, remove_options
 
 
 class SolverError(RuntimeError):
-    """A nonlinear or time-step solve failed; the message gives the time, the reason, a hint."""
-
-
-@dataclass
-class Result:
-    status: str
-    output_dir: Path | None
-    times: list = field(default_factory=list)
-    frames: list = field(default_factory=list)
-    steps: int = 0
-    newton_iterations: int = 0
-    wall_time: float = 0.0
-    remesh_events: list = field(default_factory=list)
+    """A nonlinear or time-step solve failed; the message gives the time, the reasons, a hint."""
 
 
 def git_revision():
@@ -48,214 +51,267 @@ def git_revision():
         return "unknown"
 
 
-class Simulation:
-    """One scene: set-up, stepping, outputs; the discretisation is rebuilt when the mesh is
-    divided or merged (``[remesh]``)."""
+def _reason_name(enum, value):
+    names = [k for k, v in vars(enum).items() if not k.startswith("_") and v == value and k != "ITERATING"]
+    return names[0] if names else str(value)
 
-    def __init__(self, scene, comm=PETSc.COMM_WORLD):
+
+class Simulation:
+    """One scene: set-up, stepping, hooks; the discretisation is rebuilt when the mesh is
+    divided or merged (``[remesh]``).
+
+    Parameters
+    ----------
+    scene : Scene
+    comm : PETSc communicator (default ``PETSc.COMM_WORLD``)
+    options : dict, optional
+        PETSc options (names without the dash) for this run only: they win over the scene's
+        ``[petsc]`` table and the command line while this run's solvers are configured.
+    """
+
+    def __init__(self, scene, comm=None, options=None):
         self.scene = scene
-        self.comm = comm
+        self.comm = PETSc.COMM_WORLD if comm is None else comm
+        self.run_options = dict(options or {})
+        self.gravity = model_for(scene.gravity.model)
+        self.field = field_for(scene.gravity, scene.orbit)
         nodes = build_nodes(scene)
-        full, _, prescribed, self.omega, self.field = initial_state(scene, nodes)
-        # Prescribed bodies by name: their node ids change when nodes are inserted.
-        self._motions = {("main" if node == 0 else "sub"): motion for node, motion in prescribed.items()}
-        origin = np.array([scene.orbit.radius, 0.0, 0.0]) if scene.gravity.model == "central" else np.zeros(3)
-        self.frame = RotatingFrame(origin, self.omega)
-        self.remesh_events = []
+        full, _, prescribed, omega, _ = initial_state(scene, nodes)
+        names = {0: "main", nodes.count - 1: "sub"}
+        self.state = RunState(time=0.0, nodes=nodes, state=full, omega=omega,
+                              prescribed_start={names[k]: m.X0 for k, m in prescribed.items()})
+        self.frame = RotatingFrame(self.gravity.frame_origin(scene.orbit), omega)
+        self.pending_remesh = None
+        self.last_dt = 0.0
+        self.ts = None
         self._build(nodes, full, 0.0)
+
+    # -- the discretisation --------------------------------------------------------------------
+    def _prescribed(self, nodes):
+        """Prescribed motions by node id (a body's node id changes when nodes are inserted)."""
+        motions = {}
+        for name, X0 in self.state.prescribed_start.items():
+            motions[0 if name == "main" else nodes.count - 1] = CircularMotion(X0, self.state.omega)
+        return motions
 
     def _build(self, nodes, full, t):
         """Mesh, problem, diagnostics, state vectors and TS for a node list and an absolute state
         (n_nodes, 9) at time t."""
         scene, comm = self.scene, self.comm
-        nodes = NodeList(material=full[:, 6].copy(), kind=nodes.kind, climber=nodes.climber)
-        self.nodes = nodes
+        nodes = NodeList(material=full[:, P_DOF].copy(), kind=nodes.kind, climber=nodes.climber)
+        self.state.nodes = nodes
         mass = node_masses(scene, nodes)
-        prescribed = {}
-        if "main" in self._motions:
-            prescribed[0] = self._motions["main"]
-        if "sub" in self._motions:
-            prescribed[nodes.count - 1] = self._motions["sub"]
+        prescribed = self._prescribed(nodes)
         # Each node's reference position is its rotating-frame position now; the state holds the
         # (small) displacement from it (see TetherProblem).
         rotating = self.frame.from_inertial(t, full)
-        self.reference = rotating[:, 0:3].copy()
-        rotating[:, 0:3] = 0.0
+        self.reference = rotating[:, X_DOFS].copy()
+        rotating[:, X_DOFS] = 0.0
         self.mesh = TetherMesh(nodes, comm)
         self.problem = TetherProblem(scene, self.mesh, self.field, mass, prescribed, self.frame, self.reference)
         self.diagnostics = Diagnostics(scene, nodes, mass, self.field, prescribed)
         self.U = self.mesh.create_global_vector()
         self.mesh.scatter(rotating, self.U)
         self.Udot0 = self.problem.consistent_initial_rates(t, self.U)
-        self.options, inserted = effective_options(scene.petsc_options(), comm)
+        self.options, inserted = effective_options(scene.petsc_options(), comm, self.run_options)
         try:
             self.ts = create_ts(self.problem, self.mesh, scene, comm)
         finally:
             remove_options(inserted)
         self.ts.setTime(t)
+        self.ts.setSolution(self.U)
+        self.ts.setErrorIfStepFails(False)
         owned = self.mesh.owned_nodes
-        self._owned_climber_rows = np.flatnonzero(self.nodes.kind[owned] == CLIMBER)
+        self._owned_climber_rows = np.flatnonzero(nodes.kind[owned] == CLIMBER)
 
-    def _rotating(self, displaced):
-        """Node-ordered state with displacements -> positions relative to the frame's origin."""
-        out = displaced.copy()
-        out[:, 0:3] += self.reference
+    # -- views of the state ----------------------------------------------------------------------
+    def rotating_state(self):
+        """Node-ordered state on every rank, positions relative to the frame's origin (rotating
+        axes), velocities relative to the rotating frame."""
+        out = self.mesh.gather(self.U)
+        out[:, X_DOFS] += self.reference
         return out
 
-    def absolute_state(self, t, U):
-        """Node-ordered absolute state on every rank."""
-        return self.frame.to_inertial(t, self._rotating(self.mesh.gather(U)))
+    def absolute_state(self):
+        """Node-ordered absolute (inertial) state on every rank (collective)."""
+        return self.frame.to_inertial(self.state.time, self.rotating_state())
 
-    def drive_power(self, U):
+    def run_state(self) -> RunState:
+        """The run state with its ``state`` array gathered now (collective)."""
+        self.state.state = self.absolute_state()
+        return self.state
+
+    def drive_power(self):
         """sum_j lambda_j w_j over the climbers (W), reduced over ranks."""
-        arr = U.getArray(readonly=True).reshape(-1, 9)[self._owned_climber_rows]
-        local = float((arr[:, LAMBDA_DOF] * arr[:, 7]).sum())
+        arr = self.U.getArray(readonly=True).reshape(-1, 9)[self._owned_climber_rows]
+        local = float((arr[:, LAMBDA_DOF] * arr[:, W_DOF]).sum())
         return self.comm.tompi4py().allreduce(local)
 
-    def _remesh(self, t, action):
-        """Apply a divide or merge at time t and rebuild; returns the event record."""
-        full = self.absolute_state(t, self.U)
-        parts_before = self.diagnostics.energies(full)
-        nodes, new_full = remesh.apply(action, self.nodes, full, self.scene.tether.linear_density,
+    def output_frame(self):
+        """The diagnostics of README "Outputs" now, on rank 0 (None on other ranks)."""
+        displaced = self.mesh.gather(self.U, root_only=True)
+        if self.comm.rank != 0:
+            return None
+        t = self.state.time
+        rotating = displaced.copy()
+        rotating[:, X_DOFS] += self.reference
+        full = self.frame.to_inertial(t, rotating)
+        frame = self.diagnostics.frame(full, displaced, self.reference)
+        frame["energy/drive_work"] = self.state.drive_work
+        return frame
+
+    def provenance(self) -> dict:
+        return monitors.provenance(self.scene, self.options, __version__, git_revision(), self.comm.size)
+
+    def print(self, text):
+        PETSc.Sys.Print(text, comm=self.comm)
+
+    # -- the algorithm ---------------------------------------------------------------------------------
+    def at_end(self) -> bool:
+        return self.state.time >= self.scene.time.end - 1e-9 * self.scene.time.dt
+
+    def output_due(self) -> bool:
+        dt = self.last_dt
+        return self.state.time >= self.state.next_output - 1e-9 * dt or self.at_end()
+
+    def step(self):
+        """One time step of the TS; raises :class:`SolverError` if it fails."""
+        ts = self.ts
+        t0 = ts.getTime()
+        remaining = self.scene.time.end - t0
+        if remaining < ts.getTimeStep():
+            ts.setTimeStep(remaining)
+        try:
+            ts.step()
+        except PETSc.Error as error:
+            raise SolverError(f"PETSc error at t = {t0:.6g} s: {error}") from error
+        if ts.getConvergedReason() < 0:
+            snes = ts.getSNES()
+            raise SolverError(
+                f"time step from t = {t0:.6g} s failed: TS {_reason_name(PETSc.TS.ConvergedReason, ts.getConvergedReason())}, "
+                f"SNES {_reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())} after "
+                f"{snes.getIterationNumber()} Newton iterations; try a smaller time.dt, -snes_max_it 20, "
+                f"or -snes_monitor to see the residuals")
+        self.state.time = ts.getTime()
+        self.last_dt = self.state.time - t0
+        ts.monitor(ts.getStepNumber(), self.state.time, self.U)
+
+    def _output(self, hooks):
+        frame = self.output_frame()
+        for hook in hooks:
+            hook.output(self, frame)
+        self.state.outputs += 1
+        self.state.next_output += self.scene.time.output
+
+    def remesh(self, action):
+        """Apply a divide or merge now and rebuild the discretisation; returns the event."""
+        from . import remesh
+        t = self.state.time
+        full = self.absolute_state()
+        before = sum(self.diagnostics.energies(full))
+        nodes, new_full = remesh.apply(action, self.state.nodes, full, self.scene.tether.linear_density,
                                        self.problem.node_mass)
         self.ts.destroy()
         self._build(nodes, new_full, t)
-        parts_after = self.diagnostics.energies(new_full)
-        before, after = sum(parts_before), sum(parts_after)
-        self._last_parts = (parts_before, parts_after)
+        after = sum(self.diagnostics.energies(new_full))
         event = {"time": t, "kind": action.kind, "material_coordinate": action.material,
                  "energy_before": before, "energy_after": after, "nodes_after": nodes.count}
-        self.remesh_events.append(event)
+        self.state.remesh_events.append(event)
+        self.state.drive_power = None
         return event
 
-    def run(self, output_dir=None, progress=True, keep_frames=False):
-        scene, comm = self.scene, self.comm
-        rank0 = comm.rank == 0
-        writer = xdmf = None
-        if output_dir is not None and rank0:
-            from .io.xdmf import TetherXdmfWriter
-            output_dir = Path(output_dir)
-            writer = ResultWriter(output_dir / "result.h5", {
-                "scene": json.dumps(scene.to_dict()), "petsc_options": json.dumps(self.options),
-                "version": __version__, "git_revision": git_revision(), "mpi_size": comm.size,
-                "source": scene.source})
-            xdmf = TetherXdmfWriter(output_dir)
-        result = Result(status="running", output_dir=output_dir)
-        steps = {k: [] for k in ("time", "dt", "newton_iterations", "linear_iterations", "converged_reason", "wall_time")}
-        out_dt = scene.time.output
-        state = {"next_out": 0.0, "work": 0.0, "power": None, "last_print": wallclock.perf_counter(),
-                 "t_prev": None, "steps": 0, "pending": None}
+    def default_hooks(self, output_dir=None, progress=True, keep_frames=False):
+        """The run's own hooks, only those the scene and the call need."""
+        statistics = monitors.SolverStatistics()
+        hooks = [statistics, monitors.DriveWork()]
+        if progress:
+            hooks.append(monitors.Progress())
+        if self.scene.remesh is not None:
+            hooks.append(monitors.RemeshPlanner())
+        hooks += [monitors.Series(keep_frames), monitors.EnergyBalance()]
+        if output_dir is not None:
+            hooks.append(monitors.OutputFiles(output_dir, statistics))
+        return hooks
+
+    def run(self, output_dir=None, progress=True, keep_frames=False, hooks=(), raise_on_failure=True):
+        """Integrate to ``time.end``; write outputs to ``output_dir`` if given.
+
+        ``hooks``: user hooks (:class:`tts_petsc.monitors.Hook` or callables ``f(sim, frame)``),
+        called after the built-in ones.  A solver failure raises :class:`SolverError` or, with
+        ``raise_on_failure=False``, returns a result with status ``"failed"`` and its reason.
+        Ctrl-C (KeyboardInterrupt) always propagates, after the finish hooks have run.
+        """
+        hooks = self.default_hooks(output_dir, progress, keep_frames) + [monitors.as_hook(h) for h in hooks]
+        result = Result(status="running", output_dir=None if output_dir is None else Path(output_dir))
         start = wallclock.perf_counter()
-
-        def output(t, U):
-            displaced = self.mesh.gather(U, root_only=True)
-            if rank0:
-                full = self.frame.to_inertial(t, self._rotating(displaced))
-                frame = self.diagnostics.frame(full, displaced, self.reference)
-                frame["energy/drive_work"] = state["work"]
-                if writer:
-                    writer.write_output(t, frame)
-                    xdmf.write(t, frame["tether/position_orbital"],
-                               {"material_coordinate": full[:, 6], "velocity": full[:, 3:6],
-                                "node_kind": self.nodes.kind.astype(np.int32)},
-                               {"tension": frame["tether/element_tension"], "strain": frame["tether/element_strain"]})
-                result.times.append(t)
-                if keep_frames:
-                    result.frames.append(frame)
-            state["next_out"] += out_dt
-
-        def monitor(ts_, step, t, U):
-            if state["t_prev"] is None:            # the initial state
-                state["t_prev"] = t
-                output(t, U)
-                return
-            if t <= state["t_prev"]:               # a restarted TS reports its first state again
-                return
-            snes = ts_.getSNES()
-            dt = t - state["t_prev"]
-            state["t_prev"] = t
-            power = self.drive_power(U)
-            left = state["power"] if state["power"] is not None else power
-            state["work"] += 0.5 * dt * (left + power)     # trapezoid
-            state["power"] = power
-            state["steps"] += 1
-            steps["time"].append(t)
-            steps["dt"].append(dt)
-            steps["newton_iterations"].append(snes.getIterationNumber())
-            steps["linear_iterations"].append(snes.getLinearSolveIterations())
-            steps["converged_reason"].append(int(snes.getConvergedReason()))
-            steps["wall_time"].append(wallclock.perf_counter() - start)
-            result.steps = state["steps"]
-            result.newton_iterations += snes.getIterationNumber()
-            if t >= state["next_out"] - 1e-9 * dt or t >= scene.time.end - 1e-9 * dt:
-                output(t, U)
-                if writer:
-                    writer.write_steps(steps)
-                    for v in steps.values():
-                        v.clear()
-            now = wallclock.perf_counter()
-            if progress and now - state["last_print"] > 10.0:
-                state["last_print"] = now
-                PETSc.Sys.Print(f"  t = {t:10.2f} s / {scene.time.end:g} s ({100 * t / scene.time.end:5.1f} %), "
-                                f"step {state['steps']}, {self.nodes.count - 1} elements, "
-                                f"{len(self.remesh_events)} remesh events, {now - start:7.1f} s wall", comm=comm)
-
-        def post_step(ts_):
-            """Stop the TS when the mesh must be divided or merged."""
-            t = ts_.getTime()
-            if t >= scene.time.end - 1e-9 * scene.time.dt:
-                return
-            # Lengths, w and kink distances are rotation-invariant: rotating-frame positions do.
-            rotating = self._rotating(self.mesh.gather(ts_.getSolution()))
-            action = remesh.plan(self.nodes, rotating, scene.remesh, scene.climbers)
-            if action is not None:
-                state["pending"] = action
-                ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
-
         try:
-            while True:
-                ts = self.ts
-                ts.setMonitor(monitor)
-                if scene.remesh is not None:
-                    ts.setPostStep(post_step)
-                ts.setSolution(self.U)
-                try:
-                    ts.solve(self.U)
-                except PETSc.Error as error:
-                    raise SolverError(f"PETSc error at t = {ts.getTime():.6g} s: {error}") from error
-                reason = ts.getConvergedReason()
-                if reason < 0:
-                    snes = ts.getSNES()
-                    raise SolverError(
-                        f"time step failed at t = {ts.getTime():.6g} s: TS reason {reason}, SNES reason "
-                        f"{snes.getConvergedReason()} after {snes.getIterationNumber()} Newton iterations; "
-                        f"try a smaller time.dt, -snes_max_it 20, or -snes_monitor to see the residuals")
-                if state["pending"] is None:
-                    break
-                action, state["pending"] = state["pending"], None
-                self._remesh(ts.getTime(), action)
-                state["power"] = None
+            for hook in hooks:
+                hook.start(self)
+            self.ts.monitor(self.ts.getStepNumber(), self.state.time, self.U)
+            self._output(hooks)
+            while not self.at_end():
+                self.step()
+                for hook in hooks:
+                    hook.step(self)
+                if self.output_due():
+                    self._output(hooks)
+                if self.pending_remesh is not None:
+                    action, self.pending_remesh = self.pending_remesh, None
+                    event = self.remesh(action)
+                    for hook in hooks:
+                        hook.remesh(self, event)
             result.status = "completed"
         except KeyboardInterrupt:
             result.status = "interrupted"
             raise
-        except SolverError:
+        except SolverError as error:
             result.status = "failed"
-            raise
+            result.reason = str(error).splitlines()[0]
+            if raise_on_failure:
+                raise
         finally:
-            result.wall_time = wallclock.perf_counter() - start
-            result.remesh_events = list(self.remesh_events)
-            if writer:
-                writer.write_steps(steps)
-                writer.write_remesh(self.remesh_events)
-                writer.set(status=result.status, wall_time=result.wall_time, steps=result.steps,
-                           remesh_events=len(self.remesh_events))
-                writer.close()
-                xdmf.close()
+            self._finish(result, hooks, start)
         return result
 
+    def _finish(self, result, hooks, start):
+        state = self.state
+        result.wall_time = wallclock.perf_counter() - start
+        result.steps, result.newton_iterations = state.steps, state.newton_iterations
+        result.linear_iterations = state.linear_iterations
+        result.remesh_events = list(state.remesh_events)
+        result.figures.update(wall_time=result.wall_time, steps=state.steps,
+                              newton_iterations=state.newton_iterations,
+                              remesh_events=len(state.remesh_events))
+        for hook in hooks:
+            hook.finish(self, result)
 
-def simulate(scene, output_dir=None, comm=PETSc.COMM_WORLD, progress=False, keep_frames=False):
-    """Run a scene; write outputs to ``output_dir`` if given; return a :class:`Result`."""
-    sim = Simulation(scene, comm)
-    return sim.run(output_dir, progress=progress, keep_frames=keep_frames)
+
+def simulate(scene, output_dir=None, hooks=(), options=None, comm=None, progress=False, keep_frames=False,
+             raise_on_failure=True) -> Result:
+    """Run a scene and return its :class:`~tts_petsc.result.Result`.
+
+    Parameters
+    ----------
+    scene : Scene
+        From :func:`tts_petsc.load_scene` or :func:`tts_petsc.scene_from_dict`.
+    output_dir : path, optional
+        Write ``result.h5``, ``tether.xdmf`` and ``tether.h5`` there (README "Outputs"); the
+        caller decides about existing files (the command line refuses to overwrite).
+    hooks : sequence
+        :class:`tts_petsc.Hook` objects or callables ``f(sim, frame)`` called at output times.
+    options : dict, optional
+        PETSc options for this run only (``{"ts_type": "bdf", "ts_bdf_order": 2}``), names
+        without the dash; they win over the scene's ``[petsc]`` and the command line.
+    comm : PETSc communicator, optional
+        Default ``PETSc.COMM_WORLD``.
+    progress : bool
+        A progress line every 10 s of wall time.
+    keep_frames : bool
+        Keep every output's full diagnostics in ``Result.frames``.
+    raise_on_failure : bool
+        If False, a solver failure returns a result with ``status == "failed"`` and ``reason``
+        instead of raising :class:`SolverError`.
+    """
+    sim = Simulation(scene, comm, options)
+    return sim.run(output_dir, progress=progress, keep_frames=keep_frames, hooks=hooks,
+                   raise_on_failure=raise_on_failure)

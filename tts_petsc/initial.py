@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import CLIMBER, MAIN, NORMAL, SUB, NodeList, DOFS_PER_NODE
+from .layout import CLIMBER, MAIN, NORMAL, SUB, NodeList, DOFS_PER_NODE
 from .physics import element as el
 from .physics.gravity import field_for
 from .physics.profiles import climber_path
@@ -85,8 +85,8 @@ def build_nodes(scene):
 def node_masses(scene, nodes):
     """Lumped mass at each node (satellites, climbers), kg."""
     m = np.zeros(nodes.count)
-    m[nodes.kind == MAIN] = scene.main.mass
-    m[nodes.kind == SUB] = scene.sub.mass
+    m[nodes.kind == MAIN] = scene.main.mass or 0.0       # None: a prescribed body's mass is moot
+    m[nodes.kind == SUB] = scene.sub.mass or 0.0
     for i in np.flatnonzero(nodes.kind == CLIMBER):
         m[i] = scene.climbers[nodes.climber[i]].mass
     return m

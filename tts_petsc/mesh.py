@@ -7,33 +7,15 @@ node's material-coordinate constraint (C1 for a climber's moving node, C2 for a 
 
 The node list (material coordinates and kinds, in tether order) is known on every rank; the
 DMPlex is built on rank 0 and distributed, so a remesh is a rebuild from a new node list and a
-parallel run differs only in the partition.  Node kinds and climber numbers are DMLabels.
+parallel run differs only in the partition.  Node kinds are DMLabels.  The vocabulary (dof
+layout, node kinds, the node list) is in :mod:`tts_petsc.layout`, which needs no PETSc.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from petsc4py import PETSc
 
-DOFS_PER_NODE = 9
-#: Offsets of the dofs inside a node's 9-dof block.
-X_DOFS, V_DOFS, P_DOF, W_DOF, LAMBDA_DOF = slice(0, 3), slice(3, 6), 6, 7, 8
-
-MAIN, SUB, NORMAL, CLIMBER = 0, 1, 2, 3
-KIND_NAMES = {MAIN: "main", SUB: "sub", NORMAL: "normal", CLIMBER: "climber"}
-
-
-@dataclass(frozen=True)
-class NodeList:
-    """Global description of the nodes in tether order (p increasing from the main satellite)."""
-    material: np.ndarray      #: (n+1,) material coordinates at creation, m
-    kind: np.ndarray          #: (n+1,) MAIN, SUB, NORMAL or CLIMBER
-    climber: np.ndarray       #: (n+1,) climber index at CLIMBER nodes, -1 elsewhere
-
-    @property
-    def count(self):
-        return len(self.material)
+from .layout import DOFS_PER_NODE, LAMBDA_DOF, STATE_DOFS, NodeList
 
 
 class TetherMesh:
@@ -82,15 +64,15 @@ class TetherMesh:
         section = PETSc.Section().create(comm=self.comm)
         section.setNumFields(2)
         section.setFieldName(0, "state")
-        section.setFieldComponents(0, 8)
+        section.setFieldComponents(0, STATE_DOFS)
         section.setFieldName(1, "multiplier")
-        section.setFieldComponents(1, 1)
+        section.setFieldComponents(1, DOFS_PER_NODE - STATE_DOFS)
         section.setChart(*dm.getChart())
         v_start, v_end = dm.getDepthStratum(0)
         for v in range(v_start, v_end):
             section.setDof(v, DOFS_PER_NODE)
-            section.setFieldDof(v, 0, 8)
-            section.setFieldDof(v, 1, 1)
+            section.setFieldDof(v, 0, STATE_DOFS)
+            section.setFieldDof(v, 1, DOFS_PER_NODE - STATE_DOFS)
         section.setUp()
         # petsc4py >= 3.19 names it setLocalSection; 3.18 has setSection.
         (dm.setLocalSection if hasattr(dm, "setLocalSection") else dm.setSection)(section)
@@ -143,7 +125,7 @@ class TetherMesh:
         """Global index sets of the ``state`` and ``multiplier`` fields (for PCFIELDSPLIT)."""
         rstart = self.create_global_vector().getOwnershipRange()[0]
         base = self.owned_offset + rstart
-        state = (base[:, None] + np.arange(8)).ravel().astype(PETSc.IntType)
+        state = (base[:, None] + np.arange(STATE_DOFS)).ravel().astype(PETSc.IntType)
         mult = (base + LAMBDA_DOF).astype(PETSc.IntType)
         return (PETSc.IS().createGeneral(state, comm=self.comm),
                 PETSc.IS().createGeneral(mult, comm=self.comm))

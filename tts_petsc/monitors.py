@@ -1,105 +1,263 @@
-"""Diagnostics of a whole-tether state: energies, centre of mass, orbital-frame quantities,
-libration angles, climber forces.  Pure numpy on node-ordered (n_nodes, 9) arrays (the gathered
-state on rank 0), so they cost nothing between output times.
+"""Hooks: what happens around the time steps of a run, each with its own cadence.
+
+The time loop (:meth:`tts_petsc.driver.Simulation.run`) calls, on every rank and in list order,
+
+* ``start(sim)`` once, after set-up and before the first output;
+* ``step(sim)`` after every accepted time step;
+* ``output(sim, frame)`` at output times (``time.output``), with ``frame`` the diagnostics dict
+  of README "Outputs" on rank 0 and None on the other ranks;
+* ``remesh(sim, event)`` after a divide or merge (``event``: a record of ``/remesh``);
+* ``finish(sim, result)`` once at the end, whatever the status (completed, failed, interrupted).
+
+``sim`` is the :class:`~tts_petsc.driver.Simulation`: ``sim.state`` is its
+:class:`~tts_petsc.run_state.RunState` (time, drive work, counters, ...), ``sim.scene`` the scene.
+A user hook subclasses :class:`Hook`; a plain callable ``f(sim, frame)`` is an output hook.
+The built-in hooks below are the run's own bookkeeping; a scene pays only for those it needs
+(no remesh planning without ``[remesh]``, no files without an output directory).
 """
 from __future__ import annotations
 
+import json
+import time as wallclock
+from pathlib import Path
+
 import numpy as np
 
-from .mesh import CLIMBER, LAMBDA_DOF
-from .physics import element as el
-from .physics.orbital import libration_angles, orbital_axes
+from .result import SERIES
 
 
-def element_arrays(state):
-    """Element (q, v) from a node-ordered state (n, 9)."""
-    q = np.concatenate([state[:-1, 0:3], state[1:, 0:3], state[:-1, 6:7], state[1:, 6:7]], axis=1)
-    v = np.concatenate([state[:-1, 3:6], state[1:, 3:6], state[:-1, 7:8], state[1:, 7:8]], axis=1)
-    return q, v
+class Hook:
+    """Base class of hooks: override the events you need (module doc)."""
+
+    def start(self, sim):
+        pass
+
+    def step(self, sim):
+        pass
+
+    def output(self, sim, frame):
+        pass
+
+    def remesh(self, sim, event):
+        pass
+
+    def finish(self, sim, result):
+        pass
 
 
-class Diagnostics:
-    """Computes the output quantities of README "Outputs" from a whole-tether state."""
+class OutputFunction(Hook):
+    """A callable ``f(sim, frame)`` run at output times."""
 
-    def __init__(self, scene, nodes, node_mass, field, prescribed):
-        self.scene = scene
-        self.nodes = nodes
-        self.mass = np.asarray(node_mass, float)
-        self.field = field
-        self.mu_l = scene.tether.linear_density
-        self.EA = scene.tether.axial_stiffness
-        self.fixed_main = 0 in prescribed
-        self.climber_nodes = np.flatnonzero(nodes.kind == CLIMBER)
-        order = np.argsort(nodes.climber[self.climber_nodes])
-        self.climber_nodes = self.climber_nodes[order]          # indexed by climber number
+    def __init__(self, function):
+        self.function = function
 
-    @staticmethod
-    def local_elements(displaced, reference):
-        """Element coordinates with differences formed as (O_b - O_a) + (x_b - x_a) from node
-        displacements x and reference positions O (precise strain of short elements)."""
-        q, _ = element_arrays(displaced)
-        q[:, 3:6] += reference[1:] - reference[:-1]
-        return q
+    def output(self, sim, frame):
+        self.function(sim, frame)
 
-    def energies(self, state, local=None):
-        """Kinetic, strain and gravitational energy (J); strain from the element coordinates
-        ``local`` when given (see :meth:`local_elements`)."""
-        q, v = element_arrays(state)
-        X, V = state[:, 0:3], state[:, 3:6]
-        kinetic = el.kinetic_energy(self.mu_l, q, v).sum() + 0.5 * (self.mass * (V * V).sum(1)).sum()
-        strain = el.strain_energy(self.EA, q if local is None else local).sum()
-        gravity = el.gravity(self.mu_l, self.field, q, self.scene.gravity.quadrature, hessian=False)[0].sum() \
-            + (self.mass * self.field.potential(X)).sum()
-        return kinetic, strain, gravity
 
-    def angular_momentum(self, state):
-        q, v = element_arrays(state)
-        X, V = state[:, 0:3], state[:, 3:6]
-        return el.angular_momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * np.cross(X, V)).sum(0)
+def as_hook(hook) -> Hook:
+    if isinstance(hook, Hook):
+        return hook
+    if callable(hook):
+        return OutputFunction(hook)
+    raise TypeError(f"hooks: {hook!r} is neither a Hook nor a callable f(sim, frame)")
 
-    def centre_of_mass(self, state):
-        """CM position and velocity; with a fixed (dominant) main satellite, the main satellite's."""
-        if self.fixed_main:
-            return state[0, 0:3].copy(), state[0, 3:6].copy()
-        q, v = element_arrays(state)
-        m_el = self.mu_l * (q[:, 7] - q[:, 6])
-        X, V = state[:, 0:3], state[:, 3:6]
-        M = m_el.sum() + self.mass.sum()
-        r = (m_el[:, None] * 0.5 * (q[:, 0:3] + q[:, 3:6])).sum(0) + (self.mass[:, None] * X).sum(0)
-        p = el.momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * V).sum(0)
-        return r / M, p / M
 
-    def frame(self, state, displaced=None, reference=None):
-        """Everything an output time records, as a dict of numpy arrays.
+class SolverStatistics(Hook):
+    """Counters of the run state (steps, Newton and linear iterations) and the per-step records
+    of ``/solver`` (time, dt, iterations, converged reason, wall time), kept until taken."""
 
-        ``displaced`` and ``reference``: the same state as node displacements from reference
-        positions (rotating frame); strains are then computed from small numbers."""
-        X = state[:, 0:3]
-        r_cm, v_cm = self.centre_of_mass(state)
-        if self.scene.gravity.model == "uniform":
-            axes = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])   # Z_o along g
-        else:
-            axes = orbital_axes(r_cm, v_cm)
-        X_orb = (X - r_cm) @ axes.T
-        chain = np.concatenate([[0], self.climber_nodes, [len(state) - 1]])
-        alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
-        local = None if displaced is None else self.local_elements(displaced, reference)
-        q = element_arrays(state)[0] if local is None else local
-        tension = el.tension(self.EA, q)
-        kinetic, strain, gravity = self.energies(state, local)
-        cn = self.climber_nodes
-        return {
-            "libration/alpha": alpha, "libration/beta": beta,
-            "climbers/material_coordinate": state[cn, 6],
-            "climbers/position_orbital": X_orb[cn],
-            "climbers/drive_force": state[cn, LAMBDA_DOF],
-            "climbers/tension_adjacent": np.stack([tension[cn - 1], tension[cn]], axis=-1) if len(cn) else np.zeros((0, 2)),
-            "satellites/position_orbital": X_orb[[0, -1]],
-            "cm/position_inertial": r_cm, "cm/radius": np.linalg.norm(r_cm),
-            "energy/kinetic": kinetic, "energy/strain": strain, "energy/gravity": gravity,
-            "energy/total": kinetic + strain + gravity,
-            "angular_momentum": self.angular_momentum(state),
-            "tether/position_inertial": X, "tether/position_orbital": X_orb,
-            "tether/velocity_inertial": state[:, 3:6], "tether/material_coordinate": state[:, 6],
-            "tether/element_tension": tension, "tether/element_strain": el.strain(q),
-        }
+    FIELDS = ("time", "dt", "newton_iterations", "linear_iterations", "converged_reason", "wall_time")
+
+    def __init__(self):
+        self.records = {k: [] for k in self.FIELDS}
+        self._start = wallclock.perf_counter()
+
+    def start(self, sim):
+        self._start = wallclock.perf_counter()
+
+    def step(self, sim):
+        snes = sim.ts.getSNES()
+        newton, linear = snes.getIterationNumber(), snes.getLinearSolveIterations()
+        state = sim.state
+        state.steps += 1
+        state.newton_iterations += newton
+        state.linear_iterations += linear
+        r = self.records
+        r["time"].append(state.time)
+        r["dt"].append(sim.last_dt)
+        r["newton_iterations"].append(newton)
+        r["linear_iterations"].append(linear)
+        r["converged_reason"].append(int(snes.getConvergedReason()))
+        r["wall_time"].append(wallclock.perf_counter() - self._start)
+
+    def take(self) -> dict:
+        """The records since the last call (and forget them)."""
+        taken = {k: list(v) for k, v in self.records.items()}
+        for v in self.records.values():
+            v.clear()
+        return taken
+
+
+class DriveWork(Hook):
+    """Integrates the climbers' drive power sum_j lambda_j w_j over each step (trapezoid) into
+    ``sim.state.drive_work``: the right-hand side of the energy balance."""
+
+    def step(self, sim):
+        state = sim.state
+        power = sim.drive_power()
+        left = state.drive_power if state.drive_power is not None else power
+        state.drive_work += 0.5 * sim.last_dt * (left + power)
+        state.drive_power = power
+
+
+class Progress(Hook):
+    """One line every ``seconds`` of wall time (rank 0)."""
+
+    def __init__(self, seconds=10.0):
+        self.seconds = seconds
+        self._start = self._last = wallclock.perf_counter()
+
+    def start(self, sim):
+        self._start = self._last = wallclock.perf_counter()
+
+    def step(self, sim):
+        now = wallclock.perf_counter()
+        if now - self._last <= self.seconds:
+            return
+        self._last = now
+        s, end = sim.state, sim.scene.time.end
+        sim.print(f"  t = {s.time:10.2f} s / {end:g} s ({100 * s.time / end:5.1f} %), step {s.steps}, "
+                  f"{s.nodes.count - 1} elements, {len(s.remesh_events)} remesh events, "
+                  f"{now - self._start:7.1f} s wall")
+
+
+class RemeshPlanner(Hook):
+    """After each step, asks :func:`tts_petsc.remesh.plan` whether the mesh must be divided or
+    merged next to a climber; the loop applies the action before the next step."""
+
+    def step(self, sim):
+        from . import remesh
+        if sim.at_end():
+            return
+        # Lengths, w and kink distances are rotation-invariant: rotating-frame positions do.
+        sim.pending_remesh = remesh.plan(sim.state.nodes, sim.rotating_state(), sim.scene.remesh,
+                                         sim.scene.climbers)
+
+
+class EnergyBalance(Hook):
+    """Tracks the energy balance total - total(0) = drive_work at output times (rank 0) and
+    reports its largest residual among the run's figures (``energy_residual_max``, J, and the
+    energy scale it is measured against, ``energy_scale``: the largest of the drive work and of
+    the kinetic and strain energy changes).  Not meaningful with a prescribed (``fixed``) body,
+    whose constraint does work: the figure is then NaN."""
+
+    def __init__(self):
+        self.residual_max = 0.0
+        self.scale = 0.0
+
+    def output(self, sim, frame):
+        if frame is None:
+            return
+        state = sim.state
+        if state.energy_initial is None:
+            state.energy_initial = float(frame["energy/total"])
+        residual = frame["energy/total"] - state.energy_initial - frame["energy/drive_work"]
+        self.residual_max = max(self.residual_max, abs(float(residual)))
+        self.scale = max(self.scale, abs(float(frame["energy/drive_work"])))
+
+    def finish(self, sim, result):
+        prescribed = sim.scene.main.fixed or sim.scene.sub.fixed
+        result.figures["energy_residual_max"] = float("nan") if prescribed else self.residual_max
+        result.figures["drive_work"] = float(sim.state.drive_work)
+
+
+class Series(Hook):
+    """Stacks the per-output quantities (:data:`tts_petsc.result.SERIES`) into the result, and
+    the run's summary figures from them (rank 0); with ``keep_frames`` every frame too."""
+
+    def __init__(self, keep_frames=False):
+        self.keep_frames = keep_frames
+        self.times = []
+        self.rows = {name: [] for name in SERIES}
+        self.frames = []
+        self.tension_min, self.tension_max = np.inf, -np.inf
+
+    def output(self, sim, frame):
+        if frame is None:
+            return
+        self.times.append(sim.state.time)
+        for name in SERIES:
+            self.rows[name].append(np.asarray(frame[name]))
+        tension = frame["tether/element_tension"]
+        self.tension_min = min(self.tension_min, float(tension.min()))
+        self.tension_max = max(self.tension_max, float(tension.max()))
+        if self.keep_frames:
+            self.frames.append(frame)
+
+    def finish(self, sim, result):
+        result.times = np.asarray(self.times)
+        if self.times:
+            result.series = {name: np.stack(rows) for name, rows in self.rows.items()}
+            alpha, beta = result.series["libration/alpha"], result.series["libration/beta"]
+            result.figures.update({
+                "max_abs_alpha_deg": np.degrees(np.abs(alpha).max(axis=0)).tolist(),
+                "max_abs_beta_deg": np.degrees(np.abs(beta).max(axis=0)).tolist(),
+                "tension_min": self.tension_min, "tension_max": self.tension_max,
+            })
+            force = result.series["climbers/drive_force"]
+            if force.size:
+                result.figures["max_abs_drive_force"] = np.abs(force).max(axis=0).tolist()
+        result.frames = self.frames
+
+
+class OutputFiles(Hook):
+    """``result.h5`` and ``tether.xdmf`` + ``tether.h5`` in ``directory`` (rank 0): one output
+    per output time, the per-step solver records of ``statistics``, remesh events and the final
+    status; the provenance attributes on both HDF5 files (README "Outputs")."""
+
+    def __init__(self, directory, statistics: SolverStatistics):
+        self.directory = Path(directory)
+        self.statistics = statistics
+        self.writer = self.xdmf = None
+
+    def start(self, sim):
+        if sim.comm.rank != 0:
+            return
+        from .io.results import ResultWriter
+        from .io.xdmf import TetherXdmfWriter
+        provenance = sim.provenance()
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.writer = ResultWriter(self.directory / "result.h5", provenance)
+        self.xdmf = TetherXdmfWriter(self.directory, attributes=provenance)
+
+    def output(self, sim, frame):
+        if frame is None or self.writer is None:
+            return
+        self.writer.write_output(sim.state.time, frame)
+        self.xdmf.write(sim.state.time, frame["tether/position_orbital"],
+                        {"material_coordinate": frame["tether/material_coordinate"],
+                         "velocity": frame["tether/velocity_inertial"],
+                         "node_kind": sim.state.nodes.kind.astype(np.int32)},
+                        {"tension": frame["tether/element_tension"], "strain": frame["tether/element_strain"]})
+        self.writer.write_steps(self.statistics.take())
+
+    def finish(self, sim, result):
+        if self.writer is None:
+            return
+        state = sim.state
+        self.writer.write_steps(self.statistics.take())
+        self.writer.write_remesh(state.remesh_events)
+        self.writer.set(status=result.status, wall_time=result.wall_time, steps=state.steps,
+                        remesh_events=len(state.remesh_events))
+        if result.reason:
+            self.writer.set(reason=result.reason)
+        self.writer.close()
+        self.xdmf.close()
+
+
+def provenance(scene, options, version, git_revision, mpi_size) -> dict:
+    """Root attributes shared by ``result.h5`` and ``tether.h5``."""
+    return {"scene": json.dumps(scene.to_dict()), "petsc_options": json.dumps(options),
+            "version": version, "git_revision": git_revision, "mpi_size": mpi_size,
+            "source": scene.source}

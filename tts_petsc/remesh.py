@@ -27,8 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import CLIMBER, NORMAL, NodeList
-from .monitors import element_arrays
+from .layout import CLIMBER, NORMAL, P_DOF, V_DOFS, W_DOF, X_DOFS, NodeList, element_arrays
 from .physics import element as el
 
 
@@ -41,10 +40,10 @@ class Action:
 
 def plan(nodes: NodeList, state, remesh, climbers):
     """The first divide or merge the current state calls for, or None."""
-    p = state[:, 6]
+    p = state[:, P_DOF]
     for i in np.flatnonzero(nodes.kind == CLIMBER):
         sign = climbers[nodes.climber[i]].sign
-        moving = state[i, 7] != 0.0
+        moving = state[i, W_DOF] != 0.0
         behind, ahead = (i + 1, i - 1) if sign < 0 else (i - 1, i + 1)
         # Divide the growing element behind the climber.
         length_behind = abs(p[behind] - p[i])
@@ -55,7 +54,7 @@ def plan(nodes: NodeList, state, remesh, climbers):
         length_ahead = abs(p[ahead] - p[i])
         far = ahead + (ahead - i)
         if moving and nodes.kind[ahead] == NORMAL and 0 <= far < nodes.count and length_ahead < remesh.min_length:
-            if kink_distance(state[far, 0:3], state[ahead, 0:3], state[i, 0:3]) <= remesh.tolerance:
+            if kink_distance(state[far, X_DOFS], state[ahead, X_DOFS], state[i, X_DOFS]) <= remesh.tolerance:
                 return Action("merge", int(ahead), float(p[ahead]))
             if length_ahead < 0.25 * remesh.min_length:
                 return Action("forced-merge", int(ahead), float(p[ahead]))
@@ -72,17 +71,17 @@ def kink_distance(X_prev, X_node, X_next):
 def divide(nodes: NodeList, state, element: int, p_new: float):
     """Insert a normal node at material coordinate p_new inside ``element`` (module doc)."""
     a, b = element, element + 1
-    pa, pb = state[a, 6], state[b, 6]
+    pa, pb = state[a, P_DOF], state[b, P_DOF]
     s = (p_new - pa) / (pb - pa)
     if not 0.0 < s < 1.0:
         raise ValueError(f"divide at p = {p_new} outside element [{pa}, {pb}]")
-    e = (state[b, 0:3] - state[a, 0:3]) / (pb - pa)
-    Ua = state[a, 3:6] - state[a, 7] * e
-    Ub = state[b, 3:6] - state[b, 7] * e
+    e = (state[b, X_DOFS] - state[a, X_DOFS]) / (pb - pa)
+    Ua = state[a, V_DOFS] - state[a, W_DOF] * e
+    Ub = state[b, V_DOFS] - state[b, W_DOF] * e
     row = np.zeros(state.shape[1])
-    row[0:3] = (1 - s) * state[a, 0:3] + s * state[b, 0:3]
-    row[3:6] = (1 - s) * Ua + s * Ub
-    row[6] = p_new
+    row[X_DOFS] = (1 - s) * state[a, X_DOFS] + s * state[b, X_DOFS]
+    row[V_DOFS] = (1 - s) * Ua + s * Ub
+    row[P_DOF] = p_new
     new_state = np.insert(state, b, row, axis=0)
     new_nodes = NodeList(material=np.insert(nodes.material, b, p_new),
                          kind=np.insert(nodes.kind, b, NORMAL),
@@ -93,7 +92,7 @@ def divide(nodes: NodeList, state, element: int, p_new: float):
 def total_momentum(mu_l, node_mass, state):
     """Linear momentum of the tether material and the lumped masses, kg m/s."""
     q, v = element_arrays(state)
-    return el.momentum(mu_l, q, v).sum(0) + (node_mass[:, None] * state[:, 3:6]).sum(0)
+    return el.momentum(mu_l, q, v).sum(0) + (node_mass[:, None] * state[:, V_DOFS]).sum(0)
 
 
 def merge(nodes: NodeList, state, node: int, mu_l, node_mass, toward: int):
@@ -108,10 +107,10 @@ def merge(nodes: NodeList, state, node: int, mu_l, node_mass, toward: int):
     new_mass = node_mass[keep]
     k = node + toward if toward < 0 else node      # index of the far neighbour after removal
     P_after = total_momentum(mu_l, new_mass, new_state)
-    p = new_state[:, 6]
+    p = new_state[:, P_DOF]
     weight = new_mass[k] + 0.5 * mu_l * ((p[k] - p[k - 1]) if k > 0 else 0.0) \
         + 0.5 * mu_l * ((p[k + 1] - p[k]) if k + 1 < len(p) else 0.0)
-    new_state[k, 3:6] += (P_before - P_after) / weight
+    new_state[k, V_DOFS] += (P_before - P_after) / weight
     return (NodeList(material=nodes.material[keep], kind=nodes.kind[keep], climber=nodes.climber[keep]),
             new_state)
 

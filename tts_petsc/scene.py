@@ -24,6 +24,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .physics.gravity import MODELS as GRAVITY_MODELS
+from .physics import profiles
+
 __all__ = [
     "SceneError",
     "Orbit",
@@ -101,14 +104,15 @@ class Body:
 
     Attributes
     ----------
-    mass : float
-        Mass, kg.
+    mass : float or None
+        Mass, kg; required unless `fixed` (a prescribed body's mass enters no equation; given,
+        it is counted in the energies).
     fixed : bool
         The body moves on a prescribed path (circular orbit, or a fixed point under uniform
         gravity) instead of being integrated.
     """
 
-    mass: float
+    mass: float | None = None
     fixed: bool = False
 
 
@@ -406,7 +410,7 @@ _SECTIONS: dict[str, tuple[type, dict[str, _Spec]]] = {
         "mu": _number("any", "m^3/s^2"),
     }),
     "gravity": (Gravity, {
-        "model": _choice("central", "uniform"),
+        "model": _choice(*GRAVITY_MODELS),
         "g": _number(">=0", "m/s^2"),
         "quadrature": _integer(1, 8, "Gauss points per element"),
     }),
@@ -541,34 +545,10 @@ def _read_petsc(table: Any) -> tuple[tuple[str, str], ...]:
     return tuple(options)
 
 
-def _travel(climber: Climber, t: np.ndarray) -> np.ndarray:
-    """Distance travelled by `climber` at times `t` (s), m.
-
-    Local to the crossing check; the solver's trajectories live in ``physics/profiles.py``.
-    Start-stop is Eq. 26 with alpha = tau, beta = 2/tau (see NOTES.md): raised-cosine speed for
-    t_a = tau L_eq / V_cr, cruise until t_b = L_eq / V_cr, mirrored deceleration until
-    t_c = t_a + t_b.
-    """
-    s = np.clip(t - climber.delay, 0.0, None)
-    v, length = climber.speed, climber.distance
-    if climber.profile == "constant":
-        return np.minimum(v * s, length)
-    t_a, t_b = climber.tau * length / v, length / v
-    accelerating = 0.5 * v * (s - t_a / np.pi * np.sin(np.pi * s / t_a))
-    cruising = v * (s - 0.5 * t_a)
-    r = s - t_b
-    braking = v * (t_b - 0.5 * t_a) + 0.5 * v * (r + t_a / np.pi * np.sin(np.pi * r / t_a))
-    travel = np.where(s < t_a, accelerating, np.where(s < t_b, cruising, braking))
-    return np.where(s >= t_b + t_a, length, travel)
-
-
-def _breakpoints(climber: Climber) -> list[float]:
-    """Times where the climber's path changes formula, s."""
-    t_move = climber.distance / climber.speed
-    if climber.profile == "constant":
-        return [climber.delay, climber.delay + t_move]
-    t_a = climber.tau * t_move
-    return [climber.delay + t for t in (0.0, t_a, t_move, t_move + t_a)]
+def _positions(climber: Climber, times) -> np.ndarray:
+    """Material coordinate of `climber` at `times` (s), m: the solver's own path
+    (:func:`tts_petsc.physics.profiles.climber_path`)."""
+    return np.array([profiles.climber_path(climber, t)[0] for t in times])
 
 
 def _check_climber_order(climbers: Sequence[Climber]) -> None:
@@ -578,9 +558,9 @@ def _check_climber_order(climbers: Sequence[Climber]) -> None:
     sample: if no adjacent pair ever meets, the order along the tether never changes.
     """
     order = sorted(range(len(climbers)), key=lambda i: climbers[i].start)
-    t_last = max(max(_breakpoints(c)) for c in climbers)
+    t_last = max(max(profiles.breakpoints(c)) for c in climbers)
     times = np.union1d(np.linspace(0.0, t_last, 20001),
-                       [t for c in climbers for t in _breakpoints(c)])
+                       [t for c in climbers for t in profiles.breakpoints(c)])
     for lower, upper in zip(order, order[1:]):
         a, b = climbers[lower], climbers[upper]
         pair = f"climbers[{lower}] and climbers[{upper}]"
@@ -594,10 +574,11 @@ def _check_climber_order(climbers: Sequence[Climber]) -> None:
                        climbers[max(lower, upper)].distance,
                        f"{pair} would end at p={_num(a.end)} and p={_num(b.end)} m, swapping "
                        f"or sharing places; climbers may not pass each other")
-        gap = (b.start + b.sign * _travel(b, times)) - (a.start + a.sign * _travel(a, times))
+        path_a = _positions(a, times)
+        gap = _positions(b, times) - path_a
         k = int(np.argmax(gap <= 0.0))
         if gap[k] <= 0.0:
-            where = a.start + a.sign * float(_travel(a, times[k:k + 1])[0])
+            where = float(path_a[k])
             raise _bad(key, value, f"{pair} would meet near p={_num(round(where, 3))} m at "
                                    f"t={_num(round(float(times[k]), 3))} s; climbers may not "
                                    f"touch or pass (change start, speed, distance or delay)")
@@ -625,13 +606,19 @@ def _build_scene(data: Any, source: str) -> Scene:
 
     gravity = Gravity(**sections["gravity"][1])
     orbit_values = sections["orbit"][1]
-    if gravity.model == "central":
+    if GRAVITY_MODELS[gravity.model].orbiting:
         for key, unit in (("radius", "m"), ("mu", "m^3/s^2")):
             if orbit_values[key] <= 0:
                 raise _bad(f"orbit.{key}", orbit_values[key],
-                           f"must be a positive number ({unit}) for gravity.model = 'central'")
+                           f"must be a positive number ({unit}) for gravity.model = "
+                           f"{gravity.model!r} (an orbit)")
     tether = Tether(**sections["tether"][1])
     length = tether.length
+    for body in ("main", "sub"):
+        values = sections[body][1]
+        if values["mass"] is None and not values["fixed"]:
+            raise SceneError(f"{body}.mass: missing; required unless {body}.fixed = true, it "
+                             f"{_SECTIONS[body][1]['mass'].allowed}", key=f"{body}.mass")
 
     raw_climbers = data.get("climbers", [])
     if not isinstance(raw_climbers, list):

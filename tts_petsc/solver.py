@@ -26,11 +26,13 @@ DEFAULTS = {
 }
 
 
-def effective_options(scene_options: dict, comm):
+def effective_options(scene_options: dict, comm, run_options: dict | None = None):
     """Insert defaults and scene options into the PETSc options database below anything the
-    command line set.  Returns the options in force (for provenance) and the keys inserted, which
-    the caller removes once its solver objects are configured (so that the next scene in the same
-    process starts from the command line again)."""
+    command line set, and ``run_options`` (the Python API's options of one run) above it.
+
+    Returns the options in force (for provenance) and what to undo once the solver objects are
+    configured: the keys inserted and the command-line values that ``run_options`` replaced, so
+    that the next run in the same process starts from the command line again."""
     opts = PETSc.Options()
     layered = dict(DEFAULTS)
     if comm.size > 1:
@@ -42,18 +44,28 @@ def effective_options(scene_options: dict, comm):
         layered["pc_type"] = "redundant"
         layered["redundant_pc_type"] = "lu"
     layered.update(scene_options)
-    inserted = []
+    undo = []
     for key, value in layered.items():
         if not opts.hasName(key):
             opts.setValue(key, value)
-            inserted.append(key)
-    return dict(opts.getAll()), inserted
+            undo.append((key, None))
+    for key, value in (run_options or {}).items():
+        key = key.lstrip("-")
+        previous = opts.getString(key) if opts.hasName(key) else None
+        if not any(k == key for k, _ in undo):
+            undo.append((key, previous))
+        opts.setValue(key, "" if value is True else str(value))
+    return dict(opts.getAll()), undo
 
 
-def remove_options(keys):
+def remove_options(undo):
+    """Undo :func:`effective_options`: delete what it inserted, restore what it replaced."""
     opts = PETSc.Options()
-    for key in keys:
-        opts.delValue(key)
+    for key, previous in undo:
+        if previous is None:
+            opts.delValue(key)
+        else:
+            opts.setValue(key, previous)
 
 
 def create_ts(problem, mesh, scene, comm):

@@ -31,7 +31,8 @@ of steps written. Closing the HDF5 file also releases HDF5's file lock: ParaView
 HDF5 file that another process holds open for writing ("unable to lock the file"), so a run in
 progress can be watched.
 
-:func:`export_snapshot` writes a single time with :func:`meshio.write` (for ``tts-petsc export``).
+:func:`export_snapshot` writes a single tether state with :func:`meshio.write` (for a script that
+wants one configuration as its own file; the run itself writes the temporal collection above).
 """
 
 from __future__ import annotations

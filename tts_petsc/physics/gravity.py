@@ -6,6 +6,9 @@
   but keeps the p-components of element forces (rho A phi, Eq. D.2-D.3) at tens of newtons
   instead of 1e5 N, which would set the Newton residual's round-off floor.
 * ``UniformField``: phi = g z, a uniform field of strength g along -z (ground-like tests).
+
+A scene's ``gravity.model`` names a *model* in :data:`MODELS`: the field, and what follows from
+it for the rest of the code (the reference frame, the output axes, the initial geometry).
 """
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .orbital import orbital_axes
 
 _EYE = np.eye(3)
 
@@ -53,24 +57,60 @@ class UniformField:
         return np.zeros(np.shape(X) + (3,))
 
 
+class CentralGravity:
+    """Model ``central``: the system orbits the Earth in its inverse-square field.
+
+    The frame of the state rotates with the orbit about the inertial z axis, its origin on the
+    orbit radius (``frame_origin``); outputs are in the orbital frame of Eq. 25 at the CM; the
+    initial tether lies along the local vertical, the inertial +x axis (``line_axis``), with the
+    main satellite on top at the largest radius."""
+    name = "central"
+    orbiting = True           #: the reference rotates at the orbital rate
+    line_axis, line_sign = 0, 1.0    #: initial node i at X[line_axis] = line_sign * r_i (radius)
+
+    def field(self, gravity, orbit):
+        return CentralField(orbit.mu, orbit.radius)
+
+    def frame_origin(self, orbit):
+        return np.array([orbit.radius, 0.0, 0.0])
+
+    def output_axes(self, r_cm, v_cm):
+        """Rows X_o, Y_o, Z_o of the orbital frame (Eq. 25): Z_o toward the Earth's centre."""
+        return orbital_axes(r_cm, v_cm)
+
+
+class UniformGravity:
+    """Model ``uniform``: a uniform field g along -z (ground-like tests), no orbit.
+
+    The frame is inertial (no rotation) with its origin at the main satellite's start; outputs
+    use the axes X_o = x, Y_o = -y, Z_o = -z (Z_o along g, "down", as Z_o points to the Earth in
+    orbit); the initial tether hangs from the origin along -z, node i at depth r_i."""
+    name = "uniform"
+    orbiting = False
+    line_axis, line_sign = 2, -1.0
+
+    def field(self, gravity, orbit):
+        return UniformField(gravity.g)
+
+    def frame_origin(self, orbit):
+        return np.zeros(3)
+
+    def output_axes(self, r_cm, v_cm):
+        return np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+#: The gravity models a scene may name (``gravity.model``); the scene loader accepts these only.
+MODELS = {model.name: model() for model in (CentralGravity, UniformGravity)}
+
+
+def model_for(name):
+    """The registered model called ``name``; an unknown name is an error, never a default."""
+    try:
+        return MODELS[name]
+    except KeyError:
+        raise ValueError(f"gravity.model = {name!r}: unknown; models: {', '.join(MODELS)}") from None
+
+
 def field_for(gravity, orbit):
     """The field a scene's ``[gravity]`` section asks for."""
-    if gravity.model == "uniform":
-        return UniformField(gravity.g)
-    return CentralField(orbit.mu, orbit.radius)
-
-
-@dataclass(frozen=True)
-class LinearPotential:
-    """phi = c . X for a constant vector c (m/s^2): a spatially uniform field, used for the
-    fictitious force of a uniformly moving-and-accelerating reference (see assembly)."""
-    c: tuple
-
-    def potential(self, X):
-        return X @ np.asarray(self.c)
-
-    def gradient(self, X):
-        return np.broadcast_to(np.asarray(self.c, dtype=float), np.shape(X)).copy()
-
-    def hessian(self, X):
-        return np.zeros(np.shape(X) + (3,))
+    return model_for(gravity.model).field(gravity, orbit)

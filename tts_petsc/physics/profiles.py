@@ -77,6 +77,16 @@ def impulse_acceleration(jumps, t, h):
     return a
 
 
+def breakpoints(climber):
+    """Times (s) where the path changes formula: start, (end of acceleration, start of braking,)
+    arrival."""
+    t_move = climber.distance / climber.speed
+    if climber.profile == "constant":
+        return [climber.delay, climber.delay + t_move]
+    t_a = climber.tau * t_move
+    return [climber.delay + t for t in (0.0, t_a, t_move, t_move + t_a)]
+
+
 def arrival_time(climber):
     """Time (s) at which the climber reaches the end of its path."""
     T = climber.distance / climber.speed

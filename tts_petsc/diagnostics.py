@@ -1,0 +1,87 @@
+"""Diagnostics of a whole-tether state: energies, centre of mass, orbital-frame quantities,
+libration angles, climber forces.  Pure numpy on node-ordered (n_nodes, 9) arrays (the gathered
+state on rank 0), so they cost nothing between output times.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .layout import LAMBDA_DOF, P_DOF, V_DOFS, X_DOFS, element_arrays, precise_element_coordinates
+from .physics import element as el
+from .physics.gravity import model_for
+from .physics.orbital import libration_angles
+
+
+class Diagnostics:
+    """Computes the output quantities of README "Outputs" from a whole-tether state."""
+
+    def __init__(self, scene, nodes, node_mass, field, prescribed):
+        self.scene = scene
+        self.nodes = nodes
+        self.mass = np.asarray(node_mass, float)
+        self.field = field
+        self.mu_l = scene.tether.linear_density
+        self.EA = scene.tether.axial_stiffness
+        self.gravity_model = model_for(scene.gravity.model)
+        self.fixed_main = 0 in prescribed
+        self.climber_nodes = nodes.climber_nodes()          # indexed by climber number
+
+    def energies(self, state, local=None):
+        """Kinetic, strain and gravitational energy (J); strain from the element coordinates
+        ``local`` when given (see :func:`tts_petsc.layout.precise_element_coordinates`)."""
+        q, v = element_arrays(state)
+        X, V = state[:, X_DOFS], state[:, V_DOFS]
+        kinetic = el.kinetic_energy(self.mu_l, q, v).sum() + 0.5 * (self.mass * (V * V).sum(1)).sum()
+        strain = el.strain_energy(self.EA, q if local is None else local).sum()
+        gravity = el.gravity(self.mu_l, self.field, q, self.scene.gravity.quadrature, hessian=False)[0].sum() \
+            + (self.mass * self.field.potential(X)).sum()
+        return kinetic, strain, gravity
+
+    def angular_momentum(self, state):
+        q, v = element_arrays(state)
+        X, V = state[:, X_DOFS], state[:, V_DOFS]
+        return el.angular_momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * np.cross(X, V)).sum(0)
+
+    def centre_of_mass(self, state):
+        """CM position and velocity; with a fixed (dominant) main satellite, the main satellite's."""
+        if self.fixed_main:
+            return state[0, X_DOFS].copy(), state[0, V_DOFS].copy()
+        q, v = element_arrays(state)
+        m_el = self.mu_l * (q[:, el.PB] - q[:, el.PA])
+        X, V = state[:, X_DOFS], state[:, V_DOFS]
+        M = m_el.sum() + self.mass.sum()
+        r = (m_el[:, None] * 0.5 * (q[:, el.XA] + q[:, el.XB])).sum(0) + (self.mass[:, None] * X).sum(0)
+        p = el.momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * V).sum(0)
+        return r / M, p / M
+
+    def frame(self, state, displaced=None, reference=None):
+        """Everything an output time records, as a dict of numpy arrays.
+
+        ``displaced`` and ``reference``: the same state as node displacements from reference
+        positions (rotating frame); strains are then computed from small numbers."""
+        X = state[:, X_DOFS]
+        r_cm, v_cm = self.centre_of_mass(state)
+        axes = self.gravity_model.output_axes(r_cm, v_cm)
+        X_orb = (X - r_cm) @ axes.T
+        chain = np.concatenate([[0], self.climber_nodes, [len(state) - 1]])
+        alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
+        local = None if displaced is None else precise_element_coordinates(displaced, reference)
+        q = element_arrays(state)[0] if local is None else local
+        tension = el.tension(self.EA, q)
+        kinetic, strain, gravity = self.energies(state, local)
+        cn = self.climber_nodes
+        return {
+            "libration/alpha": alpha, "libration/beta": beta,
+            "climbers/material_coordinate": state[cn, P_DOF],
+            "climbers/position_orbital": X_orb[cn],
+            "climbers/drive_force": state[cn, LAMBDA_DOF],
+            "climbers/tension_adjacent": np.stack([tension[cn - 1], tension[cn]], axis=-1) if len(cn) else np.zeros((0, 2)),
+            "satellites/position_orbital": X_orb[[0, -1]],
+            "cm/position_inertial": r_cm, "cm/radius": np.linalg.norm(r_cm),
+            "energy/kinetic": kinetic, "energy/strain": strain, "energy/gravity": gravity,
+            "energy/total": kinetic + strain + gravity,
+            "angular_momentum": self.angular_momentum(state),
+            "tether/position_inertial": X, "tether/position_orbital": X_orb,
+            "tether/velocity_inertial": state[:, V_DOFS], "tether/material_coordinate": state[:, P_DOF],
+            "tether/element_tension": tension, "tether/element_strain": el.strain(q),
+        }

@@ -1,0 +1,113 @@
+"""The state of a run: everything needed to continue it, as plain arrays and numbers (no PETSc).
+
+A :class:`RunState` is what a checkpoint stores and what a sweep or a user hook reads while a run
+goes on.  The solver keeps its live copy of the tether state in a distributed PETSc vector;
+``RunState.state`` is the node-ordered absolute (inertial) state gathered from it at the moments
+it is asked for (:meth:`tts_petsc.driver.Simulation.run_state`), while the scalars (time, drive
+work, counters, output cursor) are kept current after every step.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .layout import NodeList
+
+#: Fields of a remesh event record (README "Outputs", ``/remesh``).
+REMESH_FIELDS = ("time", "kind", "material_coordinate", "energy_before", "energy_after", "nodes_after")
+
+
+@dataclass
+class RunState:
+    """Everything needed to continue a run.
+
+    Attributes
+    ----------
+    time : float
+        Simulated time, s.
+    nodes : NodeList
+        The current mesh (material coordinates at creation, kinds, climber numbers).
+    state : (n_nodes, 9) array or None
+        Node-ordered absolute state (inertial X, V; p, w, lambda) at ``time``, m, m/s, N; None
+        until gathered.
+    omega : float
+        Rate of the rotating reference frame (the orbital rate of the initial relative
+        equilibrium), rad/s; 0 without an orbit.
+    prescribed_start : dict
+        ``"main"`` / ``"sub"`` -> inertial position (3,) at t = 0 of a body on a prescribed
+        circular path (``fixed = true``), m.
+    drive_work : float
+        Work of the climbers' drive forces since t = 0, sum_j int lambda_j w_j dt, J.
+    drive_power : float or None
+        Drive power at the end of the last step (left end of the next trapezoid), W; None right
+        after the start or a rebuild of the mesh.
+    steps, newton_iterations, linear_iterations : int
+        Counters since t = 0.
+    next_output : float
+        Time of the next output, s (the output cursor); ``outputs`` written so far.
+    energy_initial : float or None
+        Total energy at t = 0, J (the reference of the energy balance).
+    remesh_events : list of dict
+        Each divide / merge / forced-merge so far (keys :data:`REMESH_FIELDS`).
+    """
+
+    time: float
+    nodes: NodeList
+    state: np.ndarray | None
+    omega: float
+    prescribed_start: dict = field(default_factory=dict)
+    drive_work: float = 0.0
+    drive_power: float | None = None
+    steps: int = 0
+    newton_iterations: int = 0
+    linear_iterations: int = 0
+    next_output: float = 0.0
+    outputs: int = 0
+    energy_initial: float | None = None
+    remesh_events: list = field(default_factory=list)
+
+    _SCALARS = ("time", "omega", "drive_work", "steps", "newton_iterations", "linear_iterations",
+                "next_output", "outputs")
+
+    def to_arrays(self) -> dict:
+        """A flat dict of numpy arrays and numbers (an HDF5 group holds it as datasets);
+        ``RunState.from_arrays(s.to_arrays())`` equals ``s``.  None is stored as NaN."""
+        out = {name: getattr(self, name) for name in self._SCALARS}
+        out["drive_power"] = np.nan if self.drive_power is None else self.drive_power
+        out["energy_initial"] = np.nan if self.energy_initial is None else self.energy_initial
+        out.update({f"nodes/{k}": v for k, v in self.nodes.to_arrays().items()})
+        if self.state is not None:
+            out["state"] = np.asarray(self.state, float)
+        for body, X0 in self.prescribed_start.items():
+            out[f"prescribed_start/{body}"] = np.asarray(X0, float)
+        for key in REMESH_FIELDS:
+            values = [e[key] for e in self.remesh_events]
+            out[f"remesh/{key}"] = np.array(values, dtype=str if key == "kind" else float)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: dict) -> RunState:
+        def optional(x):
+            x = float(x)
+            return None if np.isnan(x) else x
+        nodes = NodeList.from_arrays({k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("nodes/")})
+        kinds = [str(k) for k in np.asarray(arrays.get("remesh/kind", []))]
+        columns = {key: np.asarray(arrays.get(f"remesh/{key}", []), float) for key in REMESH_FIELDS if key != "kind"}
+        events = []
+        for i, kind in enumerate(kinds):
+            event = {key: float(columns[key][i]) for key in columns}
+            event["kind"] = kind
+            event["nodes_after"] = int(event["nodes_after"])
+            events.append(event)
+        return cls(
+            time=float(arrays["time"]), nodes=nodes,
+            state=None if "state" not in arrays else np.asarray(arrays["state"], float),
+            omega=float(arrays["omega"]),
+            prescribed_start={k.split("/", 1)[1]: np.asarray(v, float) for k, v in arrays.items()
+                              if k.startswith("prescribed_start/")},
+            drive_work=float(arrays["drive_work"]), drive_power=optional(arrays["drive_power"]),
+            steps=int(arrays["steps"]), newton_iterations=int(arrays["newton_iterations"]),
+            linear_iterations=int(arrays["linear_iterations"]), next_output=float(arrays["next_output"]),
+            outputs=int(arrays["outputs"]), energy_initial=optional(arrays["energy_initial"]),
+            remesh_events=events)
