@@ -1,7 +1,8 @@
 """`mpiexec -n 2` gives the same result.h5 numbers as one rank (to 1e-10 relative).
 
 Each case runs the unchanged program on one rank and under `mpiexec -n 2` (mesh built on rank 0
-and distributed with the SIMPLE partitioner, assembly on local cells with ghost vertices, MUMPS LU,
+and distributed with the SIMPLE partitioner, assembly on local cells with ghost vertices, the same LU on every rank
+(PCREDUNDANT),
 outputs gathered to rank 0), and every numeric dataset of the two result.h5 files is compared.
 The two cases between them put a climber's moving node (case2_up) and a normal node
 (libration_4el: 4 elements, no climber, librating) on the boundary between the ranks.

@@ -114,11 +114,7 @@ def main(argv=None) -> None:
         _error(str(error).splitlines()[0], 3)
     except KeyboardInterrupt:
         _error(f"interrupted; {output}/result.h5 holds the outputs written so far", 130)
-    events = result.remesh_events
-    remeshed = (f", {len(events)} remesh events ({sum(e['kind'] == 'divide' for e in events)} divides)"
-                if scene.remesh is not None else "")
-    PETSc.Sys.Print(f"tts-petsc: {result.status}: {result.steps} steps, {result.newton_iterations} "
-                    f"Newton iterations{remeshed}, {result.wall_time:.2f} s wall; outputs in {output}/")
+    PETSc.Sys.Print(f"tts-petsc: {result.summary()}; outputs in {output}/")
 
 
 def _interrupt(signum, frame):

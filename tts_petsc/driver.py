@@ -112,7 +112,8 @@ class Simulation:
         self.diagnostics = Diagnostics(scene, nodes, mass, self.field, prescribed)
         self.U = self.mesh.create_global_vector()
         self.mesh.scatter(rotating, self.U)
-        self.Udot0 = self.problem.consistent_initial_rates(t, self.U)
+        # Consistent multipliers in U (one linear solve); the TS computes its own rates.
+        self.problem.consistent_initial_rates(t, self.U).destroy()
         self.options, inserted = effective_options(scene.petsc_options(), comm, self.run_options)
         try:
             self.ts = create_ts(self.problem, self.mesh, scene, comm)

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .physics.element import XB
+
 DOFS_PER_NODE = 9
 #: Named places of a node's dofs inside its 9-dof block.
 X_DOFS = slice(0, 3)      #: position, m
@@ -25,7 +27,6 @@ LAMBDA_DOF = 8            #: multiplier lambda, N
 STATE_DOFS = 8            #: dofs of the field ``state`` (X, V, p, w); ``multiplier`` is the 9th
 
 MAIN, SUB, NORMAL, CLIMBER = 0, 1, 2, 3
-KIND_NAMES = {MAIN: "main", SUB: "sub", NORMAL: "normal", CLIMBER: "climber"}
 
 
 @dataclass(frozen=True)
@@ -69,5 +70,5 @@ def precise_element_coordinates(displaced, reference):
     the strain of a short element is then resolved from small numbers, and X_a is the
     displacement of node a (element coordinates relative to O_a)."""
     q, _ = element_arrays(displaced)
-    q[:, 3:6] += reference[1:] - reference[:-1]
+    q[:, XB] += reference[1:] - reference[:-1]
     return q

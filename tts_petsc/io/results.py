@@ -31,7 +31,6 @@ class ResultWriter:
         for key, value in provenance.items():
             self.file.attrs[key] = value if isinstance(value, (str, int, float)) else json.dumps(value)
         self.file.attrs["status"] = "running"
-        self.n_out = 0
         self.node_rows = 0
         self.element_rows = 0
         self._offsets = {"tether/node_offset": [0], "tether/element_offset": [0]}
@@ -80,7 +79,6 @@ class ResultWriter:
                 if name in self.file:
                     del self.file[name]
                 self.file.create_dataset(name, data=np.asarray(offs, dtype=np.int64))
-            self.n_out += len(frames)
             self._buffer.clear()
         for name, values in self._steps.items():
             if values:

@@ -150,7 +150,6 @@ class TetherXdmfWriter:
         self.directory.mkdir(parents=True, exist_ok=True)
         self.xdmf_path = self.directory / f"{basename}.xdmf"
         self.h5_path = self.directory / f"{basename}.h5"
-        self._basename = basename
         self._n_steps = 0
         self._last_time = -np.inf
         self._closed = False

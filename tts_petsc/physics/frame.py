@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..layout import V_DOFS, X_DOFS
 from .element import PA, PB, XA, XB
 
 
@@ -52,17 +53,17 @@ class RotatingFrame:
         """Node-ordered state with (x, V_rot) -> inertial (X, V)."""
         out = state.copy()
         Rt = self.rotation(t)
-        X = self.origin + state[:, 0:3]
-        out[:, 0:3] = X @ Rt.T
-        out[:, 3:6] = (state[:, 3:6] + np.cross(self.omega_vec, X)) @ Rt.T
+        X = self.origin + state[:, X_DOFS]
+        out[:, X_DOFS] = X @ Rt.T
+        out[:, V_DOFS] = (state[:, V_DOFS] + np.cross(self.omega_vec, X)) @ Rt.T
         return out
 
     def from_inertial(self, t, state):
         out = state.copy()
         Rt = self.rotation(t)
-        X = state[:, 0:3] @ Rt
-        out[:, 0:3] = X - self.origin
-        out[:, 3:6] = state[:, 3:6] @ Rt - np.cross(self.omega_vec, X)
+        X = state[:, X_DOFS] @ Rt
+        out[:, X_DOFS] = X - self.origin
+        out[:, V_DOFS] = state[:, V_DOFS] @ Rt - np.cross(self.omega_vec, X)
         return out
 
     def cross_matrix(self):
