@@ -63,7 +63,9 @@ class Diagnostics:
         r_cm, v_cm = self.centre_of_mass(state)
         axes = self.gravity_model.output_axes(r_cm, v_cm)
         X_orb = (X - r_cm) @ axes.T
-        chain = np.concatenate([[0], self.climber_nodes, [len(state) - 1]])
+        # Virtual lines in tether order (Eq. 25): main -> nearest climber -> ... -> sub, whatever
+        # order the scene lists the climbers in.
+        chain = np.concatenate([[0], np.sort(self.climber_nodes), [len(state) - 1]])
         alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
         local = None if displaced is None else precise_element_coordinates(displaced, reference)
         q = element_arrays(state)[0] if local is None else local
