@@ -34,7 +34,7 @@ from .mesh import TetherMesh
 from .physics.frame import RotatingFrame
 from .physics.gravity import field_for, model_for
 from .result import Result
-from .run_state import RunState
+from .run_state import RunState, output_due
 from .solver import create_ts, effective_options, remove_options
 
 
@@ -172,8 +172,7 @@ class Simulation:
         return self.state.time >= self.scene.time.end - 1e-9 * self.scene.time.dt
 
     def output_due(self) -> bool:
-        dt = self.last_dt
-        return self.state.time >= self.state.next_output - 1e-9 * dt or self.at_end()
+        return output_due(self.state.time, self.state.next_output, self.scene.time.dt) or self.at_end()
 
     def step(self):
         """One time step of the TS; raises :class:`SolverError` if it fails."""
@@ -202,7 +201,7 @@ class Simulation:
         for hook in hooks:
             hook.output(self, frame)
         self.state.outputs += 1
-        self.state.next_output += self.scene.time.output
+        self.state.next_output = self.state.outputs * self.scene.time.output    # no accumulated sums
 
     def remesh(self, action):
         """Apply a divide or merge now and rebuild the discretisation; returns the event."""

@@ -18,6 +18,14 @@ from .layout import NodeList
 REMESH_FIELDS = ("time", "kind", "material_coordinate", "energy_before", "energy_after", "nodes_after")
 
 
+def output_due(time, next_output, dt):
+    """Is an output due after a step that ended at ``time`` (s)?  At the step that reaches the
+    next output time ``next_output`` = k ``time.output`` (a product, not an accumulated sum), to
+    half a step ``dt``: step times carry round-off that grows with the step count (1e-10 s after
+    1e4 steps of 0.1 s), the output grid does not."""
+    return time >= next_output - 0.5 * dt
+
+
 @dataclass
 class RunState:
     """Everything needed to continue a run.
