@@ -42,7 +42,10 @@ def test_paper_scene_matches_regression_file(path):
             fresh = datasets(h5)
     with h5py.File(stored_path, "r") as h5:
         stored = datasets(h5)
-    assert sorted(set(stored) - SKIP) == sorted(set(fresh) - SKIP - set(make_regression.VOLATILE))
+    # Every stored dataset is there; datasets a later layout added are empty or volatile.
+    assert set(stored) <= set(fresh)
+    added = set(fresh) - set(stored) - set(make_regression.VOLATILE)
+    assert all(len(fresh[name]) == 0 for name in added), sorted(added)
     for name, ref in stored.items():
         if name in SKIP:
             continue

@@ -28,6 +28,7 @@ from . import __version__
 from . import monitors
 from .assembly import TetherProblem
 from .diagnostics import Diagnostics
+from .io.results import OutputError
 from .initial import CircularMotion, build_nodes, initial_state, node_masses
 from .layout import CLIMBER, LAMBDA_DOF, P_DOF, W_DOF, X_DOFS, NodeList
 from .mesh import TetherMesh
@@ -264,7 +265,7 @@ class Simulation:
         except KeyboardInterrupt:
             result.status = "interrupted"
             raise
-        except SolverError as error:
+        except (SolverError, OutputError) as error:
             result.status = "failed"
             result.reason = str(error).splitlines()[0]
             if raise_on_failure:

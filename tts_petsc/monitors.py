@@ -231,6 +231,14 @@ class OutputFiles(Hook):
         self.writer = ResultWriter(self.directory / "result.h5", provenance)
         self.xdmf = TetherXdmfWriter(self.directory, attributes=provenance)
 
+    def step(self, sim):
+        if self.writer is not None:
+            self.writer.heartbeat(sim.state.time)
+
+    def remesh(self, sim, event):
+        if self.writer is not None:
+            self.writer.write_remesh(sim.state.remesh_events)
+
     def output(self, sim, frame):
         if frame is None or self.writer is None:
             return
@@ -246,14 +254,19 @@ class OutputFiles(Hook):
         if self.writer is None:
             return
         state = sim.state
-        self.writer.write_steps(self.statistics.take())
-        self.writer.write_remesh(state.remesh_events)
-        self.writer.set(status=result.status, wall_time=result.wall_time, steps=state.steps,
-                        remesh_events=len(state.remesh_events))
-        if result.reason:
-            self.writer.set(reason=result.reason)
-        self.writer.close()
-        self.xdmf.close()
+        writer, self.writer = self.writer, None
+        try:
+            writer.write_steps(self.statistics.take())
+            writer.write_remesh(state.remesh_events)
+            writer.set(status=result.status, wall_time=result.wall_time, steps=state.steps,
+                       remesh_events=len(state.remesh_events), reason=result.reason)
+            writer.close()
+        except OSError:
+            # The disk is full or failing: what was committed stays; say so only once.
+            if result.status != "failed":
+                raise
+        finally:
+            self.xdmf.close()
 
 
 def provenance(scene, options, version, git_revision, mpi_size) -> dict:

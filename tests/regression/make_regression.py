@@ -24,7 +24,7 @@ DEFAULT_SPAN = 600.0   # s simulated
 #: Longer spans where the first remesh event comes later (4 elements; the slow starts of cruise_1 and cruise_2).
 SPANS = {"discretization_4": 1500.0, "cruise_2": 1000.0}
 #: Datasets that differ from run to run by their nature.
-VOLATILE = ("solver/wall_time",)
+VOLATILE = ("solver/wall_time", "heartbeat")
 
 
 def overrides(stem: str, end: float) -> list[str]:

@@ -1,15 +1,31 @@
-"""``result.h5``: per-output-time diagnostics, per-step solver statistics and provenance.
+"""``result.h5``: per-output-time diagnostics, per-step solver statistics, remesh events and
+provenance, written so that the file survives the run being killed.
 
 Written on rank 0 only.  Outputs are buffered and written in batches (every ``flush_every``
 outputs or ``flush_seconds`` of wall time, and at the end), since one HDF5 resize per dataset and
-output costs milliseconds; an interrupted run leaves a readable file holding all but the last
-few seconds (root attribute ``status`` says how the run ended).  The schema is in
-README "Outputs".  Tether arrays whose length changes with remeshing are stored ragged, with
-``/tether/node_offset`` and ``/tether/element_offset``.
+output costs milliseconds.  The schema is in README "Outputs".  Tether arrays whose length changes
+with remeshing are stored ragged, with ``/tether/node_offset`` and ``/tether/element_offset``.
+
+Crash safety (README "What survives a fault"):
+
+* The file is created at once with its provenance and ``status = "running"``; the datasets are
+  created at the first output, and from then on the file is in HDF5's single-writer/
+  multiple-reader (SWMR) mode, whose ordered metadata flushes keep it readable whenever the
+  writer dies (h5py documentation, "Single Writer Multiple Reader"), and which lets ParaView or
+  h5py read it while the run goes on.
+* A batch is committed in two flushes: first every other dataset, then ``/time``.  So ``/time``
+  holds the complete outputs: after a crash every per-output dataset has at least ``len(/time)``
+  rows, and the rows past it are to be ignored (a restart truncates them).
+* ``/heartbeat`` = (wall-clock time of the last flush, s since the epoch; simulated time, s) is
+  rewritten at least every ``flush_seconds`` while the run lives: ``status == "running"`` with an
+  old heartbeat is a dead run.
+* Before a batch is written the free space is checked against the batch's size; a full disk
+  raises :class:`OutputError` and leaves the committed rows intact.
 """
 from __future__ import annotations
 
 import json
+import os
 import time as wallclock
 
 import h5py
@@ -18,97 +34,214 @@ import numpy as np
 RAGGED_NODE = ("tether/position_inertial", "tether/position_orbital", "tether/velocity_inertial",
                "tether/material_coordinate")
 RAGGED_ELEMENT = ("tether/element_tension", "tether/element_strain")
+OFFSETS = ("tether/node_offset", "tether/element_offset")
 STEP_FIELDS = ("time", "dt", "newton_iterations", "linear_iterations", "converged_reason", "wall_time")
+REMESH_NUMBERS = ("time", "material_coordinate", "energy_before", "energy_after", "nodes_after")
+#: Free space kept beyond a batch's size, bytes.
+SPACE_MARGIN = 4 << 20
+
+
+class OutputError(OSError):
+    """An output file cannot be written (full disk, I/O error); the message says what is kept."""
+
+
+def _attribute(value):
+    return value if isinstance(value, (str, int, float)) else json.dumps(value)
 
 
 class ResultWriter:
-    def __init__(self, path, provenance: dict, flush_every=500, flush_seconds=5.0):
+    """Appends outputs to ``result.h5`` (module doc).
+
+    Parameters
+    ----------
+    path : path of ``result.h5``
+    provenance : dict of root attributes
+    resume : None, or (outputs, steps, remesh_events) to continue an existing file after the
+        output, step and remesh-event counts of a checkpoint (rows past them are truncated).
+    """
+
+    def __init__(self, path, provenance: dict, flush_every=500, flush_seconds=5.0, resume=None):
+        self.path = os.fspath(path)
         self.flush_every, self.flush_seconds = flush_every, flush_seconds
         self._buffer = []
-        self._steps = {}
+        self._steps = {name: [] for name in STEP_FIELDS}
+        self._events = []
         self._last_flush = wallclock.perf_counter()
-        self.file = h5py.File(path, "w")
-        for key, value in provenance.items():
-            self.file.attrs[key] = value if isinstance(value, (str, int, float)) else json.dumps(value)
-        self.file.attrs["status"] = "running"
-        self.node_rows = 0
-        self.element_rows = 0
-        self._offsets = {"tether/node_offset": [0], "tether/element_offset": [0]}
-
-    def _append(self, name, values):
-        """Append a stack of per-output values (leading axis = outputs)."""
-        self._extend(name, np.asarray(values, dtype=float))
-
-    def _extend(self, name, rows):
-        rows = np.asarray(rows, dtype=float)
-        if name not in self.file:
-            self.file.create_dataset(name, data=rows, maxshape=(None,) + rows.shape[1:], chunks=True)
+        self._sim_time = 0.0
+        if resume is None:
+            self.file = h5py.File(self.path, "w", libver="latest")
+            for key, value in provenance.items():
+                self.file.attrs[key] = _attribute(value)
+            self.file.attrs["status"] = "running"
+            self.file.create_dataset("heartbeat", data=np.array([wallclock.time(), 0.0]))
+            self.file.flush()
+            self.outputs = self.node_rows = self.element_rows = self.step_rows = self.event_rows = 0
         else:
-            ds = self.file[name]
-            n = ds.shape[0]
-            ds.resize(n + len(rows), axis=0)
-            ds[n:] = rows
+            self.file = h5py.File(self.path, "r+", libver="latest")
+            self._truncate(*resume)
+            for key, value in provenance.items():
+                self.file.attrs[key] = _attribute(value)
+            self.file.attrs["status"] = "running"
+            self.file.swmr_mode = True
+            self.file.flush()
 
+    # -- layout --------------------------------------------------------------------------------
+    def _create(self, frame):
+        """Every dataset, empty, from the first output's frame; then SWMR mode."""
+        f = self.file
+
+        def extendible(name, row_shape, dtype=float):
+            f.create_dataset(name, shape=(0,) + tuple(row_shape), maxshape=(None,) + tuple(row_shape),
+                             dtype=dtype, chunks=(max(1, 4096 // max(1, int(np.prod(row_shape)))),) + tuple(row_shape))
+
+        extendible("time", ())
+        for name, value in frame.items():
+            value = np.asarray(value, dtype=float)
+            extendible(name, value.shape[1:] if name in RAGGED_NODE + RAGGED_ELEMENT else value.shape)
+        for name in OFFSETS:
+            f.create_dataset(name, data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,))
+        for name in STEP_FIELDS:
+            extendible(f"solver/{name}", ())
+        for name in REMESH_NUMBERS:
+            extendible(f"remesh/{name}", ())
+        extendible("remesh/kind", (), dtype=h5py.string_dtype())
+        f.swmr_mode = True
+
+    def _truncate(self, outputs, steps, events):
+        """Cut every dataset back to ``outputs`` outputs, ``steps`` steps, ``events`` events."""
+        f = self.file
+        node_rows = int(f["tether/node_offset"][outputs])
+        element_rows = int(f["tether/element_offset"][outputs])
+
+        def cut(name, n):
+            if f[name].shape[0] > n:
+                f[name].resize(n, axis=0)
+
+        def visit(name, obj):
+            if not isinstance(obj, h5py.Dataset) or name == "heartbeat":
+                return
+            if name in OFFSETS:
+                cut(name, outputs + 1)
+            elif name in RAGGED_NODE:
+                cut(name, node_rows)
+            elif name in RAGGED_ELEMENT:
+                cut(name, element_rows)
+            elif name.startswith("solver/"):
+                cut(name, steps)
+            elif name.startswith("remesh/"):
+                cut(name, events)
+            else:
+                cut(name, outputs)
+        f.visititems(visit)
+        self.outputs, self.node_rows, self.element_rows = outputs, node_rows, element_rows
+        self.step_rows, self.event_rows = steps, events
+
+    def _append(self, name, rows):
+        ds = self.file[name]
+        n = ds.shape[0]
+        ds.resize(n + len(rows), axis=0)
+        ds[n:] = rows
+
+    # -- what the run calls -----------------------------------------------------------------------
     def write_output(self, time, frame: dict):
         """Queue one output time; written at the next flush."""
         self._buffer.append((time, frame))
-        if len(self._buffer) >= self.flush_every or \
-                wallclock.perf_counter() - self._last_flush > self.flush_seconds:
+        self._sim_time = time
+        if len(self._buffer) >= self.flush_every or self.flush_due():
             self.flush()
 
     def write_steps(self, steps: dict):
         """Queue per-step solver statistics (dict of equal-length lists)."""
         for name in STEP_FIELDS:
-            self._steps.setdefault(name, []).extend(steps.get(name, []))
-
-    def flush(self):
-        if self._buffer:
-            frames = [f for _, f in self._buffer]
-            self._append("time", [t for t, _ in self._buffer])
-            for name in frames[0]:
-                if name in RAGGED_NODE or name in RAGGED_ELEMENT:
-                    self._extend(name, np.concatenate([f[name] for f in frames]))
-                else:
-                    self._append(name, [f[name] for f in frames])
-            for f in frames:
-                self.node_rows += len(f["tether/material_coordinate"])
-                self.element_rows += len(f["tether/element_tension"])
-                self._offsets["tether/node_offset"].append(self.node_rows)
-                self._offsets["tether/element_offset"].append(self.element_rows)
-            for name, offs in self._offsets.items():
-                if name in self.file:
-                    del self.file[name]
-                self.file.create_dataset(name, data=np.asarray(offs, dtype=np.int64))
-            self._buffer.clear()
-        for name, values in self._steps.items():
-            if values:
-                self._extend(f"solver/{name}", np.asarray(values, dtype=float))
-                values.clear()
-        self.file.flush()
-        self._last_flush = wallclock.perf_counter()
+            self._steps[name].extend(steps.get(name, []))
 
     def write_remesh(self, events):
-        """``/remesh``: one row per divide or merge (time, kind, material coordinate of the node
-        inserted or removed, total energy before and after, node count after)."""
-        if not events:
+        """Queue the remesh events not yet written (``events``: all events so far)."""
+        self._events = list(events[self.event_rows:])
+
+    def flush_due(self):
+        return wallclock.perf_counter() - self._last_flush > self.flush_seconds
+
+    def heartbeat(self, sim_time):
+        """Flush what is queued (at least the heartbeat) if ``flush_seconds`` have passed."""
+        self._sim_time = sim_time
+        if self.flush_due():
+            self.flush()
+
+    def _batch_bytes(self):
+        rows = sum(sum(np.asarray(v).size for v in frame.values()) + 1 for _, frame in self._buffer)
+        return 8 * (rows + len(self._steps["time"]) * len(STEP_FIELDS) + 8 * len(self._events))
+
+    def _check_space(self):
+        need = 2 * self._batch_bytes() + SPACE_MARGIN
+        try:
+            stat = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
+        except OSError:
             return
-        group = self.file.require_group("remesh")
-        for key in ("time", "material_coordinate", "energy_before", "energy_after", "nodes_after"):
-            if key in group:
-                del group[key]
-            group.create_dataset(key, data=np.array([e[key] for e in events], dtype=float))
-        if "kind" in group:
-            del group["kind"]
-        group.create_dataset("kind", data=np.array([e["kind"] for e in events], dtype=h5py.string_dtype()))
+        free = stat.f_bavail * stat.f_frsize
+        if free < need:
+            raise OutputError(f"{self.path}: disk full ({free / 2**20:.1f} MiB free, {need / 2**20:.1f} MiB "
+                              f"needed); the {self.outputs} outputs written so far are intact")
+
+    def flush(self):
+        """Commit what is queued (module doc: everything else first, ``/time`` last)."""
+        self._check_space()
+        try:
+            self._write_batch()
+        except OSError as error:
+            raise OutputError(f"{self.path}: cannot write ({error}); the {self.outputs} outputs committed "
+                              f"before are intact") from None
+        self._last_flush = wallclock.perf_counter()
+
+    def _write_batch(self):
+        f = self.file
+        frames = [frame for _, frame in self._buffer]
+        if frames and "time" not in f:
+            self._create(frames[0])
+        if frames:
+            for name in frames[0]:
+                if name in RAGGED_NODE or name in RAGGED_ELEMENT:
+                    self._append(name, np.concatenate([np.asarray(fr[name], float) for fr in frames]))
+                else:
+                    self._append(name, np.asarray([fr[name] for fr in frames], dtype=float))
+            node_off, element_off = [], []
+            for fr in frames:
+                self.node_rows += len(fr["tether/material_coordinate"])
+                self.element_rows += len(fr["tether/element_tension"])
+                node_off.append(self.node_rows)
+                element_off.append(self.element_rows)
+            self._append("tether/node_offset", np.asarray(node_off, np.int64))
+            self._append("tether/element_offset", np.asarray(element_off, np.int64))
+        if self._steps["time"] and "solver/time" in f:
+            for name in STEP_FIELDS[::-1]:                       # solver/time last
+                self._append(f"solver/{name}", np.asarray(self._steps[name], dtype=float))
+            self.step_rows += len(self._steps["time"])
+            for v in self._steps.values():
+                v.clear()
+        if self._events and "remesh/kind" in f:
+            for key in REMESH_NUMBERS:
+                self._append(f"remesh/{key}", np.array([e[key] for e in self._events], dtype=float))
+            self._append("remesh/kind", np.array([e["kind"] for e in self._events], dtype=object))
+            self.event_rows += len(self._events)
+            self._events = []
+        f.flush()
+        if frames:
+            self._append("time", np.asarray([t for t, _ in self._buffer], dtype=float))
+            self.outputs += len(frames)
+            self._buffer.clear()
+        f["heartbeat"][:] = [wallclock.time(), self._sim_time]
+        f.flush()
 
     def set(self, **attrs):
         self.flush()
         for key, value in attrs.items():
-            self.file.attrs[key] = value if isinstance(value, (str, int, float)) else json.dumps(value)
+            self.file.attrs[key] = _attribute(value)
         self.file.flush()
 
     def close(self):
         if self.file:
-            self.flush()
-            self.file.close()
-            self.file = None
+            try:
+                self.flush()
+            finally:
+                self.file.close()
+                self.file = None
