@@ -9,14 +9,15 @@ import argparse
 import json
 import sys
 
-import h5py
 import numpy as np
+
+from result_file import open_result
 
 PAPER_TIMES = (100.0, 2000.0, 4000.0, 6000.0, 8000.0, 9500.0)
 
 
 def climber_position(path, times):
-    with h5py.File(path, "r") as f:
+    with open_result(path) as f:
         t = f["time"][:]
         X = f["climbers/position_orbital"][:, 0, :]
         name = json.loads(f.attrs["scene"])["name"]

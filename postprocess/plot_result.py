@@ -42,6 +42,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend is chosen first)
 import numpy as np  # noqa: E402
+from result_file import open_result  # noqa: E402
 
 #: number of output times drawn in the tension profile
 PROFILE_TIMES = 6
@@ -127,7 +128,7 @@ def load_result(path: Path) -> Result:
 
 def _load(path: Path) -> Result:
     try:
-        f = h5py.File(path, "r")
+        f = open_result(path)
     except OSError as exc:
         raise ResultFileError(f"cannot open as HDF5: {exc}") from exc
     with f:

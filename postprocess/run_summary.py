@@ -6,15 +6,16 @@ wall time, energy residual (reads the HDF5 files only).
 import json
 import sys
 
-import h5py
 import numpy as np
+
+from result_file import open_result
 
 
 def main(paths):
     print(f"{'scene':24s} {'t_end s':>9s} {'steps':>7s} {'remesh':>7s} {'elements':>8s} {'wall s':>8s} "
           f"{'|E-E0-W| J':>11s}")
     for path in paths:
-        with h5py.File(path, "r") as f:
+        with open_result(path) as f:
             scene = json.loads(f.attrs["scene"])
             t = f["time"][:]
             events = len(f["remesh/kind"]) if "remesh" in f else 0

@@ -93,6 +93,7 @@ def run_script(*args):
 
 @pytest.fixture(scope="module")
 def plot_result():
+    sys.path.insert(0, str(SCRIPT.parent))        # as when the script runs: its folder on sys.path
     spec = importlib.util.spec_from_file_location("plot_result", SCRIPT)
     module = importlib.util.module_from_spec(spec)
     sys.modules["plot_result"] = module  # dataclasses look their module up here

@@ -17,6 +17,7 @@ rebuilt from it after a remesh.
 """
 from __future__ import annotations
 
+import json
 import subprocess
 import time as wallclock
 from pathlib import Path
@@ -68,24 +69,30 @@ class Simulation:
     options : dict, optional
         PETSc options (names without the dash) for this run only: they win over the scene's
         ``[petsc]`` table and the command line while this run's solvers are configured.
+    run_state : RunState, optional
+        Continue from this state (a checkpoint) instead of the scene's initial state.
     """
 
-    def __init__(self, scene, comm=None, options=None):
+    def __init__(self, scene, comm=None, options=None, run_state=None):
         self.scene = scene
         self.comm = PETSc.COMM_WORLD if comm is None else comm
         self.run_options = dict(options or {})
         self.gravity = model_for(scene.gravity.model)
         self.field = field_for(scene.gravity, scene.orbit)
-        nodes = build_nodes(scene)
-        full, _, prescribed, omega, _ = initial_state(scene, nodes)
-        names = {0: "main", nodes.count - 1: "sub"}
-        self.state = RunState(time=0.0, nodes=nodes, state=full, omega=omega,
-                              prescribed_start={names[k]: m.X0 for k, m in prescribed.items()})
-        self.frame = RotatingFrame(self.gravity.frame_origin(scene.orbit), omega)
+        if run_state is None:
+            nodes = build_nodes(scene)
+            full, _, prescribed, omega, _ = initial_state(scene, nodes)
+            names = {0: "main", nodes.count - 1: "sub"}
+            run_state = RunState(time=0.0, nodes=nodes, state=full, omega=omega,
+                                 prescribed_start={names[k]: m.X0 for k, m in prescribed.items()})
+        self.state = run_state
+        self.frame = RotatingFrame(self.gravity.frame_origin(scene.orbit), run_state.omega)
         self.pending_remesh = None
         self.last_dt = 0.0
+        self.in_step = False            #: a step is being computed (the state is not consistent)
+        self.stop_requested = False     #: set (e.g. by a signal handler) to stop after this step
         self.ts = None
-        self._build(nodes, full, 0.0)
+        self._build(run_state.nodes, run_state.state, run_state.time)
 
     # -- the discretisation --------------------------------------------------------------------
     def _prescribed(self, nodes):
@@ -182,10 +189,12 @@ class Simulation:
         remaining = self.scene.time.end - t0
         if remaining < ts.getTimeStep():
             ts.setTimeStep(remaining)
+        self.in_step = True
         try:
             ts.step()
         except PETSc.Error as error:
             raise SolverError(f"PETSc error at t = {t0:.6g} s: {error}") from error
+        self.in_step = False
         if ts.getConvergedReason() < 0:
             snes = ts.getSNES()
             raise SolverError(
@@ -221,7 +230,8 @@ class Simulation:
         self.state.drive_power = None
         return event
 
-    def default_hooks(self, output_dir=None, progress=True, keep_frames=False):
+    def default_hooks(self, output_dir=None, progress=True, keep_frames=False, checkpoint_seconds=60.0,
+                      resume=False):
         """The run's own hooks, only those the scene and the call need."""
         statistics = monitors.SolverStatistics()
         hooks = [statistics, monitors.DriveWork()]
@@ -231,25 +241,34 @@ class Simulation:
             hooks.append(monitors.RemeshPlanner())
         hooks += [monitors.Series(keep_frames), monitors.EnergyBalance()]
         if output_dir is not None:
-            hooks.append(monitors.OutputFiles(output_dir, statistics))
+            files = monitors.OutputFiles(output_dir, statistics, resume=resume)
+            hooks.append(files)
+            if checkpoint_seconds is not None:
+                hooks.append(monitors.Checkpoints(output_dir, files, checkpoint_seconds))
         return hooks
 
-    def run(self, output_dir=None, progress=True, keep_frames=False, hooks=(), raise_on_failure=True):
+    def run(self, output_dir=None, progress=True, keep_frames=False, hooks=(), raise_on_failure=True,
+            checkpoint_seconds=60.0, resume=False):
         """Integrate to ``time.end``; write outputs to ``output_dir`` if given.
 
         ``hooks``: user hooks (:class:`tts_petsc.monitors.Hook` or callables ``f(sim, frame)``),
         called after the built-in ones.  A solver failure raises :class:`SolverError` or, with
         ``raise_on_failure=False``, returns a result with status ``"failed"`` and its reason.
-        Ctrl-C (KeyboardInterrupt) always propagates, after the finish hooks have run.
+        Ctrl-C (KeyboardInterrupt, or :attr:`stop_requested` set by a signal handler) propagates
+        after the finish hooks have run.  With ``output_dir``, a checkpoint is written every
+        ``checkpoint_seconds`` of wall time (None: never); ``resume`` appends to the files of a
+        run continued from its checkpoint.
         """
-        hooks = self.default_hooks(output_dir, progress, keep_frames) + [monitors.as_hook(h) for h in hooks]
+        hooks = self.default_hooks(output_dir, progress, keep_frames, checkpoint_seconds, resume) + \
+            [monitors.as_hook(h) for h in hooks]
         result = Result(status="running", output_dir=None if output_dir is None else Path(output_dir))
         start = wallclock.perf_counter()
         try:
             for hook in hooks:
                 hook.start(self)
             self.ts.monitor(self.ts.getStepNumber(), self.state.time, self.U)
-            self._output(hooks)
+            if self.state.outputs == 0:
+                self._output(hooks)
             while not self.at_end():
                 self.step()
                 for hook in hooks:
@@ -261,6 +280,10 @@ class Simulation:
                     event = self.remesh(action)
                     for hook in hooks:
                         hook.remesh(self, event)
+                for hook in hooks:
+                    hook.after_step(self)
+                if self.stop_requested:
+                    raise KeyboardInterrupt("stop requested")
             result.status = "completed"
         except KeyboardInterrupt:
             result.status = "interrupted"
@@ -287,8 +310,25 @@ class Simulation:
             hook.finish(self, result)
 
 
+def restart(directory, end_time=None, comm=None, options=None) -> Simulation:
+    """A :class:`Simulation` continued from ``directory/checkpoint.h5`` (io/checkpoint.py): the
+    checkpoint's scene, with ``time.end`` replaced by ``end_time`` if given (to extend a run).
+    Run it with ``sim.run(directory, resume=True)`` to append to the same files."""
+    from .io.checkpoint import CheckpointError, read_checkpoint
+    from .scene import scene_from_dict
+    state, attrs = read_checkpoint(directory)
+    data = json.loads(attrs["scene"])
+    if end_time is not None:
+        data["time"]["end"] = end_time
+    scene = scene_from_dict(data, source=str(attrs.get("source", "")))
+    if state.time >= scene.time.end - 1e-9 * scene.time.dt:
+        raise CheckpointError(f"--restart {directory}: the checkpoint is at t = {state.time:g} s, the end "
+                              f"of the run (time.end = {scene.time.end:g} s); give a later time.end to extend it")
+    return Simulation(scene, comm, options, run_state=state)
+
+
 def simulate(scene, output_dir=None, hooks=(), options=None, comm=None, progress=False, keep_frames=False,
-             raise_on_failure=True) -> Result:
+             raise_on_failure=True, checkpoint_seconds=60.0) -> Result:
     """Run a scene and return its :class:`~tts_petsc.result.Result`.
 
     Parameters
@@ -312,7 +352,10 @@ def simulate(scene, output_dir=None, hooks=(), options=None, comm=None, progress
     raise_on_failure : bool
         If False, a solver failure returns a result with ``status == "failed"`` and ``reason``
         instead of raising :class:`SolverError`.
+    checkpoint_seconds : float or None
+        With ``output_dir``: a checkpoint every so many seconds of wall time, at the end and when
+        interrupted (None: none).  Continue one with :func:`restart`.
     """
     sim = Simulation(scene, comm, options)
     return sim.run(output_dir, progress=progress, keep_frames=keep_frames, hooks=hooks,
-                   raise_on_failure=raise_on_failure)
+                   raise_on_failure=raise_on_failure, checkpoint_seconds=checkpoint_seconds)

@@ -7,6 +7,8 @@ The time loop (:meth:`tts_petsc.driver.Simulation.run`) calls, on every rank and
 * ``output(sim, frame)`` at output times (``time.output``), with ``frame`` the diagnostics dict
   of README "Outputs" on rank 0 and None on the other ranks;
 * ``remesh(sim, event)`` after a divide or merge (``event``: a record of ``/remesh``);
+* ``after_step(sim)`` at the end of each step's work (outputs written, remeshing done): the run
+  state is then complete (checkpoints);
 * ``finish(sim, result)`` once at the end, whatever the status (completed, failed, interrupted).
 
 ``sim`` is the :class:`~tts_petsc.driver.Simulation`: ``sim.state`` is its
@@ -39,6 +41,9 @@ class Hook:
         pass
 
     def remesh(self, sim, event):
+        pass
+
+    def after_step(self, sim):
         pass
 
     def finish(self, sim, result):
@@ -216,20 +221,36 @@ class OutputFiles(Hook):
     per output time, the per-step solver records of ``statistics``, remesh events and the final
     status; the provenance attributes on both HDF5 files (README "Outputs")."""
 
-    def __init__(self, directory, statistics: SolverStatistics):
+    def __init__(self, directory, statistics: SolverStatistics, resume=False):
         self.directory = Path(directory)
         self.statistics = statistics
+        self.resume = resume
         self.writer = self.xdmf = None
 
     def start(self, sim):
         if sim.comm.rank != 0:
             return
-        from .io.results import ResultWriter
+        from .io.results import ResultWriter, recover_result
         from .io.xdmf import TetherXdmfWriter
         provenance = sim.provenance()
         self.directory.mkdir(parents=True, exist_ok=True)
-        self.writer = ResultWriter(self.directory / "result.h5", provenance)
-        self.xdmf = TetherXdmfWriter(self.directory, attributes=provenance)
+        path = self.directory / "result.h5"
+        if self.resume:
+            from .io.xdmf import recover
+            s = sim.state
+            recover_result(path)
+            recover(self.directory)
+            self.writer = ResultWriter(path, provenance, resume=(s.outputs, s.steps, len(s.remesh_events)))
+            self.xdmf = TetherXdmfWriter(self.directory, attributes=provenance, resume_steps=s.outputs)
+        else:
+            self.writer = ResultWriter(path, provenance)
+            self.xdmf = TetherXdmfWriter(self.directory, attributes=provenance)
+
+    def flush(self):
+        """Commit everything queued (before a checkpoint records the output cursor)."""
+        if self.writer is not None:
+            self.writer.write_steps(self.statistics.take())
+            self.writer.flush()
 
     def step(self, sim):
         if self.writer is not None:
@@ -267,6 +288,38 @@ class OutputFiles(Hook):
                 raise
         finally:
             self.xdmf.close()
+
+
+class Checkpoints(Hook):
+    """Writes the run state to ``directory/checkpoint.h5`` every ``seconds`` of wall time (after
+    the step's outputs, with ``files`` flushed first so that ``result.h5`` holds every output the
+    checkpoint counts), at the end of a completed run, and when the run is interrupted between
+    steps.  Not after a failed step: the last checkpoint before it stays."""
+
+    def __init__(self, directory, files: OutputFiles, seconds=60.0):
+        self.directory = Path(directory)
+        self.files = files
+        self.seconds = seconds
+        self._last = wallclock.perf_counter()
+
+    def start(self, sim):
+        self._last = wallclock.perf_counter()
+
+    def after_step(self, sim):
+        if wallclock.perf_counter() - self._last > self.seconds:
+            self.write(sim)
+
+    def write(self, sim):
+        from .io.checkpoint import write_checkpoint
+        self.files.flush()
+        state = sim.run_state()                       # collective: every rank gathers
+        if sim.comm.rank == 0:
+            write_checkpoint(self.directory, state, sim.provenance())
+        self._last = wallclock.perf_counter()
+
+    def finish(self, sim, result):
+        if result.status == "completed" or (result.status == "interrupted" and not sim.in_step):
+            self.write(sim)
 
 
 def provenance(scene, options, version, git_revision, mpi_size) -> dict:

@@ -8,11 +8,12 @@ with remeshing are stored ragged, with ``/tether/node_offset`` and ``/tether/ele
 
 Crash safety (README "What survives a fault"):
 
-* The file is created at once with its provenance and ``status = "running"``; the datasets are
-  created at the first output, and from then on the file is in HDF5's single-writer/
+* The file is created with its provenance and ``status = "running"`` at the first output (right
+  after set-up), with every dataset, and from then on it is in HDF5's single-writer/
   multiple-reader (SWMR) mode, whose ordered metadata flushes keep it readable whenever the
-  writer dies (h5py documentation, "Single Writer Multiple Reader"), and which lets ParaView or
-  h5py read it while the run goes on.
+  writer dies (h5py documentation, "Single Writer Multiple Reader"), and which lets h5py read
+  it while the run goes on.  A file whose writer died opens with ``h5py.File(path, "r",
+  swmr=True)`` (a plain open says "file is already open for write"): :func:`open_result`.
 * A batch is committed in two flushes: first every other dataset, then ``/time``.  So ``/time``
   holds the complete outputs: after a crash every per-output dataset has at least ``len(/time)``
   rows, and the rows past it are to be ignored (a restart truncates them).
@@ -39,6 +40,39 @@ STEP_FIELDS = ("time", "dt", "newton_iterations", "linear_iterations", "converge
 REMESH_NUMBERS = ("time", "material_coordinate", "energy_before", "energy_after", "nodes_after")
 #: Free space kept beyond a batch's size, bytes.
 SPACE_MARGIN = 4 << 20
+
+
+def open_result(path):
+    """Open a ``result.h5`` for reading, also one whose writer was killed: such a file refuses a
+    plain open ("file is already open for write") and opens as an SWMR reader."""
+    try:
+        return h5py.File(path, "r")
+    except OSError as error:
+        if "already open for write" not in str(error):
+            raise
+        return h5py.File(path, "r", swmr=True)
+
+
+def recover_result(path):
+    """Make a ``result.h5`` whose writer was killed a cleanly closed file again, so that it can
+    be appended to (a restart): its content is copied from an SWMR reader into a new file, which
+    replaces it atomically.  A file that opens normally is left as it is."""
+    path = os.fspath(path)
+    try:
+        h5py.File(path, "r").close()
+        return
+    except OSError as error:
+        if "already open for write" not in str(error):
+            raise
+    tmp = path + ".recover"
+    with h5py.File(path, "r", swmr=True) as src, h5py.File(tmp, "w", libver="latest") as dst:
+        for key, value in src.attrs.items():
+            dst.attrs[key] = value
+        for name in src:
+            src.copy(src[name], dst, name=name)
+    with open(tmp, "rb+") as stream:
+        os.fsync(stream.fileno())
+    os.replace(tmp, path)
 
 
 class OutputError(OSError):
@@ -147,7 +181,8 @@ class ResultWriter:
         """Queue one output time; written at the next flush."""
         self._buffer.append((time, frame))
         self._sim_time = time
-        if len(self._buffer) >= self.flush_every or self.flush_due():
+        # The first output creates the datasets and turns SWMR on at once.
+        if len(self._buffer) >= self.flush_every or self.flush_due() or "time" not in self.file:
             self.flush()
 
     def write_steps(self, steps: dict):
