@@ -11,6 +11,10 @@ Static equilibrium: the radial node positions r_k and the orbital rate omega sol
 ``-dU/dr_k + omega^2 (M r + m r)_k = 0`` (tether strain, exact gravity of every element by
 quadrature and of the lumped masses, centrifugal load with the consistent mass matrix) together
 with ``r_CM = R``; with a fixed main satellite r_0 = R and omega = sqrt(mu/R^3) (Kepler) instead.
+Newton's method on it costs O(n) time and memory: each element couples only its two nodes, so
+the stiffness K = -df/dr and the mass matrix are tridiagonal (three diagonals), the fixed-top step
+is one tridiagonal solve, and the step with omega unknown (K bordered by the column df/domega and
+the CM row) is two tridiagonal solves and a scalar Schur complement.
 Climbers are already moving: a moving node's velocity is the rigid-rotation velocity plus w
 along the tether.
 """
@@ -109,40 +113,118 @@ def _positions(scene, r):
     return X
 
 
+#: Elements per call of the element kernels in :func:`_radial_forces`: their (elements, 8, 8)
+#: Hessians and quadrature arrays then take a few tens of MB whatever the element count.
+_ELEMENT_BLOCK = 8192
+
+
 def _radial_forces(scene, nodes, field, mass, r, omega):
-    """Net outward radial force on every node (central), or upward force (uniform), N."""
+    """Net outward radial force on every node (central), or upward force (uniform), N, and its
+    derivative ``K = -df/dr`` (N/m) as the three diagonals ``(lower, diag, upper)`` of a
+    tridiagonal matrix (each element couples its two nodes; see :func:`_tridiagonal_solve`)."""
     X, q = _line_state(scene, nodes, r)
     mu_l, EA = scene.tether.linear_density, scene.tether.axial_stiffness
-    g_el, H_el = el.elastic(EA, q)
-    _, g_g, H_g = el.gravity(mu_l, field, q, scene.gravity.quadrature)
-    axis = 2 if scene.gravity.model == "uniform" else 0
+    a = 2 if scene.gravity.model == "uniform" else 0               # radial dof of node a
+    b = 3 + a                                                      # ... and of node b
     sign = -1.0 if scene.gravity.model == "uniform" else 1.0     # r grows downward under uniform g
     n = nodes.count
+    grad_a, grad_b, H_aa, H_bb, H_ab, H_ba = np.empty((6, n - 1))
+    for start in range(0, n - 1, _ELEMENT_BLOCK):
+        blk = slice(start, start + _ELEMENT_BLOCK)
+        g_el, H_el = el.elastic(EA, q[blk])
+        _, g_g, H_g = el.gravity(mu_l, field, q[blk], scene.gravity.quadrature)
+        grad_a[blk] = g_el[:, a] + g_g[:, a]
+        grad_b[blk] = g_el[:, b] + g_g[:, b]
+        H_aa[blk] = H_el[:, a, a] + H_g[:, a, a]
+        H_bb[blk] = H_el[:, b, b] + H_g[:, b, b]
+        H_ab[blk] = H_el[:, a, b] + H_g[:, a, b]
+        H_ba[blk] = H_el[:, b, a] + H_g[:, b, a]
     f = np.zeros(n)
-    K = np.zeros((n, n))
-    grad = g_el + g_g
-    hess = H_el + H_g
-    ia, ib = np.arange(n - 1), np.arange(1, n)
-    np.add.at(f, ia, -grad[:, axis] * sign)
-    np.add.at(f, ib, -grad[:, 3 + axis] * sign)
-    for (ri, ci), (a_, b_) in {(0, 0): (axis, axis), (0, 1): (axis, 3 + axis),
-                               (1, 0): (3 + axis, axis), (1, 1): (3 + axis, 3 + axis)}.items():
-        rows = ia if ri == 0 else ib
-        cols = ia if ci == 0 else ib
-        np.add.at(K, (rows, cols), hess[:, a_, b_])
-    f -= mass * field.gradient(X)[:, axis] * sign
-    K += np.diag(mass * field.hessian(X)[:, axis, axis])
+    f[:-1] -= grad_a * sign
+    f[1:] -= grad_b * sign
+    diag = np.zeros(n)
+    diag[:-1] += H_aa
+    diag[1:] += H_bb
+    lower, upper = H_ba, H_ab
+    f -= mass * field.gradient(X)[:, a] * sign
+    diag += mass * field.hessian(X)[:, a, a]
     if scene.gravity.model != "uniform":
-        l = np.diff(nodes.material)
-        Mt = np.zeros((n, n))
-        np.add.at(Mt, (ia, ia), mu_l * l / 3)
-        np.add.at(Mt, (ib, ib), mu_l * l / 3)
-        np.add.at(Mt, (ia, ib), mu_l * l / 6)
-        np.add.at(Mt, (ib, ia), mu_l * l / 6)
-        Mtot = Mt + np.diag(mass)
-        f += omega ** 2 * (Mtot @ r)
-        K -= omega ** 2 * Mtot          # K is d(-f)/dr
-    return f, K
+        M_lower, M_diag, M_upper = _consistent_mass(scene, nodes, mass)
+        w2 = omega ** 2
+        f += w2 * _tridiagonal_product(M_lower, M_diag, M_upper, r)
+        lower, diag, upper = lower - w2 * M_lower, diag - w2 * M_diag, upper - w2 * M_upper
+    return f, (lower, diag, upper)
+
+
+def _consistent_mass(scene, nodes, mass):
+    """The radial block of the consistent mass matrix of the tether plus the lumped node masses,
+    as three diagonals (kg)."""
+    m_el = scene.tether.linear_density * np.diff(nodes.material)
+    diag = mass.copy()
+    diag[:-1] += m_el / 3
+    diag[1:] += m_el / 3
+    return m_el / 6, diag, m_el / 6
+
+
+def _tridiagonal_product(lower, diag, upper, x):
+    """``T @ x`` for the tridiagonal T of :func:`_tridiagonal_solve`."""
+    y = diag * x
+    y[1:] += lower * x[:-1]
+    y[:-1] += upper * x[1:]
+    return y
+
+
+def _tridiagonal_solve(lower, diag, upper, rhs):
+    """Solve ``T x = rhs`` for the tridiagonal T with ``T[i, i] = diag[i]``,
+    ``T[i + 1, i] = lower[i]``, ``T[i, i + 1] = upper[i]``; rhs (n,) or (n, k).
+
+    Odd-even (cyclic) reduction, vectorised: each level eliminates the odd-numbered unknowns,
+    which couple only to their even neighbours, and halves the system (log2 n levels, O(n) work
+    and memory).  This is Gaussian elimination without pivoting on a symmetrically permuted T,
+    as stable as Thomas' algorithm: fine for the symmetric stiffness matrices here.  The pivots
+    before the last are stiffnesses of sub-chains held at their ends, positive for a taut tether;
+    only the last can be negative (the free tether's radial translation, about -3 omega^2 M).
+    """
+    b = np.asarray(diag, dtype=float)
+    n = len(b)
+    a = np.zeros(n)                 # a[i] = T[i, i - 1]
+    c = np.zeros(n)                 # c[i] = T[i, i + 1]
+    a[1:], c[:-1] = lower, upper
+    d = np.asarray(rhs, dtype=float)
+    x = _cyclic_reduction(a, b, c, d.reshape(n, -1))
+    return x.reshape(d.shape)
+
+
+def _cyclic_reduction(a, b, c, d):
+    n = len(b)
+    if n == 1:
+        return d / b[:, None]
+    ae, be, ce, de = a[0::2], b[0::2], c[0::2], d[0::2]       # kept: even unknowns
+    ao, bo, co, do = a[1::2], b[1::2], c[1::2], d[1::2]       # eliminated: odd unknowns
+    ne, no = len(be), len(bo)
+    # Even row i = 2k takes -alpha times row i - 1 = 2k - 1 (odd index k - 1) and -gamma times
+    # row i + 1 = 2k + 1 (odd index k), which removes x[i - 1] and x[i + 1].
+    alpha = np.zeros(ne)
+    gamma = np.zeros(ne)
+    alpha[1:] = -ae[1:] / bo[:ne - 1]
+    gamma[:no] = -ce[:no] / bo
+    b2 = be.copy()
+    b2[1:] += alpha[1:] * co[:ne - 1]
+    b2[:no] += gamma[:no] * ao
+    a2 = np.zeros(ne)
+    a2[1:] = alpha[1:] * ao[:ne - 1]
+    c2 = np.zeros(ne)
+    c2[:no] = gamma[:no] * co
+    d2 = de.copy()
+    d2[1:] += alpha[1:, None] * do[:ne - 1]
+    d2[:no] += gamma[:no, None] * do
+    xe = _cyclic_reduction(a2, b2, c2, d2)
+    right = np.zeros((no, d.shape[1]))      # x[j + 1] of odd j; none after the last row
+    right[:ne - 1] = xe[1:]
+    x = np.empty_like(d)
+    x[0::2] = xe
+    x[1::2] = (do - ao[:, None] * xe[:no] - co[:, None] * right) / bo[:, None]
+    return x
 
 
 def centre_of_mass_radius(scene, nodes, mass, r):
@@ -150,6 +232,15 @@ def centre_of_mass_radius(scene, nodes, mass, r):
     l = np.diff(nodes.material)
     m_el = mu_l * l
     return (mass @ r + m_el @ (0.5 * (r[:-1] + r[1:]))) / (mass.sum() + m_el.sum())
+
+
+def _centre_of_mass_weights(scene, nodes, mass):
+    """w with ``centre_of_mass_radius(r) = w @ r``: node masses plus half of each element's."""
+    m_el = scene.tether.linear_density * np.diff(nodes.material)
+    w = mass.copy()
+    w[:-1] += 0.5 * m_el
+    w[1:] += 0.5 * m_el
+    return w / w.sum()
 
 
 def equilibrium_radii(scene, nodes, field, mass, tol=1e-10, max_iter=50):
@@ -166,38 +257,36 @@ def equilibrium_radii(scene, nodes, field, mass, tol=1e-10, max_iter=50):
         M = mass.sum() + scene.tether.linear_density * L
         top = R if fixed_top else R + (mass @ p + scene.tether.linear_density * L * L / 2) / M
     r = _stretched_guess(scene, nodes, mass, top, omega)
-    n = nodes.count
     # Round-off floor of the node forces: positions ~R carry an ulp of R * 2.2e-16, which strains
     # the shortest element by ulp / l_min.
     floor = 10.0 * scene.tether.axial_stiffness * 2.2e-16 * max(R, L) / np.diff(p).min()
     force_tol = max(tol * 10 * mass.max(), floor)
+    if not fixed_top:
+        M_lower, M_diag, M_upper = _consistent_mass(scene, nodes, mass)
+        w_cm = _centre_of_mass_weights(scene, nodes, mass)
     for _ in range(max_iter):
-        f, K = _radial_forces(scene, nodes, field, mass, r, omega)
+        f, (lower, diag, upper) = _radial_forces(scene, nodes, field, mass, r, omega)
         if not np.all(np.diff(r) * (1 if uniform else -1) > 0):
             raise RuntimeError("static equilibrium of the initial tether: nodes out of order")
         if fixed_top:
             fr = f[1:]
             if np.abs(fr).max() <= force_tol:
                 break
-            dr = np.linalg.solve(K[1:, 1:], fr)
-            r[1:] += dr
+            r[1:] += _tridiagonal_solve(lower[1:], diag[1:], upper[1:], fr)
         else:
-            res = np.concatenate([f, [centre_of_mass_radius(scene, nodes, mass, r) - R]])
-            if np.abs(res[:-1]).max() <= force_tol and abs(res[-1]) < 1e-9:
+            res_cm = centre_of_mass_radius(scene, nodes, mass, r) - R
+            if np.abs(f).max() <= force_tol and abs(res_cm) < 1e-9:
                 break
-            A = np.zeros((n + 1, n + 1))
-            A[:n, :n] = -K
-            Mt_r = (f - _radial_forces(scene, nodes, field, mass, r, 0.0)[0]) / omega ** 2
-            A[:n, n] = 2 * omega * Mt_r
-            l = np.diff(p)
-            m_el = scene.tether.linear_density * l
-            w_cm = mass.copy()
-            w_cm[:-1] += 0.5 * m_el
-            w_cm[1:] += 0.5 * m_el
-            A[n, :n] = w_cm / w_cm.sum()
-            delta = np.linalg.solve(A, -res)
-            r += delta[:n]
-            omega += delta[n]
+            # Newton step for (r, omega): the bordered system
+            #   [-K            2 omega M r] [dr     ]   [-f     ]
+            #   [w_cm / sum w  0          ] [domega ] = [-res_cm]
+            # by block elimination: K u = f and K v = 2 omega M r give dr = u + v domega, and the
+            # last row gives domega (a scalar Schur complement).
+            dfdw = 2 * omega * _tridiagonal_product(M_lower, M_diag, M_upper, r)
+            u, v = _tridiagonal_solve(lower, diag, upper, np.column_stack([f, dfdw])).T
+            domega = -(res_cm + w_cm @ u) / (w_cm @ v)
+            r += u + v * domega
+            omega += domega
     else:
         raise RuntimeError("static equilibrium of the initial tether did not converge")
     return r, omega
@@ -211,15 +300,17 @@ def _stretched_guess(scene, nodes, mass, top, omega):
     m_el = scene.tether.linear_density * l
     EA = scene.tether.axial_stiffness
     # Lumped masses at nodes and element midpoints, at unstretched positions.
-    s_pts = np.concatenate([p, 0.5 * (p[:-1] + p[1:])])
-    m_pts = np.concatenate([mass, m_el])
-    if scene.gravity.model == "uniform":
-        load = scene.gravity.g * m_pts
-    else:
-        s_cm = (m_pts @ s_pts) / m_pts.sum() if not scene.main.fixed else 0.0
-        load = 3.0 * omega ** 2 * m_pts * (s_pts - s_cm)
     mid = 0.5 * (p[:-1] + p[1:])
-    tension = np.array([load[s_pts > s].sum() for s in mid])
+    if scene.gravity.model == "uniform":
+        node_load, mid_load = scene.gravity.g * mass, scene.gravity.g * m_el
+    else:
+        s_cm = (mass @ p + m_el @ mid) / (mass.sum() + m_el.sum()) if not scene.main.fixed else 0.0
+        node_load = 3.0 * omega ** 2 * mass * (p - s_cm)
+        mid_load = 3.0 * omega ** 2 * m_el * (mid - s_cm)
+    # Tension of element k: the load of everything below its midpoint (p increases strictly:
+    # nodes k+1.. and midpoints k+1..), by reverse cumulative sums.
+    tension = np.cumsum(node_load[::-1])[::-1][1:]
+    tension[:-1] += np.cumsum(mid_load[::-1])[::-1][1:]
     eps = np.clip(tension / EA, 1e-9, 0.5)
     depth = np.concatenate([[0.0], np.cumsum(l * np.sqrt(1.0 + 2.0 * eps))])
     return depth if scene.gravity.model == "uniform" else top - depth
