@@ -43,39 +43,38 @@ def build_nodes(scene):
     """
     L, n = scene.tether.length, scene.tether.elements
     q = len(scene.climbers)
-    if scene.remesh is not None:
-        p = list(np.linspace(0.0, L, n + 1))
-        kind = [MAIN] + [NORMAL] * (n - 1) + [SUB]
-        climber = [-1] * (n + 1)
-        for j, c in enumerate(scene.climbers):
-            hit = [i for i in range(1, n) if abs(p[i] - c.start) < 1e-9 * L and kind[i] == NORMAL]
-            if hit:
-                kind[hit[0]], climber[hit[0]] = CLIMBER, j
-            else:
-                p.append(c.start)
-                kind.append(CLIMBER)
-                climber.append(j)
-        order = np.argsort(p, kind="stable")
-        return NodeList(material=np.asarray(p)[order], kind=np.asarray(kind)[order],
-                        climber=np.asarray(climber)[order])
-    if n < q + 1:
-        raise MeshError(f"tether.elements = {n}: {q} climber(s) need at least {q + 1} elements",
-                        key="tether.elements")
     p = np.linspace(0.0, L, n + 1)
     kind = np.full(n + 1, NORMAL)
     kind[0], kind[-1] = MAIN, SUB
     climber = np.full(n + 1, -1)
-    free = list(range(1, n))
+    if scene.remesh is not None:
+        inserted = []                   # climbers on no grid node: (start, climber index)
+        for j, c in enumerate(scene.climbers):
+            hit = 1 + np.flatnonzero((np.abs(p[1:n] - c.start) < 1e-9 * L) & (kind[1:n] == NORMAL))
+            if len(hit):
+                kind[hit[0]], climber[hit[0]] = CLIMBER, j
+            else:
+                inserted.append((c.start, j))
+        p = np.concatenate([p, [start for start, _ in inserted]])
+        kind = np.concatenate([kind, np.full(len(inserted), CLIMBER)])
+        climber = np.concatenate([climber, np.array([j for _, j in inserted], dtype=climber.dtype)])
+        order = np.argsort(p, kind="stable")
+        return NodeList(material=p[order], kind=kind[order], climber=climber[order])
+    if n < q + 1:
+        raise MeshError(f"tether.elements = {n}: {q} climber(s) need at least {q + 1} elements",
+                        key="tether.elements")
+    taken = np.zeros(n + 1, dtype=bool)
+    taken[[0, n]] = True                # the satellites' nodes
     for j, c in enumerate(scene.climbers):
-        k = min(free, key=lambda i: abs(p[i] - c.start))
-        free.remove(k)
+        k = int(np.argmin(np.where(taken, np.inf, np.abs(p - c.start))))     # first of the nearest
+        taken[k] = True
         p[k], kind[k], climber[k] = c.start, CLIMBER, j
     order = np.argsort(p, kind="stable")
     p, kind, climber = p[order], kind[order], climber[order]
     for j, c in enumerate(scene.climbers):
         lo, hi = sorted((c.start, c.end))
-        blocking = [pk for pk, kk in zip(p, kind) if kk == NORMAL and lo <= pk <= hi]
-        if blocking:
+        blocking = p[(kind == NORMAL) & (lo <= p) & (p <= hi)]
+        if len(blocking):
             raise MeshError(
                 f"climbers[{j}] path [{lo:g}, {hi:g}] m crosses a normal node at p = {blocking[0]:g} m: "
                 f"this fixed mesh cannot divide or merge elements; use tether.elements = {q + 1}",
