@@ -7,7 +7,7 @@ node's material-coordinate constraint (C1 for a climber's moving node, C2 for a 
 
 The node list (material coordinates and kinds, in tether order) is known on every rank; the
 DMPlex is built on rank 0 and distributed, so a remesh is a rebuild from a new node list and a
-parallel run differs only in the partition.  Node kinds and climber numbers are DMLabels.
+parallel run differs only in the partition.  Node kinds are a DMLabel (``kind``).
 """
 from __future__ import annotations
 
@@ -61,21 +61,39 @@ class TetherMesh:
             coords = np.zeros((0, 1))
         dm = PETSc.DMPlex().createFromCellList(1, cells, coords, comm=comm)
         dm.setName("tether")
-        for name in ("node", "kind"):
-            dm.createLabel(name)
+        dm.createLabel("kind")
         if comm.rank == 0:
-            n_cells = n_nodes - 1
-            for i in range(n_nodes):
-                dm.setLabelValue("node", n_cells + i, i)
-                dm.setLabelValue("kind", n_cells + i, int(nodes.kind[i]))
+            # createFromCellList numbers the cells 0..n_cells-1, then the vertices in node order.
+            kind_label = dm.getLabel("kind")
+            vertices = n_nodes - 1 + np.arange(n_nodes, dtype=PETSc.IntType)
+            for kind in np.unique(nodes.kind):
+                points = vertices[nodes.kind == kind]
+                kind_label.setStratumIS(int(kind), PETSc.IS().createGeneral(points, comm=PETSc.COMM_SELF))
         partitioner = dm.getPartitioner()
         partitioner.setType(PETSc.Partitioner.Type.SIMPLE)
         partitioner.setFromOptions()
-        if comm.size > 1:
-            dm.distribute()
+        migration = dm.distribute() if comm.size > 1 else None
         self.dm = dm
         self._build_section()
-        self._build_maps()
+        self._build_maps(self._original_points(migration))
+
+    def _original_points(self, migration):
+        """Point number of every local point in the DMPlex built on rank 0 (cells in tether order,
+        then vertices in node order), carried over by the migration SF of the distribution.
+        (A label with one value per node would do the same, but a DMLabel's cost grows with its
+        number of values: setting and reading n values is O(n^2).)"""
+        p_start, p_end = self.dm.getChart()
+        if migration is None:
+            return np.arange(p_start, p_end)
+        from mpi4py import MPI
+        from mpi4py.util.dtlib import from_numpy_dtype
+        n_roots = migration.getGraph()[0]
+        original = np.arange(n_roots, dtype=PETSc.IntType)
+        local = np.full(p_end - p_start, -1, dtype=PETSc.IntType)
+        unit = from_numpy_dtype(PETSc.IntType)
+        migration.bcastBegin(unit, original, local, MPI.REPLACE)
+        migration.bcastEnd(unit, original, local, MPI.REPLACE)
+        return local.astype(int)
 
     def _build_section(self):
         dm = self.dm
@@ -97,11 +115,12 @@ class TetherMesh:
         self.section = section
         self.global_section = dm.getGlobalSection()
 
-    def _build_maps(self):
+    def _build_maps(self, original):
         dm, sec, gsec = self.dm, self.section, self.global_section
+        n_cells = self.nodes.count - 1
         v_start, v_end = dm.getDepthStratum(0)
         verts = np.arange(v_start, v_end)
-        self.vertex_node = np.array([dm.getLabelValue("node", v) for v in verts], dtype=int)
+        self.vertex_node = original[v_start:v_end] - n_cells
         loff = np.array([sec.getOffset(v) for v in verts], dtype=int)
         goff = np.array([gsec.getOffset(v) for v in verts], dtype=int)
         self.owned = goff >= 0
@@ -109,13 +128,13 @@ class TetherMesh:
         ar = np.arange(DOFS_PER_NODE)
         self.vertex_local_dofs = loff[:, None] + ar
         self.vertex_global_dofs = goff[:, None] + ar
+        # Element k joins nodes k and k + 1: orient every element from the lower to the higher
+        # node id (tether order), and find those nodes among the local vertices.
         c_start, c_end = dm.getHeightStratum(0)
-        vpos = {v: i for i, v in enumerate(verts)}
-        cell_verts = np.array([[vpos[v] for v in dm.getCone(c)] for c in range(c_start, c_end)], dtype=int)
-        cell_verts = cell_verts.reshape(-1, 2)
-        # Orient every element from the lower to the higher node id (tether order).
-        swap = self.vertex_node[cell_verts[:, 0]] > self.vertex_node[cell_verts[:, 1]]
-        cell_verts[swap] = cell_verts[swap][:, ::-1]
+        element = original[c_start:c_end]
+        by_node = np.argsort(self.vertex_node)
+        cell_verts = by_node[np.searchsorted(self.vertex_node, np.column_stack([element, element + 1]),
+                                             sorter=by_node)]
         self.cell_vertices = cell_verts
         self.cell_nodes = self.vertex_node[cell_verts]
         self.cell_local_dofs = self.vertex_local_dofs[cell_verts]
