@@ -293,14 +293,15 @@ class TetherProblem:
         J_1 = m.create_matrix()
         self.ijacobian(None, t, U0, Udot, 0.0, J_u, J_u)
         self.ijacobian(None, t, U0, Udot, 1.0, J_1, J_1)
-        J_1.axpy(-1.0, J_u)                                  # dF/d(dU/dt)
+        same = PETSc.Mat.Structure.SAME_NONZERO_PATTERN         # both from the DM: one pattern
+        J_1.axpy(-1.0, J_u, structure=same)                  # dF/d(dU/dt)
         L = U.duplicate()
         L.setArray(lam_mask.ravel())
         A = U.duplicate()
         A.setArray(acc_mask.ravel())
         J_u.diagonalScale(None, L)                           # lambda columns of dF/dU
         J_1.diagonalScale(None, A)                           # dV/dt columns of dF/d(dU/dt)
-        J_u.axpy(1.0, J_1)
+        J_u.axpy(1.0, J_1, structure=same)
         rstart = U.getOwnershipRange()[0]
         fixed_rows = np.flatnonzero((lam_mask + acc_mask).ravel() == 0.0) + rstart
         J_u.zeroRows(fixed_rows.astype(PETSc.IntType), diag=1.0)
