@@ -2,7 +2,9 @@
 
 The ParaView tests write a series whose node count changes at every output time (3, 5, 4, 6
 nodes), read it with each of ParaView's XDMF readers under pvbatch (``tests/pv_probe.py``), and
-compare every time, point, cell and array with what was written. The same comparison must flag a
+compare every time, point, cell and array with what was written. The Xdmf3 readers read
+``tether.xdmf`` and the legacy XDMFReader ``tether_xdmf2.xdmf`` (``tts_petsc.io.xdmf``: they need
+different DataItem forms to select rows of the ragged datasets). The same comparison must flag a
 file whose later steps point at an earlier step's mesh, which is what a writer with one fixed
 topology produces; all three readers accept such a file without a word (they reshape the arrays
 to whatever geometry they are given), so only a value-by-value check catches it.
@@ -13,6 +15,7 @@ cells whatever ``NodesPerElement`` says (``vtkXdmfHeavyData::GetVTKCellType``,
 drawn and filtered as one segment, so each tether element is one such cell.
 """
 
+import copy
 import json
 import os
 import shutil
@@ -26,9 +29,12 @@ import numpy as np
 import pytest
 
 from tts_petsc.io.xdmf import TetherXdmfWriter, export_snapshot
+from xdmf_index import INDEX_NAMES, elements, grids, resolve
 
 PROBE = Path(__file__).with_name("pv_probe.py")
 READERS = ["XDMFReader", "Xdmf3ReaderS", "Xdmf3ReaderT"]
+INDEX = {"XDMFReader": "tether_xdmf2.xdmf", "Xdmf3ReaderS": "tether.xdmf",
+         "Xdmf3ReaderT": "tether.xdmf"}
 NODE_COUNTS = (3, 5, 4, 6)
 TIMES = (0.0, 0.1, 12.345678901234567, 600.0 + 1.0 / 3.0)
 VTK_POLY_LINE = 4
@@ -81,7 +87,7 @@ def write_series(directory, steps):
     with TetherXdmfWriter(directory) as writer:
         for step in steps:
             writer.write(step["time"], step["points"], step["point_data"], step["cell_data"])
-    return writer.xdmf_path
+    return Path(directory)
 
 
 def _close(got, expected):
@@ -135,13 +141,18 @@ def differences(steps, probe):
     return found
 
 
-def run_probe(xdmf_path, reader, out_dir):
+def run_probe(xdmf_path, reader, out_dir, check=True):
+    """(what `reader` saw, pvbatch's stderr); a failed pvbatch fails the test, or with
+    ``check=False`` gives (None, stderr)."""
     out = Path(out_dir) / f"probe_{reader}.json"
+    out.unlink(missing_ok=True)
     command = ["xvfb-run", "-a", "pvbatch", str(PROBE), str(xdmf_path), reader, str(out)]
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     result = subprocess.run(command, capture_output=True, text=True, env=env,
                             timeout=PVBATCH_TIMEOUT_S)
     if result.returncode != 0 or not out.exists():
+        if not check:
+            return None, result.stderr
         pytest.fail(f"{' '.join(command)} exited with {result.returncode}:\n"
                     f"{result.stderr[-4000:]}")
     return json.loads(out.read_text()), result.stderr
@@ -155,8 +166,8 @@ def reuse_mesh(xdmf_path, source, targets):
         for tag in ("Topology", "Geometry"):
             src, dst = grids[source].find(tag), grids[target].find(tag)
             dst.attrib.update(src.attrib)
-            dst.find("DataItem").attrib.update(src.find("DataItem").attrib)
-            dst.find("DataItem").text = src.find("DataItem").text
+            dst.remove(dst.find("DataItem"))
+            dst.append(copy.deepcopy(src.find("DataItem")))
     tree.write(xdmf_path, encoding="utf-8", xml_declaration=True)
 
 
@@ -169,10 +180,21 @@ def series(tmp_path_factory):
 @paraview_test
 @pytest.mark.parametrize("reader", READERS)
 def test_reader_sees_every_step_as_written(series, reader, tmp_path):
-    steps, xdmf_path = series
-    probe, stderr = run_probe(xdmf_path, reader, tmp_path)
+    steps, directory = series
+    probe, stderr = run_probe(directory / INDEX[reader], reader, tmp_path)
     assert differences(steps, probe) == []
     assert "ERR|" not in stderr, stderr
+
+
+@paraview_test
+@pytest.mark.parametrize("reader", READERS)
+def test_each_reader_needs_its_own_index(series, reader, tmp_path):
+    """Why there are two indexes: the Xdmf3 readers skip HyperSlab DataItems and XDMFReader
+    cannot open the ``|start:stride:count:dataspace`` form (module doc of tts_petsc.io.xdmf)."""
+    steps, directory = series
+    (other,) = set(INDEX.values()) - {INDEX[reader]}
+    probe, _ = run_probe(directory / other, reader, tmp_path, check=False)
+    assert probe is None or differences(steps, probe) != []
 
 
 STALE_FILES = {
@@ -187,11 +209,11 @@ STALE_FILES = {
 @pytest.mark.parametrize("reader", READERS)
 @pytest.mark.parametrize("corruption", list(STALE_FILES))
 def test_comparison_detects_stale_topology(series, reader, corruption, tmp_path):
-    steps, xdmf_path = series
+    steps, directory = series
     source, targets, stale_steps = STALE_FILES[corruption]
-    for path in (xdmf_path, xdmf_path.with_suffix(".h5")):
-        shutil.copy(path, tmp_path / path.name)
-    stale = tmp_path / xdmf_path.name
+    for name in INDEX_NAMES + ("tether.h5",):
+        shutil.copy(directory / name, tmp_path / name)
+    stale = tmp_path / INDEX[reader]
     reuse_mesh(stale, source, targets)
 
     probe, _ = run_probe(stale, reader, tmp_path)
@@ -204,38 +226,38 @@ def test_comparison_detects_stale_topology(series, reader, corruption, tmp_path)
 def test_index_is_complete_after_every_write(tmp_path):
     steps = synthetic_series()
     writer = TetherXdmfWriter(tmp_path, attributes={"version": "test"})
-    ET.parse(writer.xdmf_path)  # a valid (empty) collection before the first write
+    indexes = [writer.xdmf_path, writer.xdmf2_path]
+    assert [path.name for path in indexes] == list(INDEX_NAMES)
+    for path in indexes:
+        assert grids(path) == []  # a valid (empty) collection before the first write
     for k, step in enumerate(steps):
         writer.write(step["time"], step["points"], step["point_data"], step["cell_data"])
 
-        root = ET.parse(writer.xdmf_path).getroot()
-        assert root.get("Version") == "3.0"
-        collection = root.find("Domain").find("Grid")
-        assert collection.get("CollectionType") == "Temporal"
-        grids = collection.findall("Grid")
-        assert len(grids) == k + 1
-        for grid, written in zip(grids, steps):
-            n = len(written["points"])
-            assert float(grid.find("Time").get("Value")) == written["time"]
-            topology = grid.find("Topology")
-            assert (topology.get("TopologyType"), topology.get("NodesPerElement"),
-                    topology.get("NumberOfElements")) == ("Polyline", "2", str(n - 1))
-            expected = {"Topology": np.column_stack([np.arange(n - 1), np.arange(1, n)]),
-                        "Geometry": written["points"]}
-            for attribute in grid.findall("Attribute"):
-                center = {"Node": "point_data", "Cell": "cell_data"}[attribute.get("Center")]
-                expected[attribute.get("Name")] = written[center][attribute.get("Name")]
-            assert len(expected) == 2 + len(written["point_data"]) + len(written["cell_data"])
-            with h5py.File(writer.h5_path, "r") as h5:
-                assert h5.attrs["version"] == "test"
-                for element in [topology, grid.find("Geometry")] + grid.findall("Attribute"):
-                    item = element.find("DataItem")
-                    file_name, dataset = item.text.split(":")
-                    assert file_name == writer.h5_path.name
-                    values = h5[dataset][()]
-                    assert item.get("Dimensions") == " ".join(map(str, values.shape))
-                    key = element.get("Name", element.tag)
-                    np.testing.assert_array_equal(values, expected[key])
+        for path in indexes:
+            index_grids = grids(path)
+            assert len(index_grids) == k + 1
+            for grid, written in zip(index_grids, steps):
+                n = len(written["points"])
+                assert float(grid.find("Time").get("Value")) == written["time"]
+                topology = grid.find("Topology")
+                assert (topology.get("TopologyType"), topology.get("NodesPerElement"),
+                        topology.get("NumberOfElements")) == ("Polyline", "2", str(n - 1))
+                assert grid.find("Geometry").get("GeometryType") == "XYZ"
+                expected = {"Topology": np.column_stack([np.arange(n - 1), np.arange(1, n)]),
+                            "Geometry": written["points"]}
+                for attribute in grid.findall("Attribute"):
+                    center = {"Node": "point_data", "Cell": "cell_data"}[attribute.get("Center")]
+                    expected[attribute.get("Name")] = written[center][attribute.get("Name")]
+                    kind = "Scalar" if expected[attribute.get("Name")].ndim == 1 else "Vector"
+                    assert attribute.get("AttributeType") == kind
+                assert len(expected) == 2 + len(written["point_data"]) + len(written["cell_data"])
+                with h5py.File(writer.h5_path, "r") as h5:
+                    assert h5.attrs["version"] == "test"
+                    for key, element in elements(grid).items():
+                        selection = resolve(element.find("DataItem"), h5)
+                        assert selection.file_name == writer.h5_path.name
+                        assert selection.dimensions == expected[key].shape
+                        np.testing.assert_array_equal(selection.values, expected[key])
     writer.close()
     with pytest.raises(RuntimeError, match="closed"):
         writer.write(99.0, steps[0]["points"], {}, {})
@@ -268,15 +290,18 @@ def test_export_snapshot_is_read_back_by_meshio(tmp_path):
     (3.0, np.zeros((3, 3)), {"velocity": np.zeros((2, 3))}, {}, r"expected \(3,\) or \(3, 3\)"),
     (3.0, np.zeros((3, 3)), {}, {"tension": np.zeros(3)}, r"expected \(2,\) or \(2, 3\)"),
     (3.0, np.zeros((3, 3)), {"a/b": np.zeros(3)}, {}, "not allowed"),
+    (3.0, np.zeros((3, 3)), {"extra": np.zeros(3)}, {}, "differ from the first output's"),
 ])
 def test_write_rejects_bad_input(tmp_path, time, points, point_data, cell_data, message):
     writer = TetherXdmfWriter(tmp_path)
     writer.write(2.0, np.zeros((3, 3)), {}, {})
     with pytest.raises(ValueError, match=message):
         writer.write(time, points, point_data, cell_data)
-    assert len(list(ET.parse(writer.xdmf_path).getroot().iter("Time"))) == 1
+    for path in (writer.xdmf_path, writer.xdmf2_path):
+        assert len(list(ET.parse(path).getroot().iter("Time"))) == 1
     with h5py.File(writer.h5_path, "r") as h5:
-        assert list(h5) == ["step_000000"]
+        assert len(h5["time"]) == 1 and list(h5["node_offset"]) == [0, 3]
+        assert h5["geometry"].shape == (3, 3)
 
 
 def test_heavy_data_is_not_locked_between_writes(tmp_path):
@@ -284,7 +309,7 @@ def test_heavy_data_is_not_locked_between_writes(tmp_path):
     step = synthetic_series()[0]
     with TetherXdmfWriter(tmp_path) as writer:
         writer.write(step["time"], step["points"], step["point_data"], step["cell_data"])
-        script = "import h5py, sys; print(len(h5py.File(sys.argv[1], 'r')))"
+        script = "import h5py, sys; print(len(h5py.File(sys.argv[1], 'r')['time']))"
         result = subprocess.run([sys.executable, "-c", script, str(writer.h5_path)],
                                 capture_output=True, text=True, timeout=60)
         assert (result.returncode, result.stdout.strip()) == (0, "1"), result.stderr

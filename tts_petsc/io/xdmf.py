@@ -1,35 +1,77 @@
-"""XDMF index of the tether mesh, for ParaView.
+"""XDMF index of the tether mesh, for ParaView, with heavy data that survives the writer's death.
 
 The tether is a polyline whose node count changes when the mesh is divided or merged (remeshing
 between time steps), so a temporal collection with one fixed topology cannot describe it. Every
-output time here is its own uniform grid with its own topology, geometry and attributes:
+output time here is its own uniform grid with its own topology, geometry and attributes.
 
-``DIR/tether.h5`` (heavy data), one group per output time ``k``::
+``DIR/tether.h5`` (heavy data) stores the output times RAGGED, one extendible dataset per
+quantity; output ``k`` owns rows ``node_offset[k]:node_offset[k+1]`` of the nodal datasets and
+rows ``cell_offset[k]:cell_offset[k+1]`` of the segment datasets::
 
-    /step_{k:06d}/geometry        (n, 3)     float64  node positions, m
-    /step_{k:06d}/topology        (n-1, 2)   int64    segment i joins nodes i and i+1
-    /step_{k:06d}/point/<name>    (n,) or (n, 3)
-    /step_{k:06d}/cell/<name>     (n-1,) or (n-1, 3)
+    /time              (nt,)                 float64  output times, s; len = complete outputs
+    /node_offset       (nt+1,)               int64    first node row of each output, and the end
+    /cell_offset       (nt+1,)               int64    first segment row of each output, and the end
+    /geometry          (sum n, 3)            float64  node positions, m
+    /topology          (sum n-1, 2)          int64    LOCAL node indices: segment i of an output
+                                                      joins its nodes i and i+1
+    /point/<name>      (sum n,) or (sum n, 3)
+    /cell/<name>       (sum n-1,) or (sum n-1, 3)
 
-each group carrying the attributes ``time`` (s) and ``index`` (k).
+with the root attributes given to the writer (provenance) and ``layout``. The set of arrays,
+their dtypes and row shapes are fixed by the first output. Datasets may hold rows past the
+offsets of output ``len(/time)``: they belong to a write that did not finish and are ignored.
 
-``DIR/tether.xdmf`` (XDMF 3, light data): a ``Temporal`` collection of ``Uniform`` grids, each with
-``<Time Value=...>`` (written with ``repr``, so the time reads back bit for bit), a ``Polyline``
-topology with ``NodesPerElement="2"``, an ``XYZ`` geometry and one ``Attribute`` per array
-(``Center="Node"`` or ``"Cell"``, ``Scalar`` or ``Vector``).
+Two indexes (XDMF 3, light data) describe the same outputs, because ParaView's XDMF libraries
+accept different ways of naming rows of a dataset:
 
-ParaView 5.11 reads this with ``Xdmf3ReaderS``, ``Xdmf3ReaderT`` and the legacy ``XDMFReader``
-(``tests/test_paraview.py`` checks all three value by value, at every output time). Each element
-arrives as a two-point VTK_POLY_LINE cell: all three readers map XDMF ``Polyline`` to
-VTK_POLY_LINE whatever ``NodesPerElement`` is, and XDMF has no topology that maps to VTK_LINE.
+* ``DIR/tether.xdmf``, for ``Xdmf3ReaderS`` and ``Xdmf3ReaderT``: each array is an ``HDF``
+  DataItem whose text adds ``|start:stride:count:dataspace`` to ``tether.h5:/dataset`` (parsed
+  by ``XdmfCoreItemFactory::generateHeavyDataControllers``). These readers skip every
+  ``ItemType="HyperSlab"`` DataItem ("Skipping unrecognized array type [None]": VTK asks the
+  array's type before reading it, and a HyperSlab has none until read), so they read nothing of
+  the index below.
+* ``DIR/tether_xdmf2.xdmf``, for the legacy ``XDMFReader``: each array is an
+  ``ItemType="HyperSlab"`` DataItem (the form in the XDMF specification): a 3 x rank XML item
+  (start, stride, count) and the ``HDF`` item of the whole dataset. That reader cannot open the
+  ``|`` form.
 
-Crash safety: each :meth:`TetherXdmfWriter.write` first writes the step's heavy data and closes
-``tether.h5``, then appends the new grid to ``tether.xdmf`` in place of the closing tags with one
-``pwrite`` of ``grid + closing tags``. So between writes the index is a complete document that
-references only heavy data already on disk, and the cost of a write does not grow with the number
-of steps written. Closing the HDF5 file also releases HDF5's file lock: ParaView cannot open an
-HDF5 file that another process holds open for writing ("unable to lock the file"), so a run in
-progress can be watched.
+In both, the dataspace of a dataset is given as the rows that exist once that output is
+committed (``offset[k+1]``), so the indexes can be rebuilt from ``tether.h5`` alone
+(:func:`recover`) and come out the same. Each is a ``Temporal`` collection of ``Uniform`` grids,
+each with ``<Time Value=...>`` (written with ``repr``, so the time reads back bit for bit), a
+``Polyline`` topology with ``NodesPerElement="2"``, an ``XYZ`` geometry and one ``Attribute`` per
+array (``Center="Node"`` or ``"Cell"``, ``Scalar`` or ``Vector``).
+
+ParaView 5.11's three readers read their index exactly (``tests/test_paraview.py`` checks each
+value by value, at every output time). Each element arrives as a two-point VTK_POLY_LINE cell:
+all three readers map XDMF ``Polyline`` to VTK_POLY_LINE whatever ``NodesPerElement`` is, and
+XDMF has no topology that maps to VTK_LINE.
+
+Crash safety (``tests/test_xdmf_crash.py`` kills a writer with SIGKILL at random times):
+
+* ``tether.h5`` is only ever modified in HDF5's single-writer/multiple-reader (SWMR) mode, whose
+  ordered metadata flushes keep the file valid whenever the writer dies (h5py documentation,
+  "Single Writer Multiple Reader"), or replaced whole by a finished file (temporary name,
+  fsync, :func:`os.replace`). SWMR mode can only resize and write existing datasets, so every
+  dataset is created, empty, at the first output, in a new file that replaces the old one.
+* Each :meth:`TetherXdmfWriter.write` opens the file, switches it to SWMR mode, appends the
+  rows and the offsets, flushes, then appends ``/time``, flushes again and closes the file: so
+  ``len(/time)`` counts complete outputs. Then it appends the new grid to each index in place of
+  the closing tags with one ``pwrite`` of ``grid + closing tags``. So an index is always a
+  complete document that references only committed rows, and the cost of a write does not grow
+  with the number of outputs written.
+* Between writes ``tether.h5`` is closed, so ParaView and a plain ``h5py.File(path, "r")`` can read
+  a run in progress (HDF5 refuses to open a file that a writer holds open).
+* A writer killed during a write leaves ``tether.h5`` marked as open for writing: it opens with
+  ``h5py.File(path, "r", swmr=True)`` but not with a plain ``h5py.File(path, "r")``, and no
+  ParaView reader reads it: ``Xdmf3ReaderS`` and ``Xdmf3ReaderT`` abort pvbatch ("Number of
+  dimensions in light data description in Xdmf does not match number of dimensions in hdf5
+  file"), ``XDMFReader`` prints HDF5 errors and returns arrays of the right sizes holding
+  garbage. :func:`recover` rewrites it into a clean file that all of them read; a restarted run
+  does the same through ``TetherXdmfWriter(..., resume_steps=k)``.
+* This guards against the process dying, not the machine: a write is not fsynced (only the
+  files that replace others are), so after a power cut an index may reference rows that never
+  reached the disk.
 
 :func:`export_snapshot` writes a single tether state with :func:`meshio.write` (for a script that
 wants one configuration as its own file; the run itself writes the temporal collection above).
@@ -46,9 +88,19 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
-__all__ = ["TetherXdmfWriter", "export_snapshot"]
+__all__ = ["TetherXdmfWriter", "export_snapshot", "recover"]
 
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_LAYOUT = ("tts-petsc tether mesh, ragged: output k owns rows node_offset[k]:node_offset[k+1] of "
+           "/geometry and /point/*, cell_offset[k]:cell_offset[k+1] of /topology and /cell/*; "
+           "len(/time) outputs are complete")
+#: Bytes per HDF5 chunk: a 10,000-node output spans a few chunks, a 20-node one shares one.
+_CHUNK_BYTES = 1 << 16
+#: Rows copied at a time by :func:`recover`.
+_COPY_BYTES = 64 << 20
+
+#: The two indexes over the same heavy data, by the XDMF library of the reader (module doc).
+_INDEXES = {"xdmf3": "{}.xdmf", "xdmf2": "{}_xdmf2.xdmf"}
 
 _HEAD = (
     '<?xml version="1.0" encoding="utf-8"?>\n'
@@ -109,20 +161,264 @@ def _check_mesh(points, point_data, cell_data):
     return points, segments, point_arrays, cell_arrays
 
 
-def _data_item(h5_name: str, path: str, array: np.ndarray, indent: str) -> str:
-    number_type, precision = _xdmf_number_type(array.dtype)
-    dims = " ".join(str(d) for d in array.shape)
+def _conform(arrays: dict, datasets: dict, what: str) -> dict:
+    """``arrays`` in the order, dtypes and row shapes of the datasets the first output made."""
+    if sorted(arrays) != sorted(datasets):
+        raise ValueError(
+            f"{what} names {sorted(arrays)} differ from the first output's {sorted(datasets)}: "
+            "every output time must carry the same arrays (each is one dataset in the HDF5 file)"
+        )
+    out = {}
+    for name, (dtype, row_shape) in datasets.items():
+        array = arrays[name]
+        if array.shape[1:] != row_shape:
+            raise ValueError(f"{what} {name!r} has rows of shape {array.shape[1:]}; the first "
+                             f"output's had {row_shape}")
+        if array.dtype != dtype:
+            if not np.can_cast(array.dtype, dtype, "safe"):
+                raise ValueError(f"{what} {name!r} has dtype {array.dtype}; the first output's "
+                                 f"was {dtype}")
+            array = array.astype(dtype)
+        out[name] = array
+    return out
+
+
+# -- the index -------------------------------------------------------------------------------------
+
+def _slab_item(form, h5_name, path, dtype, row_shape, start, count, rows, indent) -> str:
+    """A DataItem for rows ``start:start+count`` of dataset ``path``, which then has ``rows``
+    rows, in the index ``form`` (module doc)."""
+    number_type, precision = _xdmf_number_type(np.dtype(dtype))
+    number = f'NumberType="{number_type}" Precision="{precision}"'
+    dims = (count,) + tuple(row_shape)
+    dataspace = (rows,) + tuple(row_shape)
+    starts = (start,) + (0,) * len(row_shape)
+    strides = (1,) * len(dims)
+
+    def join(values):
+        return " ".join(str(v) for v in values)
+
+    if form == "xdmf3":
+        selection = ":".join(join(part) for part in (starts, strides, dims, dataspace))
+        return (f'{indent}<DataItem Dimensions="{join(dims)}" {number} Format="HDF">'
+                f"{h5_name}:{path}|{selection}</DataItem>\n")
     return (
-        f'{indent}<DataItem Dimensions="{dims}" NumberType="{number_type}" '
-        f'Precision="{precision}" Format="HDF">{h5_name}:{path}</DataItem>\n'
+        f'{indent}<DataItem ItemType="HyperSlab" Dimensions="{join(dims)}" {number}>\n'
+        f'{indent}  <DataItem Dimensions="3 {len(dims)}" NumberType="Int" Format="XML">'
+        f"{join(starts + strides + dims)}</DataItem>\n"
+        f'{indent}  <DataItem Dimensions="{join(dataspace)}" {number} Format="HDF">'
+        f"{h5_name}:{path}</DataItem>\n"
+        f"{indent}</DataItem>\n"
     )
+
+
+def _grid_xml(form, h5_name, k, time, nodes, cells, point_sets, cell_sets) -> str:
+    """Grid of output ``k`` in the index ``form``: ``nodes`` and ``cells`` are its (start, stop)
+    rows; ``*_sets`` map attribute names to (dtype, row shape)."""
+    (n0, n1), (c0, c1) = nodes, cells
+    i4, i5 = " " * 8, " " * 10
+    lines = [
+        f'      <Grid Name="step_{k:06d}" GridType="Uniform">\n',
+        f'{i4}<Time Value="{time!r}"/>\n',
+        f'{i4}<Topology TopologyType="Polyline" NodesPerElement="2" '
+        f'NumberOfElements="{c1 - c0}">\n',
+        _slab_item(form, h5_name, "/topology", np.int64, (2,), c0, c1 - c0, c1, i5),
+        f"{i4}</Topology>\n",
+        f'{i4}<Geometry GeometryType="XYZ">\n',
+        _slab_item(form, h5_name, "/geometry", np.float64, (3,), n0, n1 - n0, n1, i5),
+        f"{i4}</Geometry>\n",
+    ]
+    for sub, center, sets, (start, stop) in (("point", "Node", point_sets, nodes),
+                                             ("cell", "Cell", cell_sets, cells)):
+        for name, (dtype, row_shape) in sets.items():
+            kind = "Scalar" if not row_shape else "Vector"
+            lines.append(f'{i4}<Attribute Name={quoteattr(name)} AttributeType="{kind}" '
+                         f'Center="{center}">\n')
+            lines.append(_slab_item(form, h5_name, f"/{sub}/{name}", dtype, row_shape, start,
+                                    stop - start, stop, i5))
+            lines.append(f"{i4}</Attribute>\n")
+    lines.append("      </Grid>\n")
+    return "".join(lines)
+
+
+def _datasets(h5, sub) -> dict:
+    """{name: (dtype, row shape)} of the attribute datasets under ``/sub``, in creation order."""
+    return {name: (ds.dtype, ds.shape[1:]) for name, ds in h5[sub].items()} if sub in h5 else {}
+
+
+def _index_texts(h5, basename: str, h5_name: str, n_steps: int) -> dict:
+    """{form: whole index} of the first ``n_steps`` outputs of an open ``tether.h5``."""
+    grids = {form: [] for form in _INDEXES}
+    if n_steps:
+        times = h5["time"][:n_steps]
+        node_offset = h5["node_offset"][:n_steps + 1]
+        cell_offset = h5["cell_offset"][:n_steps + 1]
+        point_sets, cell_sets = _datasets(h5, "point"), _datasets(h5, "cell")
+        for k in range(n_steps):
+            for form in _INDEXES:
+                grids[form].append(_grid_xml(form, h5_name, k, float(times[k]),
+                                             (int(node_offset[k]), int(node_offset[k + 1])),
+                                             (int(cell_offset[k]), int(cell_offset[k + 1])),
+                                             point_sets, cell_sets))
+    return {form: _HEAD.format(name=basename) + "".join(grids[form]) + _TAIL for form in _INDEXES}
+
+
+def _index_paths(directory: Path, basename: str) -> dict:
+    return {form: directory / pattern.format(basename) for form, pattern in _INDEXES.items()}
+
+
+# -- files -----------------------------------------------------------------------------------------
+
+def _fsync_path(path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _replace(tmp: Path, target: Path) -> None:
+    """Move the finished file ``tmp`` onto ``target`` so that either the old or the new one is
+    there whenever the process dies (and, with the fsyncs, whenever the machine does)."""
+    _fsync_path(tmp)
+    os.replace(tmp, target)
+    _fsync_path(target.parent)
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    _replace(tmp, path)
+
+
+def _extendible(h5, name, dtype, row_shape, data=None):
+    row_shape = tuple(row_shape)
+    row_bytes = np.dtype(dtype).itemsize * int(np.prod(row_shape, dtype=np.int64))
+    chunk_rows = max(64, _CHUNK_BYTES // row_bytes)
+    rows = 0 if data is None else len(data)
+    ds = h5.create_dataset(name, shape=(rows,) + row_shape, maxshape=(None,) + row_shape,
+                           dtype=dtype, chunks=(chunk_rows,) + row_shape)
+    if data is not None:
+        ds[:] = data
+    return ds
+
+
+def _new_file(path: Path, attributes: Mapping, point_sets=None, cell_sets=None) -> None:
+    """A closed ``tether.h5`` at ``path`` with root ``attributes`` and, when ``point_sets`` is
+    given, every dataset of the layout, empty (``/node_offset = /cell_offset = [0]``)."""
+    with h5py.File(path, "w", libver="latest") as h5:
+        for key, value in attributes.items():
+            h5.attrs[key] = value
+        h5.attrs["layout"] = _LAYOUT
+        if point_sets is None:
+            return
+        _extendible(h5, "time", np.float64, ())
+        _extendible(h5, "node_offset", np.int64, (), data=np.zeros(1, np.int64))
+        _extendible(h5, "cell_offset", np.int64, (), data=np.zeros(1, np.int64))
+        _extendible(h5, "geometry", np.float64, (3,))
+        _extendible(h5, "topology", np.int64, (2,))
+        for sub, sets in (("point", point_sets), ("cell", cell_sets)):
+            group = h5.create_group(sub, track_order=True)
+            for name, (dtype, row_shape) in sets.items():
+                _extendible(group, name, dtype, row_shape)
+
+
+def _open_committed(h5_path: Path):
+    """``tether.h5`` opened read-only, whether its writer closed it or died (SWMR read)."""
+    try:
+        return h5py.File(h5_path, "r", swmr=True)
+    except FileNotFoundError:
+        raise
+    except OSError as error:
+        raise OSError(f"{h5_path} cannot be opened even in SWMR mode ({error}); it was not "
+                      "written by this TetherXdmfWriter (or is damaged)") from error
+
+
+def _rewrite(directory, basename: str, keep: int | None, attributes: Mapping | None) -> int:
+    """Rewrite ``basename.h5`` as a clean closed file holding its first ``keep`` complete outputs
+    (all of them when None), and both indexes to reference exactly those; return the count."""
+    directory = Path(directory)
+    h5_path = directory / f"{basename}.h5"
+    tmp = h5_path.with_name(h5_path.name + ".tmp")
+    with _open_committed(h5_path) as src:
+        if any(name.startswith("step_") for name in src):
+            raise ValueError(f"{h5_path} has the old layout (one group step_NNNNNN per output); "
+                             "it is readable as it is and cannot be resumed")
+        complete = src["time"].shape[0] if "time" in src else 0
+        keep = complete if keep is None else int(keep)
+        if not 0 <= keep <= complete:
+            raise ValueError(f"cannot keep {keep} outputs of {h5_path}: it holds {complete} "
+                             "complete outputs")
+        merged = dict(src.attrs)
+        merged.update(attributes or {})
+        merged.pop("layout", None)
+        indexes = _index_texts(src, basename, h5_path.name, keep)
+        has_datasets = "time" in src
+        point_sets, cell_sets = _datasets(src, "point"), _datasets(src, "cell")
+        _new_file(tmp, merged, point_sets if has_datasets else None, cell_sets)
+        if has_datasets:
+            nodes, cells = int(src["node_offset"][keep]), int(src["cell_offset"][keep])
+            rows = {"time": keep, "node_offset": keep + 1, "cell_offset": keep + 1,
+                    "geometry": nodes, "topology": cells}
+            rows.update({f"point/{name}": nodes for name in point_sets})
+            rows.update({f"cell/{name}": cells for name in cell_sets})
+            with h5py.File(tmp, "r+", libver="latest") as dst:
+                for name, n in rows.items():
+                    _copy_rows(src[name], dst[name], n)
+    # Indexes first: until the new tether.h5 is in place, they reference rows the old one has.
+    for form, path in _index_paths(directory, basename).items():
+        _write_text(path, indexes[form])
+    _replace(tmp, h5_path)
+    return keep
+
+
+def _copy_rows(src: h5py.Dataset, dst: h5py.Dataset, n: int) -> None:
+    dst.resize(n, axis=0)
+    row_bytes = src.dtype.itemsize * int(np.prod(src.shape[1:], dtype=np.int64))
+    block = max(1, _COPY_BYTES // row_bytes)
+    for start in range(0, n, block):
+        stop = min(n, start + block)
+        dst[start:stop] = src[start:stop]
+
+
+def recover(directory, basename: str = "tether") -> int:
+    """Make the files that a killed :class:`TetherXdmfWriter` left readable by every reader,
+    keeping their complete outputs.
+
+    A writer killed in the middle of :meth:`TetherXdmfWriter.write` leaves ``tether.h5`` valid
+    but marked as open for writing (SWMR): ``h5py.File(path, "r", swmr=True)`` reads it, a plain
+    ``h5py.File(path, "r")`` does not, and all three of ParaView's readers need this function
+    first: ``Xdmf3ReaderS`` and ``Xdmf3ReaderT`` abort, ``XDMFReader`` returns garbage (module
+    doc). This rewrites ``tether.h5`` into a clean closed file (temporary name, fsync,
+    :func:`os.replace`) with the outputs counted by ``/time`` and the same root attributes, and
+    rewrites ``tether.xdmf`` and ``tether_xdmf2.xdmf`` to reference exactly those (an output
+    whose heavy data was committed just before the kill, and so is missing from an index, is
+    added back). On files that need nothing it rewrites the same content. A restarted run gets
+    the same through ``TetherXdmfWriter(..., resume_steps=k)``; call it by hand after a crash to
+    look at the run in ParaView.
+
+    Parameters
+    ----------
+    directory : str or path-like
+        The run directory holding ``<basename>.h5`` and the two indexes.
+    basename : str
+        Stem of the file names.
+
+    Returns
+    -------
+    int
+        The number of output times kept.
+    """
+    return _rewrite(directory, basename, None, None)
 
 
 class TetherXdmfWriter:
     """Temporal XDMF output of the tether polyline, one topology per output time.
 
-    Writes ``DIR/<basename>.xdmf`` (the index) and ``DIR/<basename>.h5`` (heavy data); the layout
-    is in the module docstring. Existing files of these names are replaced.
+    Writes ``DIR/<basename>.h5`` (heavy data) and two indexes of it, ``DIR/<basename>.xdmf`` (for
+    ParaView's ``Xdmf3ReaderS`` and ``Xdmf3ReaderT``) and ``DIR/<basename>_xdmf2.xdmf`` (for its
+    legacy ``XDMFReader``); the layout is in the module docstring. Without ``resume_steps``,
+    existing files of these names are replaced.
 
     The writer is serial: construct and call it on rank 0 only, with arrays gathered there.
 
@@ -131,10 +427,15 @@ class TetherXdmfWriter:
     directory : str or path-like
         Output directory, created if missing.
     basename : str
-        Stem of the two file names.
+        Stem of the file names.
     attributes : mapping of str to str, optional
         Root attributes of the HDF5 file (provenance: effective scene, PETSc options, version,
-        git revision).
+        git revision). On a resume they are added to the file's, replacing those of equal name.
+    resume_steps : int, optional
+        Continue the files of an earlier writer (possibly killed: :func:`recover` is applied)
+        after their first ``resume_steps`` outputs; later outputs are removed from ``tether.h5``
+        and the indexes, and the next :meth:`write` is output ``resume_steps``. ``tether.h5``
+        must hold at least that many complete outputs; the indexes are rebuilt from it.
 
     Examples
     --------
@@ -143,27 +444,35 @@ class TetherXdmfWriter:
     """
 
     def __init__(self, directory, basename: str = "tether",
-                 attributes: Mapping[str, str] | None = None):
+                 attributes: Mapping[str, str] | None = None, resume_steps: int | None = None):
         if not _NAME.match(basename):
             raise ValueError(f"basename {basename!r} is not allowed: use letters, digits and '_'")
         self.directory = Path(directory)
-        self.directory.mkdir(parents=True, exist_ok=True)
-        self.xdmf_path = self.directory / f"{basename}.xdmf"
         self.h5_path = self.directory / f"{basename}.h5"
-        self._n_steps = 0
-        self._last_time = -np.inf
+        self._index_paths = _index_paths(self.directory, basename)
+        self.xdmf_path = self._index_paths["xdmf3"]
+        self.xdmf2_path = self._index_paths["xdmf2"]
         self._closed = False
-
-        with h5py.File(self.h5_path, "w") as h5:
-            h5.attrs["layout"] = "tts-petsc tether mesh, one group step_NNNNNN per output time"
-            for key, value in (attributes or {}).items():
-                h5.attrs[key] = value
-
-        head = _HEAD.format(name=basename)
-        tmp = self.xdmf_path.with_name(self.xdmf_path.name + ".tmp")
-        tmp.write_text(head + _TAIL, encoding="utf-8")
-        os.replace(tmp, self.xdmf_path)
-        self._tail_offset = len(head.encode("utf-8"))
+        if resume_steps is None:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            tmp = self.h5_path.with_name(self.h5_path.name + ".tmp")
+            _new_file(tmp, attributes or {})
+            _replace(tmp, self.h5_path)
+            for path in self._index_paths.values():
+                _write_text(path, _HEAD.format(name=basename) + _TAIL)
+        else:
+            if not self.h5_path.exists():
+                raise FileNotFoundError(f"cannot resume: {self.h5_path} does not exist")
+            _rewrite(self.directory, basename, resume_steps, attributes)
+        with h5py.File(self.h5_path, "r") as h5:
+            self._n_steps = h5["time"].shape[0] if "time" in h5 else 0
+            self._last_time = float(h5["time"][-1]) if self._n_steps else -np.inf
+            self._node_rows = int(h5["node_offset"][-1]) if "time" in h5 else 0
+            self._cell_rows = int(h5["cell_offset"][-1]) if "time" in h5 else 0
+            self._point_sets = _datasets(h5, "point") if "time" in h5 else None
+            self._cell_sets = _datasets(h5, "cell") if "time" in h5 else None
+        self._tail_offsets = {form: path.stat().st_size - len(_TAIL.encode("utf-8"))
+                              for form, path in self._index_paths.items()}
 
     @property
     def n_steps(self) -> int:
@@ -182,9 +491,11 @@ class TetherXdmfWriter:
         points : (n, 3) array
             Node positions, m (orbital frame at the centre of mass), n >= 2, in tether order.
         point_data : mapping of name to (n,) or (n, 3) array
-            Nodal fields, e.g. ``material_coordinate``, ``velocity``, ``node_kind``.
+            Nodal fields, e.g. ``material_coordinate``, ``velocity``, ``node_kind``; the same
+            names, dtypes and shapes per node at every output time.
         cell_data : mapping of name to (n-1,) or (n-1, 3) array
-            Element fields on the segments i -> i+1, e.g. ``tension``, ``strain``.
+            Element fields on the segments i -> i+1, e.g. ``tension``, ``strain``; the same
+            names at every output time.
         """
         if self._closed:
             raise RuntimeError(f"{self.xdmf_path} writer is closed")
@@ -195,56 +506,51 @@ class TetherXdmfWriter:
                 f"({self._last_time!r})"
             )
         points, segments, point_arrays, cell_arrays = _check_mesh(points, point_data, cell_data)
+        if self._point_sets is None:
+            self._create_datasets(point_arrays, cell_arrays)
+        point_arrays = _conform(point_arrays, self._point_sets, "point_data")
+        cell_arrays = _conform(cell_arrays, self._cell_sets, "cell_data")
 
-        group = f"step_{self._n_steps:06d}"
-        with h5py.File(self.h5_path, "a") as h5:
-            if group in h5:  # left by a write whose index update failed; never in the index
-                del h5[group]
-            g = h5.create_group(group)
-            g.attrs["time"] = time
-            g.attrs["index"] = self._n_steps
-            g.create_dataset("geometry", data=points)
-            g.create_dataset("topology", data=segments)
-            for sub, arrays in (("point", point_arrays), ("cell", cell_arrays)):
-                for name, array in arrays.items():
-                    g.create_dataset(f"{sub}/{name}", data=array)
+        k, n0, c0 = self._n_steps, self._node_rows, self._cell_rows
+        n1, c1 = n0 + len(points), c0 + len(segments)
+        with h5py.File(self.h5_path, "r+", libver="latest") as h5:
+            h5.swmr_mode = True
+            if h5["time"].shape[0] > k:
+                # Committed by a write whose index update failed (never in the index): uncommit
+                # it before its rows are overwritten.
+                h5["time"].resize(k, axis=0)
+                h5.flush()
+            _put(h5["geometry"], n0, points)
+            _put(h5["topology"], c0, segments)
+            for name, array in point_arrays.items():
+                _put(h5["point"][name], n0, array)
+            for name, array in cell_arrays.items():
+                _put(h5["cell"][name], c0, array)
+            _put(h5["node_offset"], k + 1, np.array([n1]))
+            _put(h5["cell_offset"], k + 1, np.array([c1]))
+            h5.flush()
+            _put(h5["time"], k, np.array([time]))
+            h5.flush()
 
-        grid = self._grid_xml(group, time, points, segments, point_arrays, cell_arrays)
-        chunk = (grid + _TAIL).encode("utf-8")
-        fd = os.open(self.xdmf_path, os.O_WRONLY)
-        try:
-            written = os.pwrite(fd, chunk, self._tail_offset)
-            if written != len(chunk):
-                raise OSError(f"short write to {self.xdmf_path} ({written} of {len(chunk)} bytes)")
-        finally:
-            os.close(fd)
-        self._tail_offset += len(grid.encode("utf-8"))
-        self._n_steps += 1
+        for form, path in self._index_paths.items():
+            grid = _grid_xml(form, self.h5_path.name, k, time, (n0, n1), (c0, c1),
+                             self._point_sets, self._cell_sets).encode("utf-8")
+            _append_grid(path, self._tail_offsets[form], grid)
+            self._tail_offsets[form] += len(grid)
+        self._n_steps, self._node_rows, self._cell_rows = k + 1, n1, c1
         self._last_time = time
 
-    def _grid_xml(self, group, time, points, segments, point_arrays, cell_arrays) -> str:
-        h5_name = self.h5_path.name
-        i4, i5 = " " * 8, " " * 10
-        lines = [
-            f'      <Grid Name="{group}" GridType="Uniform">\n',
-            f'{i4}<Time Value="{time!r}"/>\n',
-            f'{i4}<Topology TopologyType="Polyline" NodesPerElement="2" '
-            f'NumberOfElements="{len(segments)}">\n',
-            _data_item(h5_name, f"/{group}/topology", segments, i5),
-            f"{i4}</Topology>\n",
-            f'{i4}<Geometry GeometryType="XYZ">\n',
-            _data_item(h5_name, f"/{group}/geometry", points, i5),
-            f"{i4}</Geometry>\n",
-        ]
-        for sub, center, arrays in (("point", "Node", point_arrays), ("cell", "Cell", cell_arrays)):
-            for name, array in arrays.items():
-                kind = "Scalar" if array.ndim == 1 else "Vector"
-                lines.append(f'{i4}<Attribute Name={quoteattr(name)} AttributeType="{kind}" '
-                             f'Center="{center}">\n')
-                lines.append(_data_item(h5_name, f"/{group}/{sub}/{name}", array, i5))
-                lines.append(f"{i4}</Attribute>\n")
-        lines.append("      </Grid>\n")
-        return "".join(lines)
+    def _create_datasets(self, point_arrays, cell_arrays) -> None:
+        """Every dataset, empty, shaped after the first output's arrays, in a new file that
+        replaces the one holding only the attributes (SWMR mode cannot create datasets)."""
+        point_sets = {name: (a.dtype, a.shape[1:]) for name, a in point_arrays.items()}
+        cell_sets = {name: (a.dtype, a.shape[1:]) for name, a in cell_arrays.items()}
+        with h5py.File(self.h5_path, "r") as h5:
+            attributes = dict(h5.attrs)
+        tmp = self.h5_path.with_name(self.h5_path.name + ".tmp")
+        _new_file(tmp, attributes, point_sets, cell_sets)
+        _replace(tmp, self.h5_path)
+        self._point_sets, self._cell_sets = point_sets, cell_sets
 
     def close(self) -> None:
         """Stop accepting writes (the files are complete after every write already)."""
@@ -255,6 +561,25 @@ class TetherXdmfWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _append_grid(path: Path, tail_offset: int, grid: bytes) -> None:
+    """Overwrite the closing tags at ``tail_offset`` with ``grid`` and the closing tags, in one
+    ``pwrite``: the index is a complete document before and after it."""
+    chunk = grid + _TAIL.encode("utf-8")
+    fd = os.open(path, os.O_WRONLY)
+    try:
+        written = os.pwrite(fd, chunk, tail_offset)
+        if written != len(chunk):
+            raise OSError(f"short write to {path} ({written} of {len(chunk)} bytes)")
+    finally:
+        os.close(fd)
+
+
+def _put(ds: h5py.Dataset, start: int, rows: np.ndarray) -> None:
+    """Rows ``start:start+len(rows)`` of ``ds``, which ends there afterwards."""
+    ds.resize(start + len(rows), axis=0)
+    ds[start:] = rows
 
 
 def export_snapshot(path, points: np.ndarray,
