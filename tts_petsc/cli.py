@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .scene import SceneError, load_scene
 
-RESULT_FILES = ("result.h5", "tether.xdmf", "tether.h5")
+RESULT_FILES = ("result.h5", "tether.xdmf", "tether_xdmf2.xdmf", "tether.h5")
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -296,8 +296,9 @@ def simulate(scene, output_dir=None, hooks=(), options=None, comm=None, progress
     scene : Scene
         From :func:`tts_petsc.load_scene` or :func:`tts_petsc.scene_from_dict`.
     output_dir : path, optional
-        Write ``result.h5``, ``tether.xdmf`` and ``tether.h5`` there (README "Outputs"); the
-        caller decides about existing files (the command line refuses to overwrite).
+        Write ``result.h5``, ``tether.h5`` and its indexes ``tether.xdmf`` and
+        ``tether_xdmf2.xdmf`` there (README "Outputs"); the caller decides about existing
+        files (the command line refuses to overwrite).
     hooks : sequence
         :class:`tts_petsc.Hook` objects or callables ``f(sim, frame)`` called at output times.
     options : dict, optional

@@ -212,7 +212,7 @@ class Series(Hook):
 
 
 class OutputFiles(Hook):
-    """``result.h5`` and ``tether.xdmf`` + ``tether.h5`` in ``directory`` (rank 0): one output
+    """``result.h5`` and ``tether.h5`` + its two indexes in ``directory`` (rank 0): one output
     per output time, the per-step solver records of ``statistics``, remesh events and the final
     status; the provenance attributes on both HDF5 files (README "Outputs")."""
 
