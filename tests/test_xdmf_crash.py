@@ -23,7 +23,7 @@ from xdmf_index import INDEX_NAMES, elements, grids, resolve
 
 WRITER = Path(__file__).with_name("xdmf_crash_writer.py")
 KILL_DELAYS_S = np.random.default_rng(20240611).uniform(0.0, 1.5, 6)
-TIMEOUT_S = 60
+TIMEOUT_S = 30
 
 
 def start_writer(directory, seed, *die_at):
@@ -36,6 +36,17 @@ def start_writer(directory, seed, *die_at):
         proc.wait()
         raise
     return proc
+
+
+def wait_killed(proc, timeout_s=TIMEOUT_S):
+    """Wait for the writer to die of SIGKILL (killing it if it outlives ``timeout_s``)."""
+    try:
+        _, stderr = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail(f"the writer was still running after {timeout_s} s")
+    assert proc.returncode == -signal.SIGKILL, stderr
 
 
 def expected(seed, k):
@@ -125,8 +136,7 @@ def test_files_survive_kill_at_a_random_time(tmp_path, trial):
     except subprocess.TimeoutExpired:
         pass
     proc.send_signal(signal.SIGKILL)
-    _, stderr = proc.communicate(timeout=TIMEOUT_S)
-    assert proc.returncode == -signal.SIGKILL, stderr
+    wait_killed(proc)
 
     complete = check_files(tmp_path, seed, clean=False)
     was_closed = plain_open_works(tmp_path / "tether.h5")
@@ -155,23 +165,22 @@ def probe_steps(seed, n_steps):
     return steps
 
 
-@pytest.mark.parametrize("stage", ["rows", "time"])
+@pytest.mark.parametrize("stage", ["open", "rows", "time"])
 def test_killed_inside_a_write_is_recovered(tmp_path, stage):
-    """The writer dies inside the write of output 3, after its rows are flushed (``rows``) or
-    after ``/time`` (``time``: output 3 is complete but in no index yet)."""
+    """The writer dies inside the write of output 3: as soon as it opened tether.h5 (``open``),
+    after the rows are flushed (``rows``), or after ``/time`` (``time``: output 3 is complete
+    but in no index yet)."""
     seed, k = 7, 3
-    proc = start_writer(tmp_path, seed, "--die-at", str(k), stage)
-    _, stderr = proc.communicate(timeout=TIMEOUT_S)
-    assert proc.returncode == -signal.SIGKILL, stderr
+    wait_killed(start_writer(tmp_path, seed, "--die-at", str(k), stage))
 
     assert not plain_open_works(tmp_path / "tether.h5")
-    committed = {"rows": k, "time": k + 1}[stage]
+    committed = {"open": k, "rows": k, "time": k + 1}[stage]
     assert check_files(tmp_path, seed, clean=False) == committed
     for name in INDEX_NAMES:
         assert len(grids(tmp_path / name)) == k
     with h5py.File(tmp_path / "tether.h5", "r", swmr=True) as h5:
-        # the rows of output 3 were written whatever the stage
-        assert len(h5["geometry"]) == sum(crash.node_count(seed, j) for j in range(k + 1))
+        written = k + (stage != "open")       # outputs whose rows were written
+        assert len(h5["geometry"]) == sum(crash.node_count(seed, j) for j in range(written))
 
     assert recover(tmp_path) == committed
     assert check_files(tmp_path, seed, clean=True) == committed
@@ -183,9 +192,7 @@ def test_killed_inside_a_write_is_recovered(tmp_path, stage):
 @paraview_test
 def test_paraview_reads_a_killed_run_only_after_recover(tmp_path):
     seed, k = 11, 3
-    proc = start_writer(tmp_path, seed, "--die-at", str(k), "rows")
-    proc.communicate(timeout=TIMEOUT_S)
-    assert proc.returncode == -signal.SIGKILL
+    wait_killed(start_writer(tmp_path, seed, "--die-at", str(k), "rows"))
     steps = probe_steps(seed, k)
     for reader in READERS:
         probe, stderr = run_probe(tmp_path / INDEX[reader], reader, tmp_path, check=False)

@@ -1,12 +1,13 @@
 """Writes tether outputs with TetherXdmfWriter until it is killed (tests/test_xdmf_crash.py).
 
-Usage: python tests/xdmf_crash_writer.py DIR SEED [--die-at K {rows,time}]
+Usage: python tests/xdmf_crash_writer.py DIR SEED [--die-at K {open,rows,time}]
 
 Output k has a node count drawn from ``SEED`` and ``k`` (as a remeshed run's changes) and values
 computed from k and the node index, so that a test can recompute every value of every output
 (:func:`step`). The line ``ready`` is printed once the writer is constructed. With ``--die-at``
-the process kills itself with SIGKILL during the write of output K: after its rows are flushed
-(``rows``) or after ``/time`` is (``time``), before the indexes are updated.
+the process kills itself with SIGKILL during the write of output K: as soon as tether.h5 is
+open for writing (``open``), after the rows are flushed (``rows``) or after ``/time`` is
+(``time``), before the indexes are updated.
 """
 import os
 import signal
@@ -35,8 +36,18 @@ def step(seed, k):
 
 
 def die_during(writer, k, stage):
-    """SIGKILL this process inside the write of output ``k``, after the flush of ``stage``."""
+    """SIGKILL this process inside the write of output ``k``, at ``stage`` (module doc)."""
     import h5py
+    if stage == "open":
+        open_file = h5py.h5f.open
+
+        def open_then_die(name, flags=h5py.h5f.ACC_RDWR, **kwargs):
+            fid = open_file(name, flags, **kwargs)
+            if writer.n_steps == k and flags & h5py.h5f.ACC_RDWR:
+                os.kill(os.getpid(), signal.SIGKILL)
+            return fid
+        h5py.h5f.open = open_then_die
+        return
     flush = h5py.File.flush
     committed = {"rows": k, "time": k + 1}[stage]
 

@@ -54,7 +54,7 @@ Crash safety (``tests/test_xdmf_crash.py`` kills a writer with SIGKILL at random
   "Single Writer Multiple Reader"), or replaced whole by a finished file (temporary name,
   fsync, :func:`os.replace`). SWMR mode can only resize and write existing datasets, so every
   dataset is created, empty, at the first output, in a new file that replaces the old one.
-* Each :meth:`TetherXdmfWriter.write` opens the file, switches it to SWMR mode, appends the
+* Each :meth:`TetherXdmfWriter.write` opens the file directly in SWMR mode, appends the
   rows and the offsets, flushes, then appends ``/time``, flushes again and closes the file: so
   ``len(/time)`` counts complete outputs. Then it appends the new grid to each index in place of
   the closing tags with one ``pwrite`` of ``grid + closing tags``. So an index is always a
@@ -323,6 +323,17 @@ def _new_file(path: Path, attributes: Mapping, point_sets=None, cell_sets=None) 
                 _extendible(group, name, dtype, row_shape)
 
 
+def _open_swmr_writer(h5_path: Path) -> h5py.File:
+    """``tether.h5`` opened for writing in SWMR mode at once. ``h5py.File(path, "r+")`` followed
+    by ``swmr_mode = True`` leaves a moment in which the file is marked as open by an ordinary
+    writer: killed then, it cannot be opened even in SWMR mode ("file is not already open for
+    SWMR writing")."""
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+    flags = h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE
+    return h5py.File(h5py.h5f.open(os.fsencode(h5_path), flags, fapl=fapl))
+
+
 def _open_committed(h5_path: Path):
     """``tether.h5`` opened read-only, whether its writer closed it or died (SWMR read)."""
     try:
@@ -513,8 +524,7 @@ class TetherXdmfWriter:
 
         k, n0, c0 = self._n_steps, self._node_rows, self._cell_rows
         n1, c1 = n0 + len(points), c0 + len(segments)
-        with h5py.File(self.h5_path, "r+", libver="latest") as h5:
-            h5.swmr_mode = True
+        with _open_swmr_writer(self.h5_path) as h5:
             if h5["time"].shape[0] > k:
                 # Committed by a write whose index update failed (never in the index): uncommit
                 # it before its rows are overwritten.
