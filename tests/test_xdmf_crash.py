@@ -249,21 +249,36 @@ def test_resume_refuses_missing_outputs(tmp_path):
 
 
 def test_failed_index_update_is_redone(tmp_path, monkeypatch):
-    """A write whose heavy data was committed but whose index update failed (a full disk) is
-    not in the index; the next write replaces it."""
+    """A write whose heavy data was committed but whose index update failed (a full disk) is in
+    no index; the next write uncommits it before overwriting its rows, so a crash in the middle
+    of that next write (here an I/O error after the first dataset) loses it, not the file."""
     import tts_petsc.io.xdmf as xdmf
     seed = 3
     writer = TetherXdmfWriter(tmp_path, attributes=crash.ATTRIBUTES)
     writer.write(*crash.step(seed, 0))
-    append = xdmf._append_grid
 
     def full_disk(*args):
         raise OSError(28, "No space left on device")
-    monkeypatch.setattr(xdmf, "_append_grid", full_disk)
-    with pytest.raises(OSError, match="No space"):
-        writer.write(*crash.step(seed + 1, 1))        # other values, never in an index
-    monkeypatch.setattr(xdmf, "_append_grid", append)
+    with monkeypatch.context() as patch:
+        patch.setattr(xdmf, "_append_grid", full_disk)
+        with pytest.raises(OSError, match="No space"):
+            writer.write(*crash.step(seed + 1, 1))        # other values, never in an index
     assert writer.n_steps == 1
+
+    put, calls = xdmf._put, []
+
+    def failing_put(*args):
+        calls.append(args)
+        if len(calls) == 2:
+            raise OSError(5, "Input/output error")
+        put(*args)
+    with monkeypatch.context() as patch:
+        patch.setattr(xdmf, "_put", failing_put)
+        with pytest.raises(OSError, match="Input/output"):
+            writer.write(*crash.step(seed, 1))
+    assert recover(tmp_path) == 1
+    assert check_files(tmp_path, seed, clean=True) == 1
+
     for k in (1, 2):
         writer.write(*crash.step(seed, k))
     assert check_files(tmp_path, seed, clean=True) == 3

@@ -466,11 +466,12 @@ class TetherXdmfWriter:
         self._closed = False
         if resume_steps is None:
             self.directory.mkdir(parents=True, exist_ok=True)
+            # Indexes first: an old index must not outlive the old tether.h5.
+            for path in self._index_paths.values():
+                _write_text(path, _HEAD.format(name=basename) + _TAIL)
             tmp = self.h5_path.with_name(self.h5_path.name + ".tmp")
             _new_file(tmp, attributes or {})
             _replace(tmp, self.h5_path)
-            for path in self._index_paths.values():
-                _write_text(path, _HEAD.format(name=basename) + _TAIL)
         else:
             if not self.h5_path.exists():
                 raise FileNotFoundError(f"cannot resume: {self.h5_path} does not exist")
