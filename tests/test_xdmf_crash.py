@@ -65,6 +65,10 @@ def loaded(h5):
     return arrays
 
 
+def is_nodal(dataset):
+    return dataset == "/geometry" or dataset.startswith("/point/")
+
+
 def check_files(directory, seed, clean):
     """Every check of a crash writer's directory; returns the number of complete outputs.
 
@@ -74,22 +78,21 @@ def check_files(directory, seed, clean):
     (the writer died between its commit and the index update).
     """
     with h5py.File(directory / "tether.h5", "r", swmr=not clean) as h5:
-        assert dict(h5.attrs) | crash.ATTRIBUTES == dict(h5.attrs)
+        assert {key: h5.attrs[key] for key in crash.ATTRIBUTES} == crash.ATTRIBUTES
         data = loaded(h5)
     complete = len(data["/time"]) if "/time" in data else 0
     np.testing.assert_array_equal(data.get("/time", []), [0.5 * k for k in range(complete)])
     counts = np.array([crash.node_count(seed, k) for k in range(complete)], dtype=np.int64)
+    node_offset = np.concatenate([[0], np.cumsum(counts)])
+    cell_offset = np.concatenate([[0], np.cumsum(counts - 1)])
     if "/time" in data:
-        node_offset = np.concatenate([[0], np.cumsum(counts)])
-        cell_offset = np.concatenate([[0], np.cumsum(counts - 1)])
         np.testing.assert_array_equal(data["/node_offset"][:complete + 1], node_offset)
         np.testing.assert_array_equal(data["/cell_offset"][:complete + 1], cell_offset)
         if clean:
-            assert len(data["/node_offset"]) == complete + 1
+            assert len(data["/node_offset"]) == len(data["/cell_offset"]) == complete + 1
             for path, array in data.items():
                 if path not in ("/time", "/node_offset", "/cell_offset"):
-                    rows = node_offset if path in ("/geometry",) or path.startswith("/point/") \
-                        else cell_offset
+                    rows = node_offset if is_nodal(path) else cell_offset
                     assert len(array) == rows[-1], path
     for name in INDEX_NAMES:
         index_grids = grids(directory / name)
@@ -108,11 +111,11 @@ def check_files(directory, seed, clean):
                 selection = resolve(element.find("DataItem"), data)
                 assert selection.file_name == "tether.h5"
                 # committed rows only: those of output k, which is below len(/time)
-                offset = node_offset if selection.dataset in ("/geometry",) or \
-                    selection.dataset.startswith("/point/") else cell_offset
+                offset = node_offset if is_nodal(selection.dataset) else cell_offset
                 assert (selection.start, selection.start + selection.count) == \
                     (offset[k], offset[k + 1]), (name, k, key)
-                np.testing.assert_array_equal(selection.values, values[key], err_msg=f"{name} {k} {key}")
+                np.testing.assert_array_equal(selection.values, values[key],
+                                              err_msg=f"{name} {k} {key}")
     return complete
 
 

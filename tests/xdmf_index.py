@@ -33,7 +33,8 @@ def grids(index_path):
     root = ET.parse(index_path).getroot()
     assert root.get("Version") == "3.0"
     collection = root.find("Domain").find("Grid")
-    assert (collection.get("GridType"), collection.get("CollectionType")) == ("Collection", "Temporal")
+    assert (collection.get("GridType"), collection.get("CollectionType")) == \
+        ("Collection", "Temporal")
     return collection.findall("Grid")
 
 

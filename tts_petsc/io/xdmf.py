@@ -61,7 +61,9 @@ Crash safety (``tests/test_xdmf_crash.py`` kills a writer with SIGKILL at random
   complete document that references only committed rows, and the cost of a write does not grow
   with the number of outputs written.
 * Between writes ``tether.h5`` is closed, so ParaView and a plain ``h5py.File(path, "r")`` can read
-  a run in progress (HDF5 refuses to open a file that a writer holds open).
+  a run in progress (HDF5 refuses to open a file that a writer holds open). Conversely, a
+  process that keeps ``tether.h5`` open, even in SWMR mode, makes the next write fail
+  ("unable to lock file"): open it to read and close it again.
 * A writer killed during a write leaves ``tether.h5`` marked as open for writing: it opens with
   ``h5py.File(path, "r", swmr=True)`` but not with a plain ``h5py.File(path, "r")``, and no
   ParaView reader reads it: ``Xdmf3ReaderS`` and ``Xdmf3ReaderT`` abort pvbatch ("Number of
@@ -342,7 +344,7 @@ def _open_committed(h5_path: Path):
         raise
     except OSError as error:
         raise OSError(f"{h5_path} cannot be opened even in SWMR mode ({error}); it was not "
-                      "written by this TetherXdmfWriter (or is damaged)") from error
+                      "written by a TetherXdmfWriter, or is damaged") from error
 
 
 def _rewrite(directory, basename: str, keep: int | None, attributes: Mapping | None) -> int:
