@@ -456,7 +456,44 @@ _SECTIONS: dict[str, tuple[type, dict[str, _Spec]]] = {
 _TOP_LEVEL = ("name", "orbit", "gravity", "main", "sub", "tether", "climbers", "initial",
               "time", "petsc", "remesh")
 _PETSC_NAME = re.compile(r"[A-Za-z0-9_]+")
-_CLIMBER_PARAMETERS = "mass, start, direction, speed, distance"
+
+
+# ---------------------------------------------------------------------------------------------
+# Limits that keep a scene computable (README "Scene files", "Limits")
+# ---------------------------------------------------------------------------------------------
+
+#: Closest a climber may come to a satellite or to another climber, as a fraction of the tether
+#: length L.  Material coordinates are stored in double precision on the scale of L, so an element
+#: of length l carries a relative length error ulp(L) / l ~ 2.2e-16 L / l, which enters its strain
+#: directly: at 1e-6 L that is 2.2e-10, below the strains a scene resolves (a tether in orbit is
+#: strained 1e-5 to 1e-2); at 1 nm on a 10 km tether (1e-13 L) it is 2e-3, the strain itself.
+MIN_GAP_FRACTION = 1e-6
+
+#: Largest ``tether.elements`` (per MPI rank: every rank builds the whole initial state).  Measured
+#: peak memory of this code (PETSc 3.18, one rank): ~48 kB per element with an unstretched start
+#: (4.8 GB at 1e5 elements: matrix, LU factors, vectors, numpy arrays); the static-equilibrium
+#: start also solves a dense (n+1)^2 system, ~48 n^2 bytes (4.6 GB at 1e4 elements).  Both bounds
+#: keep the peak under ~20 GB, so that a run fits in 24 GiB.
+MAX_ELEMENTS = 500_000
+MAX_ELEMENTS_EQUILIBRIUM = 20_000
+
+#: Most time steps a run may take (``time.end / time.dt``): the TS step limit set in
+#: `tts_petsc.solver.create_ts`; a longer run would stop there short of ``time.end``.
+MAX_STEPS = 10 ** 9
+
+#: Bound on the static strain estimate eps ~ 3 mu M L / (R^3 E A) (central gravity; g M / (E A)
+#: under uniform gravity), M the mass hanging on the tether: an upper estimate, 4 to 6 times the strain the
+#: static equilibrium then has.  The equilibrium start is computable up to an estimate of ~10
+#: (measured: 6.5 works, 15 fails); 2 means strains of ~40 %, beyond any tether material.
+MAX_STRAIN_ESTIMATE = 2.0
+
+#: The gravity-gradient strain estimate must exceed the round-off strain of positions at the orbit
+#: radius this many times (measured: three climbers queued 20 m apart fail at 0.9 of the radius
+#: where the two are equal, and converge at 0.5 of it).
+ROUNDOFF_MARGIN = 10.0
+
+#: Unit round-off of double precision: positions at orbit radius R carry an error ~2.2e-16 R.
+_ULP = 2.2e-16
 
 
 # ---------------------------------------------------------------------------------------------
@@ -571,8 +608,9 @@ def _breakpoints(climber: Climber) -> list[float]:
     return [climber.delay + t for t in (0.0, t_a, t_move, t_move + t_a)]
 
 
-def _check_climber_order(climbers: Sequence[Climber]) -> None:
-    """Refuse climbers that share a start, or whose paths p_i(t) touch or cross.
+def _check_climber_order(climbers: Sequence[Climber], gap: float = 0.0) -> None:
+    """Refuse climbers that share a start, or whose paths p_i(t) come closer than `gap` (m),
+    touch or cross.
 
     Climbers adjacent in start order are compared at their breakpoints plus a fine uniform
     sample: if no adjacent pair ever meets, the order along the tether never changes.
@@ -594,13 +632,104 @@ def _check_climber_order(climbers: Sequence[Climber]) -> None:
                        climbers[max(lower, upper)].distance,
                        f"{pair} would end at p={_num(a.end)} and p={_num(b.end)} m, swapping "
                        f"or sharing places; climbers may not pass each other")
-        gap = (b.start + b.sign * _travel(b, times)) - (a.start + a.sign * _travel(a, times))
-        k = int(np.argmax(gap <= 0.0))
-        if gap[k] <= 0.0:
+        if b.start - a.start < gap:
+            raise _bad(key, value, f"{pair} start {_num(b.start - a.start)} m apart; "
+                                   f"{_gap_rule(gap, 'another climber')}")
+        if b.end - a.end < gap:
+            raise _bad(f"climbers[{max(lower, upper)}].distance",
+                       climbers[max(lower, upper)].distance,
+                       f"{pair} would end {_num(b.end - a.end)} m apart; "
+                       f"{_gap_rule(gap, 'another climber')}")
+        apart = (b.start + b.sign * _travel(b, times)) - (a.start + a.sign * _travel(a, times))
+        k = int(np.argmax(apart < gap)) if gap > 0.0 else int(np.argmax(apart <= 0.0))
+        if apart[k] <= 0.0 or apart[k] < gap:
             where = a.start + a.sign * float(_travel(a, times[k:k + 1])[0])
-            raise _bad(key, value, f"{pair} would meet near p={_num(round(where, 3))} m at "
+            meet = "meet" if apart[k] <= 0.0 else f"come within {apart[k]:.3g} m"
+            raise _bad(key, value, f"{pair} would {meet} near p={_num(round(where, 3))} m at "
                                    f"t={_num(round(float(times[k]), 3))} s; climbers may not "
-                                   f"touch or pass (change start, speed, distance or delay)")
+                                   f"touch or pass and stay at least {gap:.6g} m apart (change "
+                                   f"start, speed, distance or delay)")
+
+
+def _satellite_distance(p: float, length: float) -> float:
+    return min(p, length - p)
+
+
+def _nearest_satellite(p: float, length: float) -> str:
+    return "main" if p <= length - p else "sub"
+
+
+def _gap_rule(gap: float, other: str = "a satellite") -> str:
+    return (f"a climber must stay at least {MIN_GAP_FRACTION:g} L = {gap:.6g} m from {other} "
+            f"(the material coordinate's round-off, ulp(L), would swamp the strain of a "
+            f"shorter element)")
+
+
+def _check_gravity_strain(orbit: Orbit, gravity: Gravity, tether: Tether, main: Body, sub: Body,
+                          climbers: Sequence[Climber]) -> None:
+    """Refuse gravity that stretches the tether beyond any material, or too little to resolve.
+
+    The static strain is estimated from an upper bound on the tension: 3 omega^2 M L (the
+    gravity-gradient load, omega^2 = mu / R^3) or g M, with M the mass that can hang on the
+    tether: all of it but a prescribed (``fixed``) satellite, and for two free satellites all but
+    the heavier one (the tension at a cut is the load of the lighter side).  Central gravity also
+    needs the estimate to exceed the round-off strain of positions at the orbit radius,
+    2.2e-16 R / l over the shortest initial element l: the initial state is built at absolute
+    radii.  Measured: the static equilibrium of Case 2 fails from R = 1.5e9 m, where the two are
+    equal for its 5 km elements; three climbers queued 20 m apart fail 50 times lower.
+    """
+    mass = main.mass + sub.mass + tether.mass + sum(c.mass for c in climbers)
+    if main.fixed or sub.fixed:
+        mass -= main.mass * main.fixed + sub.mass * sub.fixed
+    else:
+        mass -= max(main.mass, sub.mass)
+    L, EA = tether.length, tether.axial_stiffness
+    if gravity.model == "uniform":
+        strain = gravity.g * mass / EA
+        if strain > MAX_STRAIN_ESTIMATE:
+            raise _bad("gravity.g", gravity.g,
+                       f"stretches the tether by ~{strain:.3g} (estimate g M / (E A), M = "
+                       f"{mass:.6g} kg hanging on it): at most {MAX_STRAIN_ESTIMATE:g}, i.e. g <= "
+                       f"{MAX_STRAIN_ESTIMATE * EA / mass:.3g} m/s^2 for this tether")
+        return
+    R, mu = orbit.radius, orbit.mu
+    if R <= L:
+        raise _bad("orbit.radius", R,
+                   f"must exceed the tether length {_num(L)} m (central gravity: the whole "
+                   f"tether must stay on one side of the centre of attraction)")
+    load = 3.0 * mu * mass * L / EA           # strain estimate times R^3
+    strain = load / R ** 3
+    if strain > MAX_STRAIN_ESTIMATE:
+        raise _bad("orbit.radius", R,
+                   f"the gravity gradient would stretch the tether by ~{strain:.3g} (estimate "
+                   f"3 mu M L / (R^3 E A), M = {mass:.6g} kg hanging on it; at most "
+                   f"{MAX_STRAIN_ESTIMATE:g}): the radius must be at least "
+                   f"{(load / MAX_STRAIN_ESTIMATE) ** (1 / 3):.4g} m for this tether")
+    stations = sorted({0.0, L, *(c.start for c in climbers)})
+    element = min(L / tether.elements, float(np.diff(stations).min()))
+    roundoff = _ULP * R / element
+    if strain < ROUNDOFF_MARGIN * roundoff:
+        raise _bad("orbit.radius", R,
+                   f"the gravity-gradient strain (~{strain:.3g}, estimate 3 mu M L / (R^3 E A)) "
+                   f"is less than {ROUNDOFF_MARGIN:g} times the round-off strain of positions at "
+                   f"this radius over the shortest element, {element:.6g} m (2.2e-16 R / l = "
+                   f"{roundoff:.3g}): the tether's stretch cannot be resolved; the radius must "
+                   f"be at most {(load * element / (ROUNDOFF_MARGIN * _ULP)) ** 0.25:.4g} m for "
+                   f"this tether and these climber starts")
+
+
+def _check_elements(elements: int, state: str) -> None:
+    """Refuse a mesh that cannot fit in memory (see `MAX_ELEMENTS`)."""
+    if state == "equilibrium" and elements > MAX_ELEMENTS_EQUILIBRIUM:
+        raise _bad("tether.elements", elements,
+                   f"at most {MAX_ELEMENTS_EQUILIBRIUM:,} with initial.state = 'equilibrium' "
+                   f"(its dense (n+1)^2 solve needs ~48 n^2 bytes: "
+                   f"{48e-9 * elements ** 2:.3g} GB here; the limit keeps a run in 24 GiB); "
+                   f"initial.state = 'unstretched' allows {MAX_ELEMENTS:,}")
+    if elements > MAX_ELEMENTS:
+        raise _bad("tether.elements", elements,
+                   f"at most {MAX_ELEMENTS:,} (~48 kB per element: {48e-6 * elements:.3g} GB "
+                   f"here; the limit keeps a run in 24 GiB)")
 
 
 def _build_scene(data: Any, source: str) -> Scene:
@@ -638,6 +767,8 @@ def _build_scene(data: Any, source: str) -> Scene:
         raise _bad("climbers", raw_climbers,
                    "must be an array of tables: write each climber as a [[climbers]] table")
     climbers = []
+    gap = MIN_GAP_FRACTION * length
+    wave_speed = math.sqrt(tether.youngs_modulus / tether.density)
     for index, table in enumerate(raw_climbers):
         key = f"climbers[{index}]"
         _, values = _read_table(key, table, "climbers", "a [[climbers]] table")
@@ -646,17 +777,38 @@ def _build_scene(data: Any, source: str) -> Scene:
             raise _bad(f"{key}.start", climber.start,
                        f"must lie strictly inside the tether, 0 < start < {_num(length)} m "
                        f"(a climber cannot start on a satellite node)")
+        if min(climber.start, length - climber.start) < gap:
+            raise _bad(f"{key}.start", climber.start,
+                       f"is {_num(_satellite_distance(climber.start, length))} m from the "
+                       f"{_nearest_satellite(climber.start, length)} satellite; {_gap_rule(gap)}")
         if not 0.0 <= climber.end <= length:
             raise _bad(f"{key}.distance", climber.distance,
                        f"path from p={_num(climber.start)} to p={_num(climber.end)} leaves "
                        f"the tether [0, {_num(length)}] m")
-        if climber.profile == "start-stop" and not 0.0 < climber.tau <= 1.0:
+        if min(climber.end, length - climber.end) < gap:
+            raise _bad(f"{key}.distance", climber.distance,
+                       f"path from p={_num(climber.start)} ends at p={_num(climber.end)}, "
+                       f"{_num(_satellite_distance(climber.end, length))} m from the "
+                       f"{_nearest_satellite(climber.end, length)} satellite; {_gap_rule(gap)} "
+                       f"(the element between them would vanish)")
+        if not 0.0 < climber.tau <= 1.0:
+            # Checked for every profile (a constant profile ignores tau), so that a typo does not
+            # wait for a later switch to start-stop.
             raise _bad(f"{key}.tau", climber.tau,
                        "must satisfy 0 < tau <= 1 (the start-stop profile accelerates for "
                        "a fraction tau of the cruise time)")
+        if climber.speed >= wave_speed:
+            raise _bad(f"{key}.speed", climber.speed,
+                       f"must be below the tether's axial wave speed sqrt(E/rho) = "
+                       f"{wave_speed:.6g} m/s (a climber faster than the tether's own elastic "
+                       f"waves is unphysical)")
         climbers.append(climber)
     if len(climbers) > 1:
-        _check_climber_order(climbers)
+        _check_climber_order(climbers, gap)
+    initial = Initial(**sections["initial"][1])
+    _check_elements(tether.elements, initial.state)
+    main, sub = Body(**sections["main"][1]), Body(**sections["sub"][1])
+    _check_gravity_strain(Orbit(**orbit_values), gravity, tether, main, sub, climbers)
 
     time = Time(**sections["time"][1])
     if time.dt > time.end:
@@ -665,6 +817,16 @@ def _build_scene(data: Any, source: str) -> Scene:
     if time.output < time.dt:
         raise _bad("time.output", time.output, f"must be at least time.dt = "
                                                f"{_num(time.dt)} s (output interval)")
+    ratio = time.output / time.dt
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        below, above = math.floor(ratio) * time.dt, math.ceil(ratio) * time.dt
+        raise _bad("time.output", time.output,
+                   f"must be a multiple of time.dt = {_num(time.dt)} s (outputs are written at "
+                   f"time steps), e.g. {below:.12g} or {above:.12g}")
+    if time.end / time.dt > MAX_STEPS:
+        raise _bad("time.dt", time.dt,
+                   f"time.end / time.dt = {time.end / time.dt:.3g} steps: at most "
+                   f"{MAX_STEPS:.0e} (the time stepper's step limit)")
 
     remesh = None
     if "remesh" in data:
@@ -688,11 +850,11 @@ def _build_scene(data: Any, source: str) -> Scene:
         name=name,
         orbit=Orbit(**orbit_values),
         gravity=gravity,
-        main=Body(**sections["main"][1]),
-        sub=Body(**sections["sub"][1]),
+        main=main,
+        sub=sub,
         tether=tether,
         climbers=tuple(climbers),
-        initial=Initial(**sections["initial"][1]),
+        initial=initial,
         time=time,
         petsc=_read_petsc(data.get("petsc", {})),
         source=source,
