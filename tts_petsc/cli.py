@@ -1,14 +1,22 @@
-"""Command line: ``tts-petsc run SCENE -o DIR [--force] [section.key=value ...] [-petsc_option ...]``.
+"""Command line: ``tts-petsc run SCENE -o DIR [--force] [--allow-unused-options] [section.key=value ...] [-petsc_option ...]``.
 
 Arguments of the form ``section.key=value`` override scene keys; arguments starting with a single
 dash (``-ts_type bdf``, ``-log_view``) go to the PETSc options database and win over the scene's
 ``[petsc]`` table.  Library code raises exceptions; only this module turns them into exit codes:
-0 success, 2 bad input (scene, overrides, output directory), 3 solver failure, 130 interrupted.
+0 success, 2 bad input (command line, scene, overrides, PETSc options, output directory), 3 solver
+failure, 130 interrupted.  A refusal is one line on stderr, ``tts-petsc: error: ...``.
+
+Under MPI every rank takes the same decision at each check (`_agree`): the command line, the scene
+and the PETSc options are checked on every rank, the output directory on rank 0, and the verdicts
+are shared before the program goes on, so that a refusal on any rank ends every rank with the same
+exit code and is printed once (by rank 0).  Nothing is written before every check has passed.
 """
 
 import argparse
+import os
 import signal
 import sys
+import traceback
 from pathlib import Path
 
 from .scene import SceneError, load_scene
@@ -16,24 +24,33 @@ from .scene import SceneError, load_scene
 RESULT_FILES = ("result.h5", "tether.xdmf", "tether.h5")
 
 
+class _Refusal(Exception):
+    """Bad input found by this module (command line, output directory): a one-line message."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors that `_agree` prints once (not usage text and an exit)."""
+
+    def error(self, message):
+        raise _Refusal(f"{message} (see {self.prog} --help)")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="tts-petsc", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="tts-petsc", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="simulate one scene")
     run.add_argument("scene", help="scene file (TOML)")
     run.add_argument("-o", "--output", required=True, help="output directory")
     run.add_argument("--force", action="store_true", help="overwrite an existing result")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument("--allow-unused-options", action="store_true",
+                     help="do not refuse PETSc options that no solver object reads "
+                          "(the -tts_allow_unused_options option)")
     run.add_argument("overrides", nargs="*", metavar="section.key=value",
                      help="scene overrides, e.g. time.dt=0.5 climbers.0.speed=2")
     bench = commands.add_parser("bench", help="benchmarks (see README 'Benchmarks')")
     bench.add_argument("which", choices=["case2", "tradeoff"], help="which benchmark")
     return parser
-
-
-def _error(message: str, code: int) -> None:
-    print("tts-petsc: error: " + message, file=sys.stderr)
-    sys.exit(code)
 
 
 def split_petsc_arguments(argv):
@@ -63,45 +80,239 @@ def _is_number(text):
         return False
 
 
-def _check_output(directory: Path, force: bool):
-    existing = [name for name in RESULT_FILES if (directory / name).exists()]
-    if existing and not force:
-        _error(f"{directory}/{existing[0]} exists: choose another -o directory, or add --force to "
-               f"overwrite it", 2)
+# ---------------------------------------------------------------------------------------------
+# Every rank, one verdict
+# ---------------------------------------------------------------------------------------------
+
+
+class _World:
+    """MPI_COMM_WORLD (mpi4py), or a stand-in for one process when mpi4py is missing."""
+
+    def __init__(self):
+        try:
+            from mpi4py import MPI
+        except ImportError:
+            self.comm, self.rank, self.size = None, 0, 1
+        else:
+            self.comm = MPI.COMM_WORLD
+            self.rank, self.size = self.comm.rank, self.comm.size
+
+    def first_refusal(self, refusal):
+        """The lowest rank's refusal (or None), on every rank."""
+        if self.size == 1:
+            return refusal
+        return next((r for r in self.comm.allgather(refusal) if r is not None), None)
+
+    def abort(self, code):
+        if self.comm is not None and self.size > 1:
+            self.comm.Abort(code)
+
+
+def _one_line(text) -> str:
+    return " ".join(str(text).split("\n")).strip()
+
+
+#: Options PETSc acts on at exit (PetscFinalize): a refused run does not print their reports.
+_AT_EXIT = ("log_view", "log_view_memory", "log_view_gpu_time", "log_summary", "log_all",
+            "options_left", "options_view", "malloc_dump", "malloc_view", "memory_view",
+            "objects_dump", "citations", "get_total_flops")
+
+
+def _fail(world, message, code):
+    """Print the error once (rank 0) and exit with ``code`` (every rank calls it).  A refusal
+    (code 2) also drops the options PETSc would act on at exit: a run that did not start has
+    nothing to report, and a bad value there (-log_view :/no/such/dir/f) would print PETSc's
+    error stack after this message."""
+    petsc = sys.modules.get("petsc4py.PETSc")
+    if code == 2 and petsc is not None and petsc.Sys.isInitialized():
+        options = petsc.Options()
+        for name in _AT_EXIT:
+            options.delValue(name)
+    if world.rank == 0:
+        print("tts-petsc: error: " + _one_line(message), file=sys.stderr)
+        sys.stderr.flush()
+    sys.exit(code)
+
+
+def _agree(world, check):
+    """Run ``check()`` on every rank and share the verdicts: if it refused the input on any rank
+    (SceneError, OptionsError, _Refusal), every rank exits with code 2 and rank 0 prints the
+    lowest rank's message.  Returns what ``check`` returned."""
+    try:
+        value, refusal = check(), None
+    except (SceneError, _Refusal) as error:
+        value, refusal = None, _one_line(error)
+    refusal = world.first_refusal(refusal)
+    if refusal is not None:
+        _fail(world, refusal, 2)
+    return value
+
+
+# ---------------------------------------------------------------------------------------------
+# The output directory
+# ---------------------------------------------------------------------------------------------
+
+
+def _check_output(text: str, force: bool) -> Path:
+    """The output directory, if a run may write its results there; raises `_Refusal` otherwise.
+
+    Creates and changes nothing.  Refused: an empty name; a path that exists and is not a
+    directory (or a dangling link); a directory, or the nearest existing ancestor of a new one,
+    that is not writable (``os.access``: as root only a read-only file system is); result files
+    that exist without ``--force``, or that are not regular files (a directory, a symbolic link,
+    even with ``--force``: the run must not write elsewhere through it).
+    """
+    if not text.strip():
+        raise _Refusal(f"-o {text!r}: the output directory name is empty")
+    directory = Path(text)
+    if directory.is_symlink() and not directory.exists():
+        raise _Refusal(f"-o {directory}: a dangling symbolic link (to {os.readlink(directory)})")
+    if directory.exists():
+        if not directory.is_dir():
+            raise _Refusal(f"-o {directory}: exists and is not a directory; choose a directory")
+        if not os.access(directory, os.W_OK | os.X_OK):
+            raise _Refusal(f"-o {directory}: the directory is not writable")
+        for name in RESULT_FILES:
+            path = directory / name
+            if path.is_symlink():
+                dangling = "" if path.exists() else "dangling "
+                raise _Refusal(f"{path} is a {dangling}symbolic link (to {os.readlink(path)}); "
+                               f"results are not written through links: remove it or choose "
+                               f"another -o directory")
+            if not path.exists():
+                continue
+            if not path.is_file():
+                raise _Refusal(f"{path} exists and is not a regular file: remove it or choose "
+                               f"another -o directory")
+            if not force:
+                raise _Refusal(f"{path} exists: choose another -o directory, or add --force to "
+                               f"overwrite it")
+            if not os.access(path, os.W_OK):
+                raise _Refusal(f"{path} exists and is not writable")
+        return directory
+    ancestor = next(p for p in directory.absolute().parents if p.exists())
+    if not ancestor.is_dir():
+        raise _Refusal(f"-o {directory}: cannot create the output directory: {ancestor} is not "
+                       f"a directory")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise _Refusal(f"-o {directory}: cannot create the output directory: {ancestor} is not "
+                       f"writable")
+    return directory
+
+
+def _create_output(directory: Path) -> None:
     try:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as error:
-        _error(f"-o {directory}: cannot create the output directory ({error.strerror})", 2)
+        raise _Refusal(f"-o {directory}: cannot create the output directory "
+                       f"({error.strerror})") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# PETSc
+# ---------------------------------------------------------------------------------------------
+
+
+def _init_petsc(petsc_args, allow_unused=False):
+    """Initialise PETSc with the command line's options; a start-up failure is a `_Refusal`.
+
+    PETSc prints its own error stack for a bad start-up option (before petsc4py's error handler
+    is in place): standard error is captured during start-up, replayed if it succeeds, and
+    reduced to PETSc's one-line reason if it fails.
+    """
+    args = list(petsc_args) + (["-tts_allow_unused_options"] if allow_unused else [])
+    for i, arg in enumerate(args):
+        if arg == "-options_file":
+            path = args[i + 1] if i + 1 < len(args) else ""
+            if not os.path.isfile(path):
+                raise _Refusal(f"-options_file {path}: no such file".replace("  ", " "))
+    import petsc4py
+    with _captured_stderr() as captured:
+        try:
+            petsc4py.init([sys.argv[0]] + args)
+            from petsc4py import PETSc  # noqa: F401  (PETSc starts here)
+            failure = None
+        except Exception as error:                # PETSc.Error, whose class may not import
+            failure = error
+    if failure is None:
+        sys.stderr.write(captured.text)
+        return
+    lines = [line.split("PETSC ERROR:", 1)[1].strip() for line in captured.text.splitlines()
+             if "PETSC ERROR:" in line]
+    reasons = [line for line in lines[1:3] if line and not line.startswith("See ")]
+    reason = reasons[-1] if reasons else _one_line(failure)
+    raise _Refusal(f"PETSc could not start with the options {' '.join(petsc_args)}: {reason}")
+
+
+class _captured_stderr:
+    """File descriptor 2 into a temporary file (C libraries write there, not to sys.stderr)."""
+
+    def __enter__(self):
+        import tempfile
+        sys.stderr.flush()
+        self.text = ""
+        self._file = tempfile.TemporaryFile()
+        self._saved = os.dup(2)
+        os.dup2(self._file.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        sys.stderr.flush()
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        self._file.seek(0)
+        self.text = self._file.read().decode(errors="replace")
+        self._file.close()
+        return False
+
+
+# ---------------------------------------------------------------------------------------------
+# main
+# ---------------------------------------------------------------------------------------------
 
 
 def main(argv=None) -> None:
     """Entry point of the ``tts-petsc`` program."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    world = _World()
+    try:
+        _main(world, argv)
+    except (SystemExit, KeyboardInterrupt):
+        raise
+    except BaseException:
+        # An unexpected error on one rank must not leave the others waiting in a collective.
+        if world.size > 1:
+            traceback.print_exc()
+            sys.stderr.flush()
+            world.abort(1)
+        raise
+
+
+def _main(world, argv):
     own, petsc_args = split_petsc_arguments(argv)
     parser = _parser()
-    args, extra = parser.parse_known_args(own)
-    unknown = [arg for arg in extra if arg.startswith("-")]
-    if unknown:
-        parser.error("unrecognized arguments: " + " ".join(unknown))
+
+    def parse():
+        args, extra = parser.parse_known_args(own)
+        unknown = [arg for arg in extra if arg.startswith("-")]
+        if unknown:
+            parser.error("unrecognized arguments: " + " ".join(unknown))
+        return args, extra
+
+    args, extra = _agree(world, parse)
     if args.command == "bench":
-        _init_petsc(petsc_args)
+        _agree(world, lambda: _init_petsc(petsc_args))
         from . import bench
         bench.main(args.which)
         return
-    try:
-        scene = load_scene(args.scene, list(args.overrides) + extra)
-    except SceneError as error:
-        _error(str(error), 2)
-    _init_petsc(petsc_args)
+    scene = _agree(world, lambda: load_scene(args.scene, list(args.overrides) + extra))
+    output = _agree(world, lambda: _check_output(args.output, args.force)
+                    if world.rank == 0 else Path(args.output))
+    _agree(world, lambda: _init_petsc(petsc_args, args.allow_unused_options))
     from petsc4py import PETSc
     from .driver import SolverError, Simulation
-    output = Path(args.output)
-    if PETSc.COMM_WORLD.rank == 0:
-        _check_output(output, args.force)
-    try:
-        sim = Simulation(scene)
-    except SceneError as error:
-        _error(str(error), 2)
+    sim = _agree(world, lambda: Simulation(scene))
+    _agree(world, lambda: _create_output(output) if world.rank == 0 else None)
     PETSc.Sys.Print(f"tts-petsc: {scene.name}: {sim.nodes.count - 1} elements, {len(scene.climbers)} "
                     f"climber(s), t = 0 .. {scene.time.end:g} s, dt = {scene.time.dt:g} s, "
                     f"{PETSc.COMM_WORLD.size} rank(s), TS {sim.ts.getType()}")
@@ -111,9 +322,9 @@ def main(argv=None) -> None:
     try:
         result = sim.run(output, progress=not args.quiet)
     except SolverError as error:
-        _error(str(error).splitlines()[0], 3)
+        _fail(world, str(error).splitlines()[0], 3)
     except KeyboardInterrupt:
-        _error(f"interrupted; {output}/result.h5 holds the outputs written so far", 130)
+        _fail(world, f"interrupted; {output}/result.h5 holds the outputs written so far", 130)
     events = result.remesh_events
     remeshed = (f", {len(events)} remesh events ({sum(e['kind'] == 'divide' for e in events)} divides)"
                 if scene.remesh is not None else "")
@@ -123,8 +334,3 @@ def main(argv=None) -> None:
 
 def _interrupt(signum, frame):
     raise KeyboardInterrupt(f"signal {signum}")
-
-
-def _init_petsc(petsc_args):
-    import petsc4py
-    petsc4py.init([sys.argv[0]] + petsc_args)

@@ -1,0 +1,319 @@
+"""PETSc options are as strict as scene keys (`tts_petsc.solver`): bad values, options no solver
+object reads, and options that contradict the scene raise `OptionsError` with one line naming the
+option, its value and what is allowed, before a run starts; the command line turns that into exit
+code 2 without PETSc's error stack."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from petsc4py import PETSc
+
+from scenes import CASE2, make_scene
+from tts_petsc import solver
+from tts_petsc.driver import Simulation
+from tts_petsc.solver import OptionsError
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def options():
+    """The process-wide options database, restored after the test."""
+    opts = PETSc.Options()
+    saved = opts.getAll()
+    yield opts
+    for key in opts.getAll():
+        if key not in saved:
+            opts.delValue(key)
+    for key, value in saved.items():
+        opts.setValue(key, value)
+
+
+def with_petsc(**table):
+    return make_scene(petsc=table, time={"end": 3.0, "dt": 1.0})
+
+
+def refusal(options, command_line, scene=None, capfd=None):
+    """The one-line OptionsError of Simulation(scene) with ``command_line`` in the database."""
+    for key, value in command_line.items():
+        options.setValue(key, value)
+    with pytest.raises(OptionsError) as info:
+        Simulation(scene or make_scene(time={"end": 3.0, "dt": 1.0}))
+    message = str(info.value)
+    assert "\n" not in message and message.strip() == message
+    if capfd is not None:
+        out, err = capfd.readouterr()
+        assert "PETSC ERROR" not in out + err and "Traceback" not in out + err
+    return message
+
+
+def accepted(options, command_line, scene=None):
+    for key, value in command_line.items():
+        options.setValue(key, value)
+    sim = Simulation(scene or make_scene(time={"end": 3.0, "dt": 1.0}))
+    sim.ts.destroy()
+
+
+# --------------------------------------------------------------------------------------------
+# 1. Values PETSc would refuse with a traceback (or run with silently)
+# --------------------------------------------------------------------------------------------
+
+BAD_VALUES = {
+    # id: (options, fragments of the message)
+    "ts_type": ({"ts_type": "nosuch"}, ["-ts_type nosuch", "unknown TS type", "beuler", "bdf",
+                                        "theta", "cn", "PETSc's TS types"]),
+    "pc_type": ({"pc_type": "nosuch"}, ["-pc_type nosuch", "unknown PC type", "lu, mat"]),
+    "pc_type_close": ({"pc_type": "lu_"}, ["did you mean 'lu'?"]),
+    "snes_type": ({"snes_type": "newton"}, ["-snes_type newton", "unknown SNES type",
+                                            "newtonls"]),
+    "ksp_type": ({"ksp_type": "nosuch"}, ["-ksp_type nosuch", "gmres"]),
+    "line_search": ({"snes_linesearch_type": "nosuch"}, ["line search", "bt"]),
+    "sub_pc_type": ({"pc_type": "redundant", "redundant_pc_type": "nosuch"},
+                    ["-redundant_pc_type nosuch", "unknown PC type"]),
+    "bdf_order_9": ({"ts_type": "bdf", "ts_bdf_order": "9"}, ["-ts_bdf_order 9", "1 or 2"]),
+    "bdf_order_text": ({"ts_type": "bdf", "ts_bdf_order": "x"}, ["-ts_bdf_order x"]),
+    "atol_text": ({"snes_atol": "abc"}, ["-snes_atol abc", "non-negative number"]),
+    "atol_no_value": ({"snes_atol": None}, ["-snes_atol:", "needs a value"]),
+    "type_no_value": ({"ts_type": None}, ["-ts_type:", "needs a value"]),
+    "type_empty": ({"pc_type": ""}, ["needs a value"]),
+    "max_it_negative": ({"snes_max_it": "-1"}, ["-snes_max_it -1", "integer >= 1"]),
+    "max_it_float": ({"snes_max_it": "1.5"}, ["-snes_max_it 1.5", "integer >= 1"]),
+    "rtol_2": ({"snes_rtol": "2"}, ["-snes_rtol 2", "below 1"]),
+    "ksp_rtol_negative": ({"ksp_rtol": "-1"}, ["-ksp_rtol -1"]),
+    "stol_nan": ({"snes_stol": "nan"}, ["-snes_stol nan"]),
+    "solver_package": ({"pc_factor_mat_solver_type": "nosuch"},
+                       ["-pc_factor_mat_solver_type nosuch", "solver package", "petsc"]),
+    "viewer_folder": ({"ts_view": ":/no/such/folder/ts.txt"}, ["folder /no/such/folder"]),
+    # PETSc's own refusal, reduced to its reason: the lag -1 cannot come from options.
+    "petsc_refuses": ({"snes_lag_preconditioner": "-1"},
+                      ["-snes_lag_preconditioner -1: PETSc refused it: Cannot set the lag to -1"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_VALUES))
+def test_bad_value_is_refused_naming_option_and_allowed_values(options, capfd, case):
+    command_line, fragments = BAD_VALUES[case]
+    message = refusal(options, command_line, capfd=capfd)
+    for fragment in fragments:
+        assert fragment in message, message
+
+
+def test_bad_value_from_the_scene_names_the_scene_key(options):
+    message = refusal(options, {}, with_petsc(ts_type="nosuch"))
+    assert message.startswith("petsc.ts_type = 'nosuch' (the scene's [petsc] table): unknown TS type")
+
+
+def test_command_line_value_wins_over_the_scene_in_the_message(options):
+    message = refusal(options, {"ts_type": "nosuch"}, with_petsc(ts_type="bdf"))
+    assert message.startswith("-ts_type nosuch:")
+
+
+# --------------------------------------------------------------------------------------------
+# 2. Options that no solver object read
+# --------------------------------------------------------------------------------------------
+
+
+def test_mistyped_option_is_refused_with_the_closest_name(options):
+    message = refusal(options, {"ts_typo": "bdf"})
+    assert message.startswith("-ts_typo bdf: no solver object read this option (did you mean "
+                              "-ts_type?)")
+    assert "TS beuler, SNES newtonls, KSP preonly, PC lu" in message
+    assert "--allow-unused-options" in message
+
+
+def test_mistyped_scene_option_is_refused_with_the_way_to_drop_it(options):
+    message = refusal(options, {}, with_petsc(ts_typo="bdf"))
+    assert message.startswith("petsc.ts_typo = 'bdf' (the scene's [petsc] table): no solver "
+                              "object read this option (did you mean ts_type?)")
+    assert "petsc.ts_typo=false" in message
+
+
+def test_mistyped_sub_solver_option_gets_the_prefixed_name(options):
+    message = refusal(options, {"pc_type": "fieldsplit", "fieldsplit_state_pc_typo": "lu"})
+    assert "did you mean -fieldsplit_state_pc_type?" in message
+
+
+def test_option_of_a_type_not_in_use_is_refused(options):
+    message = refusal(options, {"ts_type": "bdf", "ts_theta_theta": "0.5"})
+    assert message.startswith("-ts_theta_theta 0.5: no solver object read this option")
+    assert "TS bdf" in message
+
+
+def test_all_unused_options_are_named(options):
+    message = refusal(options, {"ts_typo": "bdf", "snes_monitr": None, "ksp_typo": "x"})
+    assert "; also unused: " in message
+    for shown in ("-ts_typo bdf", "-snes_monitr", "-ksp_typo x"):
+        assert shown in message
+
+
+def test_allow_unused_options_switches_the_check_off(options):
+    accepted(options, {"ts_typo": "bdf", solver.ALLOW_UNUSED: None})
+
+
+def test_scene_option_of_a_type_the_command_line_replaced_is_a_note(options, capfd):
+    accepted(options, {"ts_type": "beuler"}, with_petsc(ts_type="bdf", ts_bdf_order=2))
+    out, _ = capfd.readouterr()
+    assert "note: petsc.ts_bdf_order = '2' (the scene's [petsc] table)" in out
+
+
+@pytest.mark.parametrize("names", [
+    ("log_view", "log_view_memory", "options_left", "options_view", "malloc_debug", "malloc_dump",
+     "info", "on_error_abort", "help"),
+    ("ts_view", "ts_view_pre", "snes_view", "snes_view_pre", "ksp_view", "ksp_view_pre",
+     "snes_converged_reason", "ksp_converged_reason", "snes_test_jacobian",
+     "snes_test_jacobian_view", "mat_view", "vec_view", "dm_view"),
+])
+def test_options_read_outside_the_set_up_are_not_refused(names):
+    # Program-level options (read at PetscInitialize / PetscFinalize), viewers and the Jacobian
+    # test (read during or after the solve): the allow-list.  (In-process they would change
+    # what later tests print, so the list is checked, not the database.)
+    for name in names:
+        assert solver._READ_ELSEWHERE.search(name), name
+    for typo in ("ts_vieww", "log_veiw", "malloc_debg", "snes_monitr", "ts_typo", "on_error"):
+        assert not solver._READ_ELSEWHERE.search(typo), typo
+
+
+def test_options_read_by_the_objects_count_as_read(options):
+    accepted(options, {"ts_monitor": None, "snes_monitor": None, "ksp_monitor": None,
+                       "snes_lag_jacobian": "2", "snes_ksp_ew": None,
+                       "pc_factor_mat_ordering_type": "nd", "ts_max_snes_failures": "2"})
+
+
+def test_scene_options_of_sub_solvers_are_applied(options):
+    """Sub-solvers are configured while the scene's [petsc] table is in the database (the driver
+    removes it after create_ts); before, their options were dropped without a word."""
+    scene = with_petsc(pc_type="fieldsplit", pc_fieldsplit_type="schur",
+                       pc_fieldsplit_schur_fact_type="full", fieldsplit_state_pc_type="lu",
+                       fieldsplit_multiplier_pc_type="none", ksp_type="gmres", ksp_rtol=1e-14)
+    sim = Simulation(scene)
+    assert "fieldsplit_state_pc_type" not in PETSc.Options().getAll()   # removed by the driver
+    result = sim.run(None, progress=False)
+    assert result.status == "completed"
+    state, multiplier = sim.ts.getSNES().getKSP().getPC().getFieldSplitSubKSP()
+    assert (state.getPC().getType(), multiplier.getPC().getType()) == ("lu", "none")
+    sim.ts.destroy()
+
+
+def test_stand_in_set_up_changes_no_number(options):
+    """A preconditioner set up on the stand-in operator first (because a sub-solver option was
+    given) gives bit-identical outputs."""
+    runs = []
+    for command_line in ({"pc_type": "redundant"}, {"pc_type": "redundant", "redundant_pc_type": "lu"}):
+        for key, value in command_line.items():
+            options.setValue(key, value)
+        result = Simulation(make_scene(time={"end": 20.0, "dt": 1.0})).run(None, keep_frames=True)
+        runs.append([f["libration/alpha"] for f in result.frames])
+        for key in command_line:
+            options.delValue(key)
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_suggestions():
+    assert solver._suggest("ts_typo", {"ts_type", "ts_dt"}) == "ts_type"
+    assert solver._suggest("redundant_pc_typo", {"pc_type"}) == "redundant_pc_type"
+    assert solver._suggest("zzzz", {"pc_type"}) is None
+
+
+# --------------------------------------------------------------------------------------------
+# 3. Options that contradict the scene, and integrators this DAE cannot use
+# --------------------------------------------------------------------------------------------
+
+CONTRADICTIONS = {
+    "ts_max_time": ({"ts_max_time": "5"}, "set time.end"),
+    "ts_final_time": ({"ts_final_time": "5"}, "set time.end"),
+    "ts_max_steps": ({"ts_max_steps": "3"}, "set time.end or time.dt"),
+    "ts_run_steps": ({"ts_run_steps": "3"}, "set time.end or time.dt"),
+    "ts_dt": ({"ts_dt": "0.5"}, "set time.dt"),
+    "ts_time_step": ({"ts_time_step": "0.5"}, "set time.dt"),
+    "ts_init_time": ({"ts_init_time": "1"}, "starts at t = 0"),
+    "ts_exact_final_time": ({"ts_exact_final_time": "interpolate"}, "set time.end"),
+    "adapt_basic": ({"ts_adapt_type": "basic"}, "adaptive time steps are not supported"),
+    "adapt_dsp": ({"ts_adapt_type": "dsp"}, "set time.dt"),
+    "bdf_3": ({"ts_type": "bdf", "ts_bdf_order": "3"}, "not A-stable"),
+    "bdf_6": ({"ts_type": "bdf", "ts_bdf_order": "6"}, "not A-stable"),
+    "theta_0.3": ({"ts_type": "theta", "ts_theta_theta": "0.3"}, "not A-stable"),
+    "theta_2": ({"ts_type": "theta", "ts_theta_theta": "2"}, "0.5 (implicit midpoint) to 1"),
+    "rosw": ({"ts_type": "rosw"}, "not supported yet"),
+    "arkimex": ({"ts_type": "arkimex"}, "not supported yet"),
+    "rk": ({"ts_type": "rk"}, "explicit method"),
+    "euler": ({"ts_type": "euler"}, "explicit method"),
+    "ssp": ({"ts_type": "ssp"}, "explicit method"),
+    "pseudo": ({"ts_type": "pseudo"}, "steady state"),
+    "alpha2": ({"ts_type": "alpha2"}, "second-order"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CONTRADICTIONS))
+def test_option_contradicting_the_scene_is_refused(options, case):
+    command_line, fragment = CONTRADICTIONS[case]
+    message = refusal(options, command_line)
+    name = next(iter(command_line)) if len(command_line) == 1 else list(command_line)[-1]
+    assert message.startswith(f"-{name} {command_line[name]}:"), message
+    assert fragment in message, message
+
+
+def test_contradiction_from_the_scene_names_the_scene_key(options):
+    message = refusal(options, {}, with_petsc(ts_dt=0.5))
+    assert message.startswith("petsc.ts_dt = '0.5' (the scene's [petsc] table): the time step "
+                              "is the scene's time.dt")
+
+
+@pytest.mark.parametrize("command_line", [
+    {"ts_type": "beuler"}, {"ts_type": "bdf", "ts_bdf_order": "1"},
+    {"ts_type": "bdf", "ts_bdf_order": "2"}, {"ts_type": "theta", "ts_theta_theta": "0.5"},
+    {"ts_type": "theta", "ts_theta_theta": "1"}, {"ts_type": "cn"}, {"ts_adapt_type": "none"},
+])
+def test_supported_integrators_are_accepted(options, command_line):
+    accepted(options, command_line)
+
+
+# --------------------------------------------------------------------------------------------
+# The command line: exit 2, one line, no traceback, nothing written
+# --------------------------------------------------------------------------------------------
+
+
+def run_cli(tmp_path, *extra):
+    return subprocess.run([sys.executable, "-m", "tts_petsc", "run", "runs/paper/case2_up.toml",
+                           "-o", str(tmp_path / "out"), "--quiet", "time.end=3", *extra],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["-ts_type", "nosuch"], "-ts_type nosuch: unknown TS type"),
+    (["petsc.ts_type=nosuch"], "petsc.ts_type = 'nosuch'"),
+    (["-ts_typo", "bdf"], "did you mean -ts_type?"),
+    (["petsc.ts_typo=bdf"], "did you mean ts_type?"),
+    (["-ts_dt", "0.5"], "set time.dt"),
+    (["-ts_bdf_order", "3"], "not A-stable"),
+    (["-snes_lag_preconditioner", "-1"], "PETSc refused it"),
+    (["-malloc_debug", "abc"], "PETSc could not start with the options -malloc_debug abc: "
+                               "Unknown logical value: abc"),
+    (["-log_view", ":/no/such/folder/log.txt"], "folder /no/such/folder"),
+])
+def test_cli_refuses_with_one_line_and_exit_2(tmp_path, extra, fragment):
+    proc = run_cli(tmp_path, *extra)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("tts-petsc: error: "), proc.stderr
+    assert fragment in lines[0]
+    assert "Traceback" not in proc.stdout + proc.stderr and "PETSC ERROR" not in proc.stdout
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_accepts_program_options_and_viewers(tmp_path):
+    log = tmp_path / "log.txt"
+    proc = run_cli(tmp_path, "-log_view", f":{log}", "-options_left", "0", "-on_error_abort",
+                   "-info", f":{tmp_path / 'info.txt'}", "-ts_view", f":{tmp_path / 'ts.txt'}",
+                   "-snes_converged_reason", f":{tmp_path / 'reason.txt'}",
+                   "-ksp_converged_reason", f":{tmp_path / 'ksp.txt'}", "-snes_monitor",
+                   "-ts_monitor", "-snes_test_jacobian")
+    assert proc.returncode == 0, proc.stderr
+    assert "Performance Summary" in log.read_text() and (tmp_path / "ts.txt").exists()
+
+
+def test_cli_allow_unused_options(tmp_path):
+    proc = run_cli(tmp_path, "-ts_typo", "bdf", "--allow-unused-options")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "result.h5").exists()
