@@ -175,6 +175,17 @@ def test_options_read_outside_the_set_up_are_not_refused(names):
         assert not solver._READ_ELSEWHERE.search(typo), typo
 
 
+def test_types_petsc4py_does_not_list_are_left_to_petsc(options):
+    # Registered in PETSc 3.18, missing from petsc4py's SNES.Type: PETSc decides, not a list.
+    accepted(options, {"snes_type": "newtontrdc"})
+
+
+@pytest.mark.skipif(PETSc.Sys.hasExternalPackage("spai"), reason="this PETSc has SPAI")
+def test_type_of_a_missing_package_says_so(options):
+    message = refusal(options, {"pc_type": "spai"})
+    assert message.startswith("-pc_type spai: this PETSc was built without the PC type 'spai'")
+
+
 def test_options_read_by_the_objects_count_as_read(options):
     accepted(options, {"ts_monitor": None, "snes_monitor": None, "ksp_monitor": None,
                        "snes_lag_jacobian": "2", "snes_ksp_ew": None,

@@ -303,7 +303,7 @@ def _main(world, argv):
     if args.command == "bench":
         _agree(world, lambda: _init_petsc(petsc_args))
         from . import bench
-        bench.main(args.which)
+        _agree(world, lambda: bench.main(args.which))     # an OptionsError ends it with exit 2
         return
     scene = _agree(world, lambda: load_scene(args.scene, list(args.overrides) + extra))
     output = _agree(world, lambda: _check_output(args.output, args.force)

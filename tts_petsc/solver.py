@@ -243,7 +243,8 @@ def _types(cls) -> list[str]:
     return sorted({v for k, v in vars(cls).items() if k.isupper() and isinstance(v, str)})
 
 
-#: Options whose value names a PETSc type (any prefix), and the types petsc4py knows.
+#: Options whose value names a PETSc type (any prefix), and the types petsc4py lists (for
+#: messages only: PETSc itself refuses an unknown type).
 _TYPE_OPTIONS = (
     (re.compile(r"(^|_)snes_linesearch_type$"), "line search", lambda: _line_search_types()),
     (re.compile(r"(^|_)snes_type$"), "SNES", lambda: _types(PETSc.SNES.Type)),
@@ -312,12 +313,6 @@ def check_options(scene_options=None):
                 number = parse(value)
                 if number is None or not accept(number):
                     raise OptionsError(f"{show}: must be {allowed}", key=name)
-        for pattern, what, known in _TYPE_OPTIONS:
-            if pattern.search(name) and value not in known():
-                close = difflib.get_close_matches(value, known(), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise OptionsError(f"{show}: unknown {what} type{hint}; PETSc's {what} types: "
-                                   f"{', '.join(known())}", key=name)
         viewer_file = _viewer_file(name, value)
         if viewer_file is not None:
             folder = os.path.dirname(viewer_file) or "."
@@ -404,7 +399,20 @@ class _petsc_refusal:
             rf"(^|[\s:'\"]){re.escape(value)}($|[\s'\".,])", reason)]
         if len(quoted) == 1:
             name = quoted[0]
-            message = f"{_show(name, db[name], self.scene_options)}: PETSc refused it: {reason}"
+            show = _show(name, db[name], self.scene_options)
+            message = f"{show}: PETSc refused it: {reason}"
+            for pattern, what, known in _TYPE_OPTIONS:
+                if pattern.search(name):
+                    # PETSc decides which types exist (petsc4py's lists are a little off: they
+                    # miss newtontrdc, smg, ... and list packages this PETSc may lack).
+                    if db[name] in known():
+                        message = (f"{show}: this PETSc was built without the {what} type "
+                                   f"{db[name]!r} (PETSc: {reason})")
+                        break
+                    close = difflib.get_close_matches(db[name], known(), n=1)
+                    hint = f" (did you mean {close[0]!r}?)" if close else ""
+                    message = (f"{show}: unknown {what} type{hint} (PETSc: {reason}); {what} "
+                               f"types: {', '.join(known())}")
         else:
             message = f"PETSc refused the solver options: {reason}"
             name = None
