@@ -138,15 +138,15 @@ def create_ts(problem, mesh, scene, comm, *, check_unused=None):
             pc.setFieldSplitIS(("state", state), ("multiplier", multiplier))
         if check_unused is None:
             check_unused = not PETSc.Options().getBool(ALLOW_UNUSED, False)
-        if check_unused:
+        unused = unused_options(comm, scene_options)
+        if unused:
+            # Sub-solvers (redundant_*, fieldsplit_*_*, ...) read their options when their
+            # preconditioner is set up: do it now, while the scene's options are in the
+            # database (also when unused options are allowed), and look again.
+            with _petsc_refusal(scene_options):
+                _set_up_sub_solvers(ts, J)
             unused = unused_options(comm, scene_options)
-            if unused:
-                # Sub-solvers (redundant_*, fieldsplit_*_*, ...) read their options when their
-                # preconditioner is set up: do it now, while the scene's options are in the
-                # database, and look again.
-                with _petsc_refusal(scene_options):
-                    _set_up_sub_solvers(ts, J)
-                unused = unused_options(comm, scene_options)
+        if check_unused:
             superseded = [(n, v) for n, v in unused if _superseded(n, v, scene_options)]
             unused = [item for item in unused if item not in superseded]
             if unused:
