@@ -1,10 +1,13 @@
-"""Command line: ``tts-petsc run SCENE -o DIR [--force] [--allow-unused-options] [section.key=value ...] [-petsc_option ...]``.
+"""Command line: ``tts-petsc run SCENE -o DIR [--force] [--allow-unused-options] [section.key=value ...] [-petsc_option ...]``
+or ``tts-petsc run --restart DIR [time.end=T] [-petsc_option ...]``.
 
 Arguments of the form ``section.key=value`` override scene keys; arguments starting with a single
 dash (``-ts_type bdf``, ``-log_view``) go to the PETSc options database and win over the scene's
 ``[petsc]`` table.  Library code raises exceptions; only this module turns them into exit codes:
-0 success, 2 bad input (command line, scene, overrides, PETSc options, output directory), 3 solver
-failure, 130 interrupted.  A refusal is one line on stderr, ``tts-petsc: error: ...``.
+0 success, 2 bad input (command line, scene, overrides, PETSc options, output directory, a
+checkpoint that cannot be restarted), 3 solver failure, 4 an output file cannot be written (full
+disk), 130 interrupted (SIGINT or SIGTERM: the run stops after the current step, flushes its
+outputs and writes a checkpoint; further signals are ignored while it does).  A refusal is one line on stderr, ``tts-petsc: error: ...``.
 
 Under MPI every rank takes the same decision at each check (`_agree`): the command line, the scene
 and the PETSc options are checked on every rank, the output directory on rank 0, and the verdicts
@@ -39,8 +42,14 @@ def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="tts-petsc", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="simulate one scene")
-    run.add_argument("scene", help="scene file (TOML)")
-    run.add_argument("-o", "--output", required=True, help="output directory")
+    run.add_argument("scene", nargs="?", help="scene file (TOML); not with --restart")
+    run.add_argument("-o", "--output", help="output directory (required unless --restart)")
+    run.add_argument("--restart", metavar="DIR",
+                     help="continue the run in DIR from its checkpoint.h5, appending to its files "
+                          "(only time.end=T may be overridden, to extend the run)")
+    run.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
+                     help="wall time between checkpoints (default 60; 0: only at the end and on "
+                          "an interrupt)")
     run.add_argument("--force", action="store_true", help="overwrite an existing result")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.add_argument("--allow-unused-options", action="store_true",
@@ -300,33 +309,84 @@ def _main(world, argv):
         return args, extra
 
     args, extra = _agree(world, parse)
+    if args.command == "run":
+        _agree(world, lambda: _check_run_arguments(args, extra))
     if args.command == "bench":
         _agree(world, lambda: _init_petsc(petsc_args))
         from . import bench
         _agree(world, lambda: bench.main(args.which))     # an OptionsError ends it with exit 2
         return
-    scene = _agree(world, lambda: load_scene(args.scene, list(args.overrides) + extra))
-    output = _agree(world, lambda: _check_output(args.output, args.force)
-                    if world.rank == 0 else Path(args.output))
+    restart = args.restart is not None
+    if restart:
+        output = Path(args.restart)
+    else:
+        scene = _agree(world, lambda: load_scene(args.scene, list(args.overrides) + extra))
+        output = _agree(world, lambda: _check_output(args.output, args.force)
+                        if world.rank == 0 else Path(args.output))
     _agree(world, lambda: _init_petsc(petsc_args, args.allow_unused_options))
     from petsc4py import PETSc
-    from .driver import SolverError, Simulation
-    sim = _agree(world, lambda: Simulation(scene))
-    _agree(world, lambda: _create_output(output) if world.rank == 0 else None)
+    from .driver import SolverError, Simulation, restart as restart_from
+    from .io.results import OutputError
+    if restart:
+        sim = _agree(world, lambda: restart_from(output, _end_time(args.overrides + extra)))
+        scene = sim.scene
+    else:
+        sim = _agree(world, lambda: Simulation(scene))
+        _agree(world, lambda: _create_output(output) if world.rank == 0 else None)
+    start = f"t = {sim.state.time:g} (restart)" if restart else "t = 0"
     PETSc.Sys.Print(f"tts-petsc: {scene.name}: {sim.state.nodes.count - 1} elements, {len(scene.climbers)} "
-                    f"climber(s), t = 0 .. {scene.time.end:g} s, dt = {scene.time.dt:g} s, "
+                    f"climber(s), {start} .. {scene.time.end:g} s, dt = {scene.time.dt:g} s, "
                     f"{PETSc.COMM_WORLD.size} rank(s), TS {sim.ts.getType()}")
-    # A batch system's SIGTERM (time limit) ends the run like Ctrl-C: outputs flushed, status
-    # "interrupted".
-    signal.signal(signal.SIGTERM, _interrupt)
+    _stop_on_signals(sim)
     try:
-        result = sim.run(output, progress=not args.quiet)
+        result = sim.run(output, progress=not args.quiet, resume=restart,
+                         checkpoint_seconds=args.checkpoint_every if args.checkpoint_every > 0 else float("inf"))
     except SolverError as error:
         _fail(world, str(error).splitlines()[0], 3)
+    except OutputError as error:
+        _fail(world, str(error), 4)
     except KeyboardInterrupt:
-        _fail(world, f"interrupted; {output}/result.h5 holds the outputs written so far", 130)
+        _fail(world, f"interrupted at t = {sim.state.time:g} s; {output}/result.h5 holds the outputs so far; "
+                     f"continue with: tts-petsc run --restart {output}", 130)
     PETSc.Sys.Print(f"tts-petsc: {result.summary()}; outputs in {output}/")
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt(f"signal {signum}")
+def _check_run_arguments(args, extra):
+    """``run SCENE -o DIR ...`` or ``run --restart DIR [time.end=T]``."""
+    if args.restart is None:
+        if args.scene is None or args.output is None:
+            raise _Refusal("run needs a scene file and -o DIR (or --restart DIR to continue a run)")
+        return
+    if args.scene is not None and "=" in args.scene:          # an override, not a scene file
+        args.overrides.insert(0, args.scene)
+        args.scene = None
+    if args.scene is not None:
+        raise _Refusal(f"--restart {args.restart}: the scene comes from the checkpoint; drop {args.scene}")
+    if args.output is not None and Path(args.output).resolve() != Path(args.restart).resolve():
+        raise _Refusal(f"--restart {args.restart} writes to the same directory; drop -o {args.output}")
+    for text in args.overrides + extra:
+        if not text.startswith("time.end="):
+            raise _Refusal(f"--restart: {text!r}: only time.end=T may be overridden when a run continues")
+
+
+def _end_time(overrides):
+    """The ``time.end=T`` of a restart's overrides, or None."""
+    for text in overrides:
+        value = text.partition("=")[2]
+        try:
+            return float(value)
+        except ValueError:
+            raise SceneError(f"time.end = {value!r}: must be a number (s)") from None
+    return None
+
+
+def _stop_on_signals(sim):
+    """SIGINT and SIGTERM (a batch system's time limit) stop the run after the current step:
+    outputs flushed, a checkpoint written, status "interrupted".  Later signals are ignored, so
+    that a second Ctrl-C cannot break the final flush (kill -9 still ends it; files survive)."""
+    def handler(signum, frame):
+        sim.stop_requested = True
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)

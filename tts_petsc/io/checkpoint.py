@@ -23,13 +23,15 @@ import h5py
 import numpy as np
 
 from ..run_state import RunState
+from ..scene import SceneError
 
 FORMAT = 1
 NAME = "checkpoint.h5"
 
 
-class CheckpointError(ValueError):
-    """A checkpoint is missing, unreadable or of another format; the message says which."""
+class CheckpointError(SceneError):
+    """A checkpoint is missing, unreadable or of another format; the message says which (the
+    command line's bad-input exit, 2)."""
 
 
 def write_checkpoint(directory, state: RunState, attributes: dict) -> Path:
