@@ -76,9 +76,8 @@ CENTRAL, UNIFORM = 0, 1
 _NZ = 12
 _ZD, _ZL, _ZVA, _ZVB, _ZWA, _ZWB = 0, 3, 4, 7, 10, 11
 
-#: (d, l) <- q and (dV, ldot) <- v: local dof r maps to reduced index _RED[r] with sign _SGN[r].
-_RED = np.array([0, 1, 2, 0, 1, 2, 3, 3])
-_SGN = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
+#: Index of (i, j) in the upper triangle (00, 01, 02, 11, 12, 22) of a symmetric 3x3 matrix.
+_SYM = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
 
 
 def element_params(mu_l, EA, eta, quadrature, gravity_model, gravity_mu=0.0, gravity_radius=np.inf,
@@ -226,13 +225,14 @@ def _put_scalar_row(JI, row, G):
 
 # -- per-element pieces (inlined into the one element loop) ----------------------------------------
 @_jit
-def _shifted_motion(qk, vk, ak, Oa, Wx, n):
-    """V = u + W x and A = du/dt + 2 W u + W^2 x of node n (x = O_a + q_X), as 3-tuples."""
+def _shifted_motion(qk, vk, ak, Oa, W, n):
+    """V = u + W x and A = du/dt + 2 W u + W^2 x of node n (x = O_a + q_X), as 3-tuples;
+    W is the cross-product matrix of omega as a tuple of its rows."""
     x = (qk[3 * n] + Oa[0], qk[3 * n + 1] + Oa[1], qk[3 * n + 2] + Oa[2])
     u = (vk[3 * n], vk[3 * n + 1], vk[3 * n + 2])
-    Wxx = (_dot(Wx[0], x), _dot(Wx[1], x), _dot(Wx[2], x))
-    Wu = (_dot(Wx[0], u), _dot(Wx[1], u), _dot(Wx[2], u))
-    W2x = (_dot(Wx[0], Wxx), _dot(Wx[1], Wxx), _dot(Wx[2], Wxx))
+    Wxx = (_dot(W[0], x), _dot(W[1], x), _dot(W[2], x))
+    Wu = (_dot(W[0], u), _dot(W[1], u), _dot(W[2], u))
+    W2x = (_dot(W[0], Wxx), _dot(W[1], Wxx), _dot(W[2], Wxx))
     V = (u[0] + Wxx[0], u[1] + Wxx[1], u[2] + Wxx[2])
     A = (ak[3 * n] + 2.0 * Wu[0] + W2x[0], ak[3 * n + 1] + 2.0 * Wu[1] + W2x[1],
          ak[3 * n + 2] + 2.0 * Wu[2] + W2x[2])
@@ -240,9 +240,10 @@ def _shifted_motion(qk, vk, ak, Oa, Wx, n):
 
 
 @_jit
-def _inertia(mu_l, qk, Va, Vb, wa, wb, Aa, Ab, za, zb, out, jac, JI):
+def _inertia(mu_l, qk, Va, Vb, wa, wb, Aa, Ab, za, zb, f, k, jac, JI):
     r"""Inertia d/dt dT/dv - dT/dq of one element (element.inertia) from the shifted velocities
-    V_n, w_n and accelerations A_n, z_n = dw_n/dt; with ``jac`` also its gradient JI (8, 12) in z."""
+    V_n, w_n and accelerations A_n, z_n = dw_n/dt, into f[k]; with ``jac`` also its gradient
+    JI (8, 12) in z."""
     l = qk[7] - qk[6]
     e = ((qk[3] - qk[0]) / l, (qk[4] - qk[1]) / l, (qk[5] - qk[2]) / l)
     ldot = wb - wa
@@ -265,10 +266,10 @@ def _inertia(mu_l, qk, Va, Vb, wa, wb, Aa, Ab, za, zb, out, jac, JI):
     dT_dl = (T + _dot(Wv, e)) / l
     Wl = (Wv[0] / l, Wv[1] / l, Wv[2] / l)
     for i in range(3):
-        out[i] = Pda[i] - Wl[i]
-        out[3 + i] = Pdb[i] + Wl[i]
-    out[6] = -(_dot(edot, Pa) + _dot(e, Pda)) + dT_dl
-    out[7] = -(_dot(edot, Pb) + _dot(e, Pdb)) - dT_dl
+        f[k, i] = Pda[i] - Wl[i]
+        f[k, 3 + i] = Pdb[i] + Wl[i]
+    f[k, 6] = -(_dot(edot, Pa) + _dot(e, Pda)) + dT_dl
+    f[k, 7] = -(_dot(edot, Pb) + _dot(e, Pdb)) - dT_dl
     if not jac:
         return
     # -- the same chain, differentiated intermediate by intermediate ----------------------------
@@ -309,62 +310,67 @@ def _inertia(mu_l, qk, Va, Vb, wa, wb, Aa, Ab, za, zb, out, jac, JI):
 
 
 @_jit
-def _mass_matrix(mu_l, qk, M):
-    """Extended mass matrix (element.mass_matrix, Eq. 14 / App. A) of one element into M (8, 8)."""
+def _mass_matrix(mu_l, qk, M, k):
+    """Extended mass matrix (element.mass_matrix, Eq. 14 / App. A) of one element into M[k]."""
     l = qk[7] - qk[6]
     c = mu_l * l / 6.0
-    e0, e1, e2 = (qk[3] - qk[0]) / l, (qk[4] - qk[1]) / l, (qk[5] - qk[2]) / l
-    ee = e0 * e0 + e1 * e1 + e2 * e2
-    M[:, :] = 0.0
+    e = ((qk[3] - qk[0]) / l, (qk[4] - qk[1]) / l, (qk[5] - qk[2]) / l)
+    ee = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+    for i in range(8):
+        for j in range(8):
+            M[k, i, j] = 0.0
     for i in range(3):
-        M[i, i] = 2.0 * c
-        M[3 + i, 3 + i] = 2.0 * c
-        M[i, 3 + i] = c
-        M[3 + i, i] = c
-    e = (e0, e1, e2)
-    for i in range(3):
-        ei = e[i]
-        M[i, 6] = M[6, i] = -2.0 * c * ei
-        M[i, 7] = M[7, i] = -c * ei
-        M[3 + i, 6] = M[6, 3 + i] = -c * ei
-        M[3 + i, 7] = M[7, 3 + i] = -2.0 * c * ei
-    M[6, 6] = M[7, 7] = 2.0 * c * ee
-    M[6, 7] = M[7, 6] = c * ee
+        M[k, i, i] = M[k, 3 + i, 3 + i] = 2.0 * c
+        M[k, i, 3 + i] = M[k, 3 + i, i] = c
+        M[k, i, 6] = M[k, 6, i] = -2.0 * c * e[i]
+        M[k, i, 7] = M[k, 7, i] = -c * e[i]
+        M[k, 3 + i, 6] = M[k, 6, 3 + i] = -c * e[i]
+        M[k, 3 + i, 7] = M[k, 7, 3 + i] = -2.0 * c * e[i]
+    M[k, 6, 6] = M[k, 7, 7] = 2.0 * c * ee
+    M[k, 6, 7] = M[k, 7, 6] = c * ee
 
 
 @_jit
-def _frame_chain(JI, M, Wx, W2, Jq, Jv):
-    """Inertia Jacobians in (q, v) from its gradient in z (see the module docstring):
-    Jq = dI/d(d, l) mapped + dI/dV W + M_X W^2,  Jv = dI/dV + M_X 2W, dI/dw."""
+def _frame_chain(JI, M, W, Jq, Jv, k):
+    """Inertia Jacobians in (q, v) from its gradient JI in z (see the module docstring):
+    with B_n = M[:, X_n] W,  Jq[:, X_n] = -/+ dI/dd + (dI/dV_n + B_n) W  (= dI/dV_n W + M_X W^2),
+    Jv[:, X_n] = dI/dV_n + 2 B_n,  Jq[:, p] = -/+ dI/dl,  Jv[:, w_n] = dI/dw_n."""
     for r in range(8):
         for n in range(2):
             sign = -1.0 if n == 0 else 1.0
+            c0 = 3 * n
+            m = (M[k, r, c0], M[k, r, c0 + 1], M[k, r, c0 + 2])
+            j = (JI[r, _ZVA + c0], JI[r, _ZVA + c0 + 1], JI[r, _ZVA + c0 + 2])
+            B = (m[0] * W[0][0] + m[1] * W[1][0] + m[2] * W[2][0],
+                 m[0] * W[0][1] + m[1] * W[1][1] + m[2] * W[2][1],
+                 m[0] * W[0][2] + m[1] * W[1][2] + m[2] * W[2][2])
+            y = (j[0] + B[0], j[1] + B[1], j[2] + B[2])
             for c in range(3):
-                sW = 0.0
-                sW2 = 0.0
-                sM = 0.0
-                for k in range(3):
-                    sW += JI[r, _ZVA + 3 * n + k] * Wx[k, c]
-                    sW2 += M[r, 3 * n + k] * W2[k, c]
-                    sM += M[r, 3 * n + k] * Wx[k, c]
-                Jq[r, 3 * n + c] = sign * JI[r, _ZD + c] + sW + sW2
-                Jv[r, 3 * n + c] = JI[r, _ZVA + 3 * n + c] + 2.0 * sM
-        Jq[r, 6] = -JI[r, _ZL]
-        Jq[r, 7] = JI[r, _ZL]
-        Jv[r, 6] = JI[r, _ZWA]
-        Jv[r, 7] = JI[r, _ZWB]
+                Jv[k, r, c0 + c] = j[c] + 2.0 * B[c]
+                Jq[k, r, c0 + c] = sign * JI[r, _ZD + c] + (y[0] * W[0][c] + y[1] * W[1][c] + y[2] * W[2][c])
+        Jq[k, r, 6] = -JI[r, _ZL]
+        Jq[k, r, 7] = JI[r, _ZL]
+        Jv[k, r, 6] = JI[r, _ZWA]
+        Jv[k, r, 7] = JI[r, _ZWB]
 
 
 @_jit
-def _add_reduced(H4, J):
-    """J += B^T H4 B with B the map q -> (d, l) (or v -> (dV, ldot)), element._B_DL."""
-    for r in range(8):
-        for c in range(8):
-            J[r, c] += _SGN[r] * _SGN[c] * H4[_RED[r], _RED[c]]
+def _add_reduced(H4, J, k):
+    """J[k] += B^T H4 B with B the map q -> (d, l) (or v -> (dV, ldot)), element._B_DL: reduced
+    index i < 3 is dof i of node a (sign -) and of node b (sign +), i = 3 is p_a (-) and p_b (+)."""
+    for i in range(4):
+        ra, rb = (i, 3 + i) if i < 3 else (6, 7)
+        for j in range(4):
+            ca, cb = (j, 3 + j) if j < 3 else (6, 7)
+            h = H4[i, j]
+            J[k, ra, ca] += h
+            J[k, ra, cb] -= h
+            J[k, rb, ca] -= h
+            J[k, rb, cb] += h
 
 
 @_jit
-def _elastic(EA, qk, fk, jac, Jq, H4):
+def _elastic(EA, qk, f, k, jac, Jq, H4):
     """Strain-energy gradient (and Hessian) of one element, as element.elastic."""
     d0, d1, d2 = qk[3] - qk[0], qk[4] - qk[1], qk[5] - qk[2]
     l = qk[7] - qk[6]
@@ -377,14 +383,14 @@ def _elastic(EA, qk, fk, jac, Jq, H4):
     deps_dl = -dd / (l2 * l)
     gd = EA * ep / l
     g_l = 0.5 * EA * ep * ep + EA * l * ep * deps_dl
-    fk[0] -= gd * d0
-    fk[1] -= gd * d1
-    fk[2] -= gd * d2
-    fk[3] += gd * d0
-    fk[4] += gd * d1
-    fk[5] += gd * d2
-    fk[6] -= g_l
-    fk[7] += g_l
+    f[k, 0] -= gd * d0
+    f[k, 1] -= gd * d1
+    f[k, 2] -= gd * d2
+    f[k, 3] += gd * d0
+    f[k, 4] += gd * d1
+    f[k, 5] += gd * d2
+    f[k, 6] -= g_l
+    f[k, 7] += g_l
     if not jac:
         return
     d = (d0, d1, d2)
@@ -396,11 +402,11 @@ def _elastic(EA, qk, fk, jac, Jq, H4):
         H4[i, i] += EA * ep / l
         H4[i, 3] = H4[3, i] = hdl * d[i]
     H4[3, 3] = EA * (ep * dd / (l2 * l) + dd * dd / (l2 * l2 * l))
-    _add_reduced(H4, Jq)
+    _add_reduced(H4, Jq, k)
 
 
 @_jit
-def _gravity(mu_l, params, qk, Oa, fk, jac, Jq, Hg):
+def _gravity(mu_l, params, qk, Oa, f, k, jac, Jq, Hg):
     """Gravity gradient (and Hessian) of one element by Gauss quadrature, as element.gravity,
     at X = (x_a + s d) + (X0 + O_a)."""
     model = int(params[GRAVITY_MODEL])
@@ -416,10 +422,12 @@ def _gravity(mu_l, params, qk, Oa, fk, jac, Jq, Hg):
     c = mu_l * l
     phisum = 0.0
     gA0 = gA1 = gA2 = gB0 = gB1 = gB2 = 0.0
-    # Hessian sums sum_q w (1-s)^2 H, w s^2 H, w (1-s) s H (symmetric 3x3, central only).
-    Haa, Hbb, Hab = Hg[0], Hg[1], Hg[2]
+    # Hessian sums sum_q w_t H over the points for the weights w_t = w (1-s)^2, w s^2, w (1-s) s
+    # (blocks a-a, b-b, a-b): Hg[t, 0] = sum w_t mu/r^3, Hg[t, 1:7] = sum w_t 3 mu/r^5 (X X^T)_sym.
     if jac:
-        Hg[:, :, :] = 0.0
+        for t in range(3):
+            for u in range(7):
+                Hg[t, u] = 0.0
     for iq in range(nq):
         s = params[QUAD + iq]
         wq = params[QUAD + nq + iq]
@@ -446,70 +454,69 @@ def _gravity(mu_l, params, qk, Oa, fk, jac, Jq, Hg):
         gB2 += wb * G2
         if jac and model == CENTRAL:
             k2 = 3.0 * gmu / (r2 * r2 * r)
-            X = (X0, X1, X2)
-            for i in range(3):
-                for j in range(3):
-                    H = -k2 * X[i] * X[j]
-                    if i == j:
-                        H += k1
-                    Haa[i, j] += wa * (1.0 - s) * H
-                    Hbb[i, j] += wb * s * H
-                    Hab[i, j] += wa * s * H
+            xx = (X0 * X0, X0 * X1, X0 * X2, X1 * X1, X1 * X2, X2 * X2)
+            wts = (wa * (1.0 - s), wb * s, wa * s)
+            for t in range(3):
+                Hg[t, 0] += wts[t] * k1
+                for u in range(6):
+                    Hg[t, 1 + u] += wts[t] * (k2 * xx[u])
     V = c * phisum
-    fk[0] += c * gA0
-    fk[1] += c * gA1
-    fk[2] += c * gA2
-    fk[3] += c * gB0
-    fk[4] += c * gB1
-    fk[5] += c * gB2
-    fk[6] += -V / l
-    fk[7] += V / l
+    f[k, 0] += c * gA0
+    f[k, 1] += c * gA1
+    f[k, 2] += c * gA2
+    f[k, 3] += c * gB0
+    f[k, 4] += c * gB1
+    f[k, 5] += c * gB2
+    f[k, 6] += -V / l
+    f[k, 7] += V / l
     if not jac:
         return
     if model == CENTRAL:
-        for i in range(3):
-            for j in range(3):
-                Jq[i, j] += c * Haa[i, j]
-                Jq[3 + i, 3 + j] += c * Hbb[i, j]
-                Jq[i, 3 + j] += c * Hab[i, j]
-                Jq[3 + j, i] += c * Hab[i, j]
+        for t, (r0, c0) in enumerate(((0, 0), (3, 3), (0, 3))):
+            for i in range(3):
+                for j in range(3):
+                    u = _SYM[i, j]
+                    h = c * (Hg[t, 0] - Hg[t, 1 + u]) if i == j else -c * Hg[t, 1 + u]
+                    Jq[k, r0 + i, c0 + j] += h
+                    if t == 2:
+                        Jq[k, c0 + j, r0 + i] += h
     gA = (gA0, gA1, gA2)
     gB = (gB0, gB1, gB2)
     for i in range(3):
         for col, sign in ((6, -1.0), (7, 1.0)):
-            Jq[i, col] += sign * mu_l * gA[i]
-            Jq[3 + i, col] += sign * mu_l * gB[i]
-            Jq[col, i] += sign * mu_l * gA[i]
-            Jq[col, 3 + i] += sign * mu_l * gB[i]
+            Jq[k, i, col] += sign * mu_l * gA[i]
+            Jq[k, 3 + i, col] += sign * mu_l * gB[i]
+            Jq[k, col, i] += sign * mu_l * gA[i]
+            Jq[k, col, 3 + i] += sign * mu_l * gB[i]
 
 
 @_jit
-def _frame_potential(mu_l, params, qk, Oa, fk, jac, Jq):
+def _frame_potential(mu_l, params, qk, Oa, f, k, jac, Jq):
     """Forces (and constant Hessian) of the fictitious potential rho A cdot . X
     (TetherProblem._frame_forces / _frame_hessian)."""
     l = qk[7] - qk[6]
     pot = 0.0
     for i in range(3):
         cd = params[CDOT + i]
-        fk[i] += 0.5 * mu_l * l * cd
-        fk[3 + i] += 0.5 * mu_l * l * cd
+        f[k, i] += 0.5 * mu_l * l * cd
+        f[k, 3 + i] += 0.5 * mu_l * l * cd
         pot += (0.5 * (qk[i] + qk[3 + i]) + Oa[i]) * cd
     pot *= mu_l
-    fk[6] -= pot
-    fk[7] += pot
+    f[k, 6] -= pot
+    f[k, 7] += pot
     if not jac:
         return
     for i in range(3):
         h = 0.5 * mu_l * params[CDOT + i]
         for X in (i, 3 + i):
-            Jq[X, 7] += h
-            Jq[7, X] += h
-            Jq[X, 6] -= h
-            Jq[6, X] -= h
+            Jq[k, X, 7] += h
+            Jq[k, 7, X] += h
+            Jq[k, X, 6] -= h
+            Jq[k, 6, X] -= h
 
 
 @_jit
-def _damping(EA, eta, qk, vk, fk, jac, Jq, Jv, H4):
+def _damping(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
     """Kelvin-Voigt force dD/dv (element.damping_force) and its q- and v-Jacobians."""
     l = qk[7] - qk[6]
     il = 1.0 / l
@@ -522,11 +529,11 @@ def _damping(EA, eta, qk, vk, fk, jac, Jq, Jv, H4):
     ce = eta * EA
     for i in range(3):
         fd = ce * epsdot * e[i]
-        fk[i] -= fd
-        fk[3 + i] += fd
+        f[k, i] -= fd
+        f[k, 3 + i] += fd
     fl = -ce * epsdot * ee
-    fk[6] -= fl
-    fk[7] += fl
+    f[k, 6] -= fl
+    f[k, 7] += fl
     if not jac:
         return
     # In (d, l): rows (f_d, f_l), columns (d, l).
@@ -539,7 +546,7 @@ def _damping(EA, eta, qk, vk, fk, jac, Jq, Jv, H4):
         H4[3, j] = -ce * (ee * dE_dd + 2.0 * epsdot * e[j] * il)
         H4[j, 3] = ce * (e[j] * dE_dl - epsdot * e[j] * il)
     H4[3, 3] = -ce * (ee * dE_dl - 2.0 * epsdot * ee * il)
-    _add_reduced(H4, Jq)
+    _add_reduced(H4, Jq, k)
     # In (dV, ldot).
     for j in range(3):
         for i in range(3):
@@ -547,39 +554,35 @@ def _damping(EA, eta, qk, vk, fk, jac, Jq, Jv, H4):
         H4[3, j] = -ce * ee * e[j] * il
         H4[j, 3] = -ce * ee * e[j] * il
     H4[3, 3] = ce * ee * ee * il
-    _add_reduced(H4, Jv)
+    _add_reduced(H4, Jv, k)
 
 
 @_jit
 def _element_pass(q, v, a, Oa, params, jac, f, Jq, Jv, M):
     """The one loop over elements: f[k] and, with ``jac``, Jq[k], Jv[k], M[k]."""
     mu_l, EA_, eta = params[MU_L], params[EA], params[ETA]
-    Wx = np.zeros((3, 3))
     o0, o1, o2 = params[OMEGA], params[OMEGA + 1], params[OMEGA + 2]
-    Wx[0, 1], Wx[0, 2] = -o2, o1
-    Wx[1, 0], Wx[1, 2] = o2, -o0
-    Wx[2, 0], Wx[2, 1] = -o1, o0
-    W2 = np.zeros((3, 3))                   # W^2 (no BLAS: numba's @ would need scipy)
-    for i in range(3):
-        for j in range(3):
-            for k in range(3):
-                W2[i, j] += Wx[i, k] * Wx[k, j]
+    W = ((0.0, -o2, o1), (o2, 0.0, -o0), (-o1, o0, 0.0))      # omega x = W x
     JI = np.empty((8, _NZ))                 # gradient of the inertia force in z
     H4 = np.empty((4, 4))                   # reduced (d, l) blocks
-    Hg = np.empty((3, 3, 3))                # gravity Hessian sums over the quadrature points
+    Hg = np.empty((3, 7))                   # gravity Hessian sums over the quadrature points
     for k in range(q.shape[0]):
-        qk, vk, ak, Oak, fk = q[k], v[k], a[k], Oa[k], f[k]
-        Va, Aa = _shifted_motion(qk, vk, ak, Oak, Wx, 0)
-        Vb, Ab = _shifted_motion(qk, vk, ak, Oak, Wx, 1)
-        _inertia(mu_l, qk, Va, Vb, vk[6], vk[7], Aa, Ab, ak[6], ak[7], fk, jac, JI)
+        # The element's data as tuples: no array views (each would cost reference counting).
+        qk = (q[k, 0], q[k, 1], q[k, 2], q[k, 3], q[k, 4], q[k, 5], q[k, 6], q[k, 7])
+        vk = (v[k, 0], v[k, 1], v[k, 2], v[k, 3], v[k, 4], v[k, 5], v[k, 6], v[k, 7])
+        ak = (a[k, 0], a[k, 1], a[k, 2], a[k, 3], a[k, 4], a[k, 5], a[k, 6], a[k, 7])
+        Oak = (Oa[k, 0], Oa[k, 1], Oa[k, 2])
+        Va, Aa = _shifted_motion(qk, vk, ak, Oak, W, 0)
+        Vb, Ab = _shifted_motion(qk, vk, ak, Oak, W, 1)
+        _inertia(mu_l, qk, Va, Vb, vk[6], vk[7], Aa, Ab, ak[6], ak[7], f, k, jac, JI)
         if jac:
-            _mass_matrix(mu_l, qk, M[k])
-            _frame_chain(JI, M[k], Wx, W2, Jq[k], Jv[k])
-        _frame_potential(mu_l, params, qk, Oak, fk, jac, Jq[k] if jac else Jq[0])
-        _elastic(EA_, qk, fk, jac, Jq[k] if jac else Jq[0], H4)
-        _gravity(mu_l, params, qk, Oak, fk, jac, Jq[k] if jac else Jq[0], Hg)
+            _mass_matrix(mu_l, qk, M, k)
+            _frame_chain(JI, M, W, Jq, Jv, k)
+        _frame_potential(mu_l, params, qk, Oak, f, k, jac, Jq)
+        _elastic(EA_, qk, f, k, jac, Jq, H4)
+        _gravity(mu_l, params, qk, Oak, f, k, jac, Jq, Hg)
         if eta > 0.0:
-            _damping(EA_, eta, qk, vk, fk, jac, Jq[k] if jac else Jq[0], Jv[k] if jac else Jv[0], H4)
+            _damping(EA_, eta, qk, vk, f, k, jac, Jq, Jv, H4)
 
 
 # -- public entries --------------------------------------------------------------------------------
