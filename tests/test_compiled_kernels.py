@@ -219,3 +219,23 @@ def test_element_params_layout_and_refusals():
     assert params[compiled.GRAVITY_MODEL] == compiled.CENTRAL and params[compiled.ETA] == 0.25
     with pytest.raises(ValueError, match="gravity_model"):
         compiled.element_params(MU_L, EA, 0.0, 3, "j2")
+
+
+def test_into_variants_overwrite_buffers_and_shapes_are_checked():
+    q, v, a, Oa = random_state(np.random.default_rng(3), ne=5)
+    params = compiled.element_params(MU_L, EA, 0.5, NQ, "central", MU_EARTH, R_ORBIT,
+                                     frame_origin=(R_ORBIT, 0.0, 0.0), omega=(0.0, 0.0, 1e-3))
+    expected = compiled.fused_element_terms(q, v, a, Oa, params)
+    buffers = (np.full((5, 8), np.nan),) + tuple(np.full((5, 8, 8), np.nan) for _ in range(3))
+    compiled.fused_element_terms_into(q, v, a, Oa, params, *buffers)
+    for got, want in zip(buffers, expected):
+        np.testing.assert_array_equal(got, want)
+    f = np.full((5, 8), np.nan)
+    compiled.element_residual_into(q, v, a, Oa, params, f)
+    np.testing.assert_array_equal(f, expected[0])
+    with pytest.raises(ValueError, match=r"\(nc, 8, 8\)"):
+        compiled.fused_element_terms_into(q, v, a, Oa, params, buffers[0], buffers[1][:4], buffers[2], buffers[3])
+    with pytest.raises(ValueError, match=r"Oa \(nc, 3\)"):
+        compiled.element_residual(q, v, a, Oa[:4], params)
+    with pytest.raises(ValueError, match="params"):
+        compiled.element_residual(q, v, a, Oa, params[:-1])

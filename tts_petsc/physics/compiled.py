@@ -65,7 +65,8 @@ from .element import gauss_points
 #: division, which made the residual three times slower).
 _jit = njit(cache=True, error_model="numpy")
 
-__all__ = ["element_params", "params_for", "fused_element_terms", "element_residual"]
+__all__ = ["element_params", "params_for", "fused_element_terms", "element_residual",
+           "fused_element_terms_into", "element_residual_into"]
 
 #: Offsets in the parameter vector built by :func:`element_params`.
 MU_L, EA, ETA, GRAVITY_MODEL, GRAVITY_MU, GRAVITY_RADIUS, GRAVITY_G = range(7)
@@ -406,7 +407,28 @@ def _elastic(EA, qk, f, k, jac, Jq, H4):
 
 
 @_jit
-def _gravity(mu_l, params, qk, Oa, f, k, jac, Jq, Hg):
+def _acc6(S, w, x):
+    """S + w x for 6-tuples."""
+    return (S[0] + w * x[0], S[1] + w * x[1], S[2] + w * x[2], S[3] + w * x[3], S[4] + w * x[4],
+            S[5] + w * x[5])
+
+
+@_jit
+def _add_sym(J, k, r0, c0, c, K, S, mirror):
+    """J[k] block (r0, c0) += c (K I - S) with S symmetric (upper triangle 00 01 02 11 12 22);
+    with ``mirror`` also its transpose into block (c0, r0)."""
+    for i in range(3):
+        for j in range(3):
+            h = -c * S[_SYM[i, j]]
+            if i == j:
+                h += c * K
+            J[k, r0 + i, c0 + j] += h
+            if mirror:
+                J[k, c0 + j, r0 + i] += h
+
+
+@_jit
+def _gravity(mu_l, params, qk, Oa, f, k, jac, Jq):
     """Gravity gradient (and Hessian) of one element by Gauss quadrature, as element.gravity,
     at X = (x_a + s d) + (X0 + O_a)."""
     model = int(params[GRAVITY_MODEL])
@@ -422,12 +444,12 @@ def _gravity(mu_l, params, qk, Oa, f, k, jac, Jq, Hg):
     c = mu_l * l
     phisum = 0.0
     gA0 = gA1 = gA2 = gB0 = gB1 = gB2 = 0.0
-    # Hessian sums sum_q w_t H over the points for the weights w_t = w (1-s)^2, w s^2, w (1-s) s
-    # (blocks a-a, b-b, a-b): Hg[t, 0] = sum w_t mu/r^3, Hg[t, 1:7] = sum w_t 3 mu/r^5 (X X^T)_sym.
-    if jac:
-        for t in range(3):
-            for u in range(7):
-                Hg[t, u] = 0.0
+    # Hessian sums over the points for the weights w (1-s)^2, w s^2, w (1-s) s (blocks a-a, b-b,
+    # a-b) of H = mu/r^3 I - 3 mu/r^5 X X^T: K_t = sum w_t mu/r^3, S_t = sum w_t 3 mu/r^5 (X X^T)
+    # (upper triangle 00, 01, 02, 11, 12, 22).
+    z6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    Kaa = Kbb = Kab = 0.0
+    Saa, Sbb, Sab = z6, z6, z6
     for iq in range(nq):
         s = params[QUAD + iq]
         wq = params[QUAD + nq + iq]
@@ -454,12 +476,14 @@ def _gravity(mu_l, params, qk, Oa, f, k, jac, Jq, Hg):
         gB2 += wb * G2
         if jac and model == CENTRAL:
             k2 = 3.0 * gmu / (r2 * r2 * r)
-            xx = (X0 * X0, X0 * X1, X0 * X2, X1 * X1, X1 * X2, X2 * X2)
-            wts = (wa * (1.0 - s), wb * s, wa * s)
-            for t in range(3):
-                Hg[t, 0] += wts[t] * k1
-                for u in range(6):
-                    Hg[t, 1 + u] += wts[t] * (k2 * xx[u])
+            xx = (k2 * X0 * X0, k2 * X0 * X1, k2 * X0 * X2, k2 * X1 * X1, k2 * X1 * X2, k2 * X2 * X2)
+            waa, wbb, wab = wa * (1.0 - s), wb * s, wa * s
+            Kaa += waa * k1
+            Kbb += wbb * k1
+            Kab += wab * k1
+            Saa = _acc6(Saa, waa, xx)
+            Sbb = _acc6(Sbb, wbb, xx)
+            Sab = _acc6(Sab, wab, xx)
     V = c * phisum
     f[k, 0] += c * gA0
     f[k, 1] += c * gA1
@@ -472,14 +496,9 @@ def _gravity(mu_l, params, qk, Oa, f, k, jac, Jq, Hg):
     if not jac:
         return
     if model == CENTRAL:
-        for t, (r0, c0) in enumerate(((0, 0), (3, 3), (0, 3))):
-            for i in range(3):
-                for j in range(3):
-                    u = _SYM[i, j]
-                    h = c * (Hg[t, 0] - Hg[t, 1 + u]) if i == j else -c * Hg[t, 1 + u]
-                    Jq[k, r0 + i, c0 + j] += h
-                    if t == 2:
-                        Jq[k, c0 + j, r0 + i] += h
+        _add_sym(Jq, k, 0, 0, c, Kaa, Saa, False)
+        _add_sym(Jq, k, 3, 3, c, Kbb, Sbb, False)
+        _add_sym(Jq, k, 0, 3, c, Kab, Sab, True)
     gA = (gA0, gA1, gA2)
     gB = (gB0, gB1, gB2)
     for i in range(3):
@@ -560,13 +579,23 @@ def _damping(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
 @_jit
 def _element_pass(q, v, a, Oa, params, jac, f, Jq, Jv, M):
     """The one loop over elements: f[k] and, with ``jac``, Jq[k], Jv[k], M[k]."""
+    # numba does not check bounds: refuse mismatched shapes here rather than write past an array.
+    nc = q.shape[0]
+    if (q.shape[1] != 8 or v.shape[0] != nc or v.shape[1] != 8 or a.shape[0] != nc or a.shape[1] != 8
+            or Oa.shape[0] != nc or Oa.shape[1] != 3 or f.shape[0] != nc or f.shape[1] != 8):
+        raise ValueError("element pass: q, v, a must be (nc, 8), Oa (nc, 3) and f (nc, 8)")
+    if jac:
+        for J in (Jq, Jv, M):
+            if J.shape[0] != nc or J.shape[1] != 8 or J.shape[2] != 8:
+                raise ValueError("element pass: Jq, Jv and M must be (nc, 8, 8)")
+    if params.shape[0] < QUAD + 2 * int(params[NQ]):
+        raise ValueError("element pass: params is shorter than its quadrature; build it with element_params")
     mu_l, EA_, eta = params[MU_L], params[EA], params[ETA]
     o0, o1, o2 = params[OMEGA], params[OMEGA + 1], params[OMEGA + 2]
     W = ((0.0, -o2, o1), (o2, 0.0, -o0), (-o1, o0, 0.0))      # omega x = W x
     JI = np.empty((8, _NZ))                 # gradient of the inertia force in z
     H4 = np.empty((4, 4))                   # reduced (d, l) blocks
-    Hg = np.empty((3, 7))                   # gravity Hessian sums over the quadrature points
-    for k in range(q.shape[0]):
+    for k in range(nc):
         # The element's data as tuples: no array views (each would cost reference counting).
         qk = (q[k, 0], q[k, 1], q[k, 2], q[k, 3], q[k, 4], q[k, 5], q[k, 6], q[k, 7])
         vk = (v[k, 0], v[k, 1], v[k, 2], v[k, 3], v[k, 4], v[k, 5], v[k, 6], v[k, 7])
@@ -580,7 +609,7 @@ def _element_pass(q, v, a, Oa, params, jac, f, Jq, Jv, M):
             _frame_chain(JI, M, W, Jq, Jv, k)
         _frame_potential(mu_l, params, qk, Oak, f, k, jac, Jq)
         _elastic(EA_, qk, f, k, jac, Jq, H4)
-        _gravity(mu_l, params, qk, Oak, f, k, jac, Jq, Hg)
+        _gravity(mu_l, params, qk, Oak, f, k, jac, Jq)
         if eta > 0.0:
             _damping(EA_, eta, qk, vk, f, k, jac, Jq, Jv, H4)
 
@@ -626,6 +655,20 @@ def element_residual(q, v, a, Oa, params):
     """Element forces only (the IFunction's part), (nc, 8), N; arguments as
     :func:`fused_element_terms`."""
     f = np.empty((q.shape[0], 8))
+    element_residual_into(q, v, a, Oa, params, f)
+    return f
+
+
+@_jit
+def fused_element_terms_into(q, v, a, Oa, params, f, Jq, Jv, M):
+    """:func:`fused_element_terms` into preallocated C-contiguous float64 arrays f (nc, 8) and
+    Jq, Jv, M (nc, 8, 8), every entry overwritten.  Saves returning four new arrays to Python
+    (~1.4 us a call, as much as 4 elements' work) when the caller keeps buffers per mesh."""
+    _element_pass(q, v, a, Oa, params, True, f, Jq, Jv, M)
+
+
+@_jit
+def element_residual_into(q, v, a, Oa, params, f):
+    """:func:`element_residual` into a preallocated (nc, 8) array f, every entry overwritten."""
     dummy = np.zeros((1, 8, 8))
     _element_pass(q, v, a, Oa, params, False, f, dummy, dummy, dummy)
-    return f
