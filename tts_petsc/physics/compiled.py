@@ -33,7 +33,9 @@ Derivatives (all analytic, no complex step and no differences):
   3 x 12 block.  Then the frame:
 
       dI/dq_{X,n} = dI/dd (-/+) + dI/dV_n W + M[:, X_n] W^2,     dI/dp_{a,b} = -/+ dI/dl,
-      dI/du_n     = dI/dV_n + M[:, X_n] 2W,                      dI/dw_n = dI/dw_n.
+      dI/du_n     = dI/dV_n + M[:, X_n] 2W,                      dI/dw_n = dI/dw_n,
+
+  evaluated as B_n = M[:, X_n] W, Jq_X = -/+ dI/dd + (dI/dV_n + B_n) W, Jv_X = dI/dV_n + 2 B_n.
 
 * Elastic and gravity: gradient and Hessian as in :func:`element.elastic` / :func:`element.gravity`.
 * Frame potential: a constant Hessian (X-p blocks +-rho A cdot / 2).
@@ -49,6 +51,11 @@ Outputs, per element: ``f`` (8,) in N, ``Jq = df/dq`` (8, 8) and ``Jv = df/dv`` 
 and frame Hessians; ``Jv`` is the complex-step part ``d[:, :, 8:]`` only), and the extended mass
 matrix ``M`` (8, 8), kg.  The caller still adds ``shift * M`` to ``Jv`` after zeroing ``M[:, :, 6:8]``
 (dw/dt is prescribed from the climber paths), and applies the prescribed-body row mask.
+
+Entries: :func:`fused_element_terms` (f, Jq, Jv, M) for the IJacobian, :func:`element_residual`
+(f only) for the IFunction, and their ``*_into`` forms that fill buffers the caller keeps.  The
+first call of a fresh checkout compiles (~10 s for both); later processes load the on-disk cache
+(``__pycache__``, ~0.1 s).
 
 Parameters are one flat float64 vector (see :func:`element_params`), because numba cannot take the
 gravity/scene dataclasses and because one array is the cheapest argument to pass on every call.
@@ -106,8 +113,8 @@ def element_params(mu_l, EA, eta, quadrature, gravity_model, gravity_mu=0.0, gra
     gravity_g : float
         Uniform field strength along -z, m/s^2 (uniform).
     frame_origin : (3,) array
-        Origin X0 of the rotating frame in inertial axes, m; gravity is evaluated at
-        X0 + O_a + q_X.
+        Origin X0 of the rotating frame in inertial axes, m: gravity is evaluated at
+        X0 + O_a + q_X (and X0 sets the default ``frame_acceleration``); nothing else uses it.
     omega : (3,) array
         Frame rotation rate vector, rad/s (the project's frames rotate about z: (0, 0, omega)).
     frame_acceleration : (3,) array, optional
