@@ -46,7 +46,7 @@ TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
 TOL = 1e-10
 # Newton may take one iteration more on one side where the residual lands at -snes_atol
 # (converged_reason then says FNORM_ABS instead of FNORM_RELATIVE); the state is compared above.
-SKIP = {"solver/wall_time", "solver/newton_iterations", "solver/linear_iterations", "solver/converged_reason"}
+SKIP = {"solver/wall_time", "heartbeat", "solver/newton_iterations", "solver/linear_iterations", "solver/converged_reason"}
 
 
 def mpi_env():

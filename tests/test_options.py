@@ -153,6 +153,7 @@ def test_allow_unused_options_switches_the_check_off(options):
 
 
 def test_scene_option_of_a_type_the_command_line_replaced_is_a_note(options, capfd):
+    solver._noted.clear()              # printed once per process: earlier tests may have seen it
     accepted(options, {"ts_type": "beuler"}, with_petsc(ts_type="bdf", ts_bdf_order=2))
     out, _ = capfd.readouterr()
     assert "note: petsc.ts_bdf_order = '2' (the scene's [petsc] table)" in out

@@ -20,6 +20,10 @@ from tts_petsc.driver import simulate  # noqa: E402
 from tts_petsc.scene import load_scene  # noqa: E402
 
 TOL = 1e-10
+#: The compiled element kernels give the same Jacobian to round-off, but Newton stops at its
+#: tolerance from a different last iterate: results move by ~1e-9 relative (measured 2e-9 in a
+#: drive force), far below the time-step error (~1e-4 relative in alpha at dt = 1 s).
+TOL_COMPILED = 1e-7
 #: Solver statistics are not results: Newton may take one iteration more where the residual
 #: lands on -snes_atol after a round-off change.
 SKIP = {"solver/newton_iterations", "solver/linear_iterations", "solver/converged_reason"}
@@ -31,13 +35,17 @@ def datasets(h5):
     return out
 
 
+@pytest.mark.parametrize("kernels", ["numpy", "compiled"])
 @pytest.mark.parametrize("path", make_regression.scenes(), ids=lambda p: p.stem)
-def test_paper_scene_matches_regression_file(path):
+def test_paper_scene_matches_regression_file(path, kernels):
+    """The numpy reference kernels reproduce the stored numbers to 1e-10 (the files were made with
+    them); the compiled kernels to :data:`TOL_COMPILED`."""
+    tol = TOL if kernels == "numpy" else TOL_COMPILED
     stored_path = HERE / "regression" / f"{path.stem}.h5"
     end = load_scene(path).time.end
     scene = load_scene(path, make_regression.overrides(path.stem, end))
     with tempfile.TemporaryDirectory() as tmp:
-        simulate(scene, output_dir=tmp)
+        simulate(scene, output_dir=tmp, options={"tts_kernels": kernels})
         with h5py.File(Path(tmp) / "result.h5", "r") as h5:
             fresh = datasets(h5)
     with h5py.File(stored_path, "r") as h5:
@@ -56,4 +64,4 @@ def test_paper_scene_matches_regression_file(path):
             continue
         scale = max(float(np.abs(ref).max(initial=0.0)), 1e-300)
         err = float(np.abs(new - ref).max(initial=0.0))
-        assert err <= TOL * scale, f"{name}: max |diff| = {err:.3e}, scale {scale:.3e}"
+        assert err <= tol * scale, f"{name}: max |diff| = {err:.3e}, scale {scale:.3e}"

@@ -144,11 +144,9 @@ def test_element_counts_beyond_memory_are_refused():
     refused(edited((("climbers",), []), (("tether", "elements"), 10 ** 7)), "tether.elements",
             "500,000", "24 GiB")
     refused(edited((("climbers",), []), (("tether", "elements"), 10 ** 30)), "tether.elements")
-    # The static-equilibrium start solves a dense system: 20,000 elements at most.
+    # The static-equilibrium start is linear in memory: no lower limit for it.
     data = copy.deepcopy(no_climber)
     data["tether"]["elements"] = 30_000
-    refused(data, "tether.elements", "20,000", "unstretched")
-    data["initial"] = {"state": "unstretched"}
     assert scene_from_dict(data).tether.elements == 30_000
 
 
@@ -185,5 +183,5 @@ def test_end_time_not_a_multiple_of_the_step_shortens_the_last_steps():
     result = simulate(scene_from_dict(data), keep_frames=True)
     assert result.status == "completed"
     assert result.times[-1] == pytest.approx(10.5, abs=1e-12)
-    assert result.times[:-1] == [float(k) for k in range(10)]
+    assert list(result.times[:-1]) == [float(k) for k in range(10)]
     assert result.steps == 11

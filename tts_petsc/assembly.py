@@ -51,9 +51,12 @@ class TetherProblem:
         dofs the velocity relative to the rotating frame.  Element differences are formed as
         (O_b - O_a) + (x_b - x_a): the strain of a 10 m element is then resolved to ~1e-16 rather
         than to ulp(5 km) / 10 m = 1e-13 (which would set a 1e-8 N floor on its tension).
+    kernels : ``"compiled"`` (the numba element pass of :mod:`tts_petsc.physics.compiled`, with
+        analytic Jacobians) or ``"numpy"`` (the readable reference kernels, complex-step
+        Jacobian of the inertia).  They agree to round-off (``tests/test_compiled_kernels.py``).
     """
 
-    def __init__(self, scene, mesh, field, node_mass, prescribed, frame, node_reference):
+    def __init__(self, scene, mesh, field, node_mass, prescribed, frame, node_reference, kernels="numpy"):
         self.scene = scene
         self.mesh = mesh
         self.field = field
@@ -79,6 +82,16 @@ class TetherProblem:
         self._local_dot = mesh.create_local_vector()
         self._local_f = mesh.create_local_vector()
         self._build_index_maps()
+        self.kernels = kernels
+        if kernels == "compiled":
+            from .physics import compiled
+            self._compiled = compiled
+            self._params = compiled.params_for(scene, frame)
+            nc = len(mesh.cell_local_dofs)
+            self._f = np.empty((nc, 8))
+            self._Jq, self._Jv, self._M = (np.empty((nc, 8, 8)) for _ in range(3))
+        elif kernels != "numpy":
+            raise ValueError(f"kernels = {kernels!r}: 'compiled' or 'numpy'")
 
     # -- index maps ------------------------------------------------------------------------------
     def _build_index_maps(self):
@@ -184,6 +197,20 @@ class TetherProblem:
             f += el.damping_force(self.EA, self.eta, q, v)
         return f
 
+    def element_jacobians(self, q, v, a):
+        """d(element forces)/dq, d/dv (without the mass term) and the mass matrix, (nc, 8, 8) each."""
+        if self.kernels == "compiled":
+            self._compiled.fused_element_terms_into(q, v, a, self._cell_Oa, self._params,
+                                                    self._f, self._Jq, self._Jv, self._M)
+            return self._Jq, self._Jv, self._M
+        x = np.concatenate([q, v], axis=1)
+        d = el.complex_step_jacobian(self._velocity_dependent, x, a, self._cell_Oa)
+        Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] \
+            + el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin)[2]
+        if self._cdot is not None:
+            Jq += self._frame_hessian
+        return Jq, d[:, :, 8:].copy(), el.mass_matrix(self.mu_l, q)
+
     def shifted_motion(self, q, v, a, Oa):
         """:func:`tts_petsc.physics.frame.shifted_motion` in this problem's frame."""
         return fr.shifted_motion(q, v, a, Oa, self._Wx, self._Wx2)
@@ -205,7 +232,12 @@ class TetherProblem:
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
             a[:, el.PA:el.PB + 1] = Pdd[m.cell_vertices]
-            np.add.at(f_loc, self.e_rows_local, self.element_forces(q, v, a) * self.e_mask)
+            if self.kernels == "compiled":
+                self._compiled.element_residual_into(q, v, a, self._cell_Oa, self._params, self._f)
+                forces = self._f
+            else:
+                forces = self.element_forces(q, v, a)
+            np.add.at(f_loc, self.e_rows_local, forces * self.e_mask)
         un, udn = u[self.v_local], ud[self.v_local]
         fn = np.zeros(un.shape)
         x, V = un[:, X_DOFS], un[:, V_DOFS]
@@ -232,15 +264,9 @@ class TetherProblem:
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
             a[:, el.PA:el.PB + 1] = self.material_targets(t, self._step(ts))[2][m.cell_vertices]
-            x = np.concatenate([q, v], axis=1)
-            d = el.complex_step_jacobian(self._velocity_dependent, x, a, self._cell_Oa)
-            Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] \
-                + el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin)[2]
-            if self._cdot is not None:
-                Jq += self._frame_hessian
-            mass = el.mass_matrix(self.mu_l, q)
+            Jq, Jv, mass = self.element_jacobians(q, v, a)
             mass[:, :, el.PA:el.PB + 1] = 0.0          # dw/dt comes from the path, not from dU/dt
-            Jv = d[:, :, 8:] + shift * mass
+            Jv += shift * mass
             mask = self.e_mask[:, :, None]
             P.setValuesRCV(self.e_rows_global, self.e_q_global, np.ascontiguousarray(Jq * mask), addv=ADD)
             P.setValuesRCV(self.e_rows_global, self.e_v_global, np.ascontiguousarray(Jv * mask), addv=ADD)

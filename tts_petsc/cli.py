@@ -355,7 +355,7 @@ def _check_run_arguments(args, extra):
     """``run SCENE -o DIR ...`` or ``run --restart DIR [time.end=T]``."""
     if args.restart is None:
         if args.scene is None or args.output is None:
-            raise _Refusal("run needs a scene file and -o DIR (or --restart DIR to continue a run)")
+            raise _Refusal("run needs a scene file and -o/--output DIR (or --restart DIR to continue a run)")
         return
     if args.scene is not None and "=" in args.scene:          # an override, not a scene file
         args.overrides.insert(0, args.scene)

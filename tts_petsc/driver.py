@@ -58,6 +58,25 @@ def _reason_name(enum, value):
     return names[0] if names else str(value)
 
 
+def element_kernels(requested=None):
+    """The element kernels to use: ``-tts_kernels compiled`` (default: the numba pass) or
+    ``numpy`` (the reference); ``compiled`` falls back to ``numpy`` with a note when numba is
+    not installed."""
+    from .solver import OptionsError
+    name = requested or PETSc.Options().getString("tts_kernels", "compiled")
+    if name not in ("compiled", "numpy"):
+        raise OptionsError(f"-tts_kernels {name}: must be 'compiled' (numba) or 'numpy' (the reference)",
+                           key="tts_kernels")
+    if name == "compiled":
+        try:
+            import numba  # noqa: F401
+        except ImportError:
+            PETSc.Sys.Print("tts-petsc: note: numba is not installed; using the numpy element kernels "
+                            "(-tts_kernels numpy)")
+            return "numpy"
+    return name
+
+
 class Simulation:
     """One scene: set-up, stepping, hooks; the discretisation is rebuilt when the mesh is
     divided or merged (``[remesh]``).
@@ -92,6 +111,7 @@ class Simulation:
         self.in_step = False            #: a step is being computed (the state is not consistent)
         self.stop_requested = False     #: set (e.g. by a signal handler) to stop after this step
         self.ts = None
+        self.kernels = element_kernels(self.run_options.pop("tts_kernels", None))
         self._build(run_state.nodes, run_state.state, run_state.time)
 
     # -- the discretisation --------------------------------------------------------------------
@@ -116,13 +136,15 @@ class Simulation:
         self.reference = rotating[:, X_DOFS].copy()
         rotating[:, X_DOFS] = 0.0
         self.mesh = TetherMesh(nodes, comm)
-        self.problem = TetherProblem(scene, self.mesh, self.field, mass, prescribed, self.frame, self.reference)
+        self.problem = TetherProblem(scene, self.mesh, self.field, mass, prescribed, self.frame, self.reference,
+                                     kernels=self.kernels)
         self.diagnostics = Diagnostics(scene, nodes, mass, self.field, prescribed)
         self.U = self.mesh.create_global_vector()
         self.mesh.scatter(rotating, self.U)
         # Consistent multipliers in U (one linear solve); the TS computes its own rates.
         self.problem.consistent_initial_rates(t, self.U).destroy()
         self.options, inserted = effective_options(scene.petsc_options(), comm, self.run_options)
+        self.options["tts_kernels"] = self.kernels          # provenance: which kernels ran
         try:
             self.ts = create_ts(self.problem, self.mesh, scene, comm)
         finally:
@@ -285,6 +307,7 @@ class Simulation:
                 if self.stop_requested:
                     raise KeyboardInterrupt("stop requested")
             result.status = "completed"
+            self.ts.viewFromOptions("-ts_view")      # what TSSolve would do at its end
         except KeyboardInterrupt:
             result.status = "interrupted"
             raise

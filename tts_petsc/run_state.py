@@ -21,9 +21,11 @@ REMESH_FIELDS = ("time", "kind", "material_coordinate", "energy_before", "energy
 def output_due(time, next_output, dt):
     """Is an output due after a step that ended at ``time`` (s)?  At the step that reaches the
     next output time ``next_output`` = k ``time.output`` (a product, not an accumulated sum), to
-    half a step ``dt``: step times carry round-off that grows with the step count (1e-10 s after
-    1e4 steps of 0.1 s), the output grid does not."""
-    return time >= next_output - 0.5 * dt
+    1 % of a step ``dt``: step times carry round-off that grows with the step count (1e-10 s after
+    1e4 steps of 0.1 s; 1e-4 dt after 1e6 steps), the output grid does not; a step that ends
+    further short of it (PETSc splits the last steps before a time.end that is not on the step
+    grid) is not an output."""
+    return time >= next_output - 0.01 * dt
 
 
 @dataclass

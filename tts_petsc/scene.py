@@ -474,12 +474,11 @@ _PETSC_NAME = re.compile(r"[A-Za-z0-9_]+")
 MIN_GAP_FRACTION = 1e-6
 
 #: Largest ``tether.elements`` (per MPI rank: every rank builds the whole initial state).  Measured
-#: peak memory of this code (PETSc 3.18, one rank): ~48 kB per element with an unstretched start
-#: (4.8 GB at 1e5 elements: matrix, LU factors, vectors, numpy arrays); the static-equilibrium
-#: start also solves a dense (n+1)^2 system, ~48 n^2 bytes (4.6 GB at 1e4 elements).  Both bounds
-#: keep the peak under ~20 GB, so that a run fits in 24 GiB.
+#: peak memory of this code (PETSc 3.18, one rank, numpy kernels): ~48 kB per element (4.8 GB at
+#: 1e5 elements: matrix, LU factors, vectors, numpy arrays; the static equilibrium is linear in
+#: memory since it is solved by cyclic reduction).  The bound keeps the peak under ~20 GB, so that
+#: a run fits in 24 GiB.
 MAX_ELEMENTS = 500_000
-MAX_ELEMENTS_EQUILIBRIUM = 20_000
 
 #: Most time steps a run may take (``time.end / time.dt``): the TS step limit set in
 #: `tts_petsc.solver.create_ts`; a longer run would stop there short of ``time.end``.
@@ -659,13 +658,14 @@ def _check_gravity_strain(orbit: Orbit, gravity: Gravity, tether: Tether, main: 
     radii.  Measured: the static equilibrium of Case 2 fails from R = 1.5e9 m, where the two are
     equal for its 5 km elements; three climbers queued 20 m apart fail 50 times lower.
     """
-    mass = main.mass + sub.mass + tether.mass + sum(c.mass for c in climbers)
+    m_main, m_sub = main.mass or 0.0, sub.mass or 0.0      # a fixed body may leave it out
+    mass = m_main + m_sub + tether.mass + sum(c.mass for c in climbers)
     if main.fixed or sub.fixed:
-        mass -= main.mass * main.fixed + sub.mass * sub.fixed
+        mass -= m_main * main.fixed + m_sub * sub.fixed
     else:
-        mass -= max(main.mass, sub.mass)
+        mass -= max(m_main, m_sub)
     L, EA = tether.length, tether.axial_stiffness
-    if gravity.model == "uniform":
+    if not GRAVITY_MODELS[gravity.model].orbiting:
         strain = gravity.g * mass / EA
         if strain > MAX_STRAIN_ESTIMATE:
             raise _bad("gravity.g", gravity.g,
@@ -699,14 +699,8 @@ def _check_gravity_strain(orbit: Orbit, gravity: Gravity, tether: Tether, main: 
                    f"this tether and these climber starts")
 
 
-def _check_elements(elements: int, state: str) -> None:
+def _check_elements(elements: int) -> None:
     """Refuse a mesh that cannot fit in memory (see `MAX_ELEMENTS`)."""
-    if state == "equilibrium" and elements > MAX_ELEMENTS_EQUILIBRIUM:
-        raise _bad("tether.elements", elements,
-                   f"at most {MAX_ELEMENTS_EQUILIBRIUM:,} with initial.state = 'equilibrium' "
-                   f"(its dense (n+1)^2 solve needs ~48 n^2 bytes: "
-                   f"{48e-9 * elements ** 2:.3g} GB here; the limit keeps a run in 24 GiB); "
-                   f"initial.state = 'unstretched' allows {MAX_ELEMENTS:,}")
     if elements > MAX_ELEMENTS:
         raise _bad("tether.elements", elements,
                    f"at most {MAX_ELEMENTS:,} (~48 kB per element: {48e-6 * elements:.3g} GB "
@@ -732,6 +726,9 @@ def _build_scene(data: Any, source: str) -> Scene:
     for section in ("orbit", "gravity", "main", "sub", "tether", "initial", "time"):
         cls, values = _read_table(section, data.get(section, {}), section, f"[{section}]")
         sections[section] = (cls, values)
+        if section in ("main", "sub") and values["mass"] is None and not values["fixed"]:
+            raise SceneError(f"{section}.mass: missing; required unless {section}.fixed = true, it "
+                             f"{_SECTIONS[section][1]['mass'].allowed}", key=f"{section}.mass")
 
     gravity = Gravity(**sections["gravity"][1])
     orbit_values = sections["orbit"][1]
@@ -743,11 +740,6 @@ def _build_scene(data: Any, source: str) -> Scene:
                            f"{gravity.model!r} (an orbit)")
     tether = Tether(**sections["tether"][1])
     length = tether.length
-    for body in ("main", "sub"):
-        values = sections[body][1]
-        if values["mass"] is None and not values["fixed"]:
-            raise SceneError(f"{body}.mass: missing; required unless {body}.fixed = true, it "
-                             f"{_SECTIONS[body][1]['mass'].allowed}", key=f"{body}.mass")
 
     raw_climbers = data.get("climbers", [])
     if not isinstance(raw_climbers, list):
@@ -793,7 +785,7 @@ def _build_scene(data: Any, source: str) -> Scene:
     if len(climbers) > 1:
         _check_climber_order(climbers, gap)
     initial = Initial(**sections["initial"][1])
-    _check_elements(tether.elements, initial.state)
+    _check_elements(tether.elements)
     main, sub = Body(**sections["main"][1]), Body(**sections["sub"][1])
     _check_gravity_strain(Orbit(**orbit_values), gravity, tether, main, sub, climbers)
 

@@ -48,7 +48,7 @@ def regenerate(stems=None):
         end = load_scene(path).time.end
         scene = load_scene(path, overrides(path.stem, end))
         with tempfile.TemporaryDirectory() as tmp:
-            simulate(scene, output_dir=tmp)
+            simulate(scene, output_dir=tmp, options={"tts_kernels": "numpy"})      # the reference kernels
             with h5py.File(Path(tmp) / "result.h5", "r") as src, \
                     h5py.File(HERE / f"{path.stem}.h5", "w") as dst:
                 def copy(name, obj):

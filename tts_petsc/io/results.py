@@ -125,8 +125,14 @@ class ResultWriter:
         f = self.file
 
         def extendible(name, row_shape, dtype=float):
-            f.create_dataset(name, shape=(0,) + tuple(row_shape), maxshape=(None,) + tuple(row_shape),
-                             dtype=dtype, chunks=(max(1, 4096 // max(1, int(np.prod(row_shape)))),) + tuple(row_shape))
+            row_shape = tuple(row_shape)
+            rows = max(1, 4096 // max(1, int(np.prod(row_shape))))
+            # HDF5 chunks must be positive and within fixed dimensions: a zero-size row (no
+            # climbers) gets extendible dimensions of chunk 1.
+            row_max = tuple(None if d == 0 else d for d in row_shape)
+            row_chunk = tuple(1 if d == 0 else d for d in row_shape)
+            f.create_dataset(name, shape=(0,) + row_shape, maxshape=(None,) + row_max, dtype=dtype,
+                             chunks=(rows,) + row_chunk)
 
         extendible("time", ())
         for name, value in frame.items():
