@@ -14,7 +14,7 @@ from tts_petsc.driver import Simulation
 from tts_petsc.physics import compiled
 from tts_petsc.physics import element as el
 from tts_petsc.physics.gravity import CentralField, UniformField
-from tts_petsc.physics.orbital import RotatingFrame
+from tts_petsc.physics.frame import RotatingFrame
 from scenes import make_scene
 
 MU_L, EA, NQ = 2.88e-3, 1.44e5, 3
@@ -30,7 +30,7 @@ def row_error(A, B):
 
 class Reference:
     """The numpy element pass of TetherProblem, written from element.py and the shifted-motion
-    formulas (TetherProblem.shifted_motion, _frame_forces, _frame_hessian, ijacobian)."""
+    formulas (physics/frame.py: shifted_motion, frame_forces, frame_hessian; TetherProblem.ijacobian)."""
 
     def __init__(self, eta, field, gravity_origin, omega, cdot, Oa):
         self.eta, self.field, self.Oa = eta, field, Oa
@@ -169,7 +169,7 @@ def test_fused_terms_match_tether_problem(damping, slack, gravity):
     changes = {"tether": {"damping": damping}, "climbers": [climber]}
     if gravity == "uniform":
         changes.update(gravity={"model": "uniform", "g": 9.81}, main={"mass": 1000.0, "fixed": True})
-    sim = Simulation(make_scene(**changes))
+    sim = Simulation(make_scene(**changes), options={"tts_kernels": "numpy"})     # the reference
     problem, mesh = sim.problem, sim.mesh
     rng = np.random.default_rng(5)
     u = sim.U.getArray().copy().reshape(-1, 9)
@@ -196,17 +196,13 @@ def test_fused_terms_match_tether_problem(damping, slack, gravity):
 
     f, Jq, Jv, M = compiled.fused_element_terms(q, v, a, Oa, params)
     assert row_error(f, problem.element_forces(q, v, a)) < TOL
-    # The element lines of TetherProblem.ijacobian.
-    x = np.concatenate([q, v], axis=1)
-    d = el.complex_step_jacobian(problem._velocity_dependent, x, a, Oa)
-    Jq_ref = d[:, :, :8] + el.elastic(problem.EA, q)[1] \
-        + el.gravity(problem.mu_l, problem.field, q, problem.quadrature, problem._cell_gravity_origin)[2]
-    if problem._frame_field is not None:
-        Jq_ref += problem._frame_hessian
-    assert (problem._frame_field is not None) == (gravity == "central")
+    # The element lines of TetherProblem.ijacobian (numpy kernels: complex step, Hessians).
+    assert problem.kernels == "numpy"
+    Jq_ref, Jv_ref, M_ref = problem.element_jacobians(q, v, a)
+    assert (problem._cdot is not None) == (gravity == "central")          # the frame accelerates
     assert row_error(Jq, Jq_ref) < TOL
-    assert row_error(Jv, d[:, :, 8:]) < TOL
-    np.testing.assert_allclose(M, el.mass_matrix(problem.mu_l, q), rtol=1e-15, atol=0.0)
+    assert row_error(Jv, Jv_ref) < TOL
+    np.testing.assert_allclose(M, M_ref, rtol=1e-15, atol=0.0)
 
 
 def test_element_params_layout_and_refusals():
