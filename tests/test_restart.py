@@ -55,7 +55,7 @@ def uninterrupted(tmp, overrides):
 
 
 @pytest.mark.parametrize("integrator, overrides", [
-    ("beuler", ["petsc.ts_type=beuler"]),
+    ("beuler", ["petsc.ts_type=beuler", "petsc.ts_bdf_order=false"]),
     ("bdf2", []),
 ])
 def test_restart_appends_and_ends_where_the_uninterrupted_run_ends(tmp_path, integrator, overrides):

@@ -226,10 +226,30 @@ class OutputFiles(Hook):
         self.statistics = statistics
         self.resume = resume
         self.writer = self.xdmf = None
+        self._failure = None            # an error of a write between collective points (rank 0)
+
+    def _on_rank0(self, sim, action):
+        """Run ``action`` on rank 0 and share its failure: a file that cannot be written ends
+        every rank with the same OutputError, not rank 0 alone (the others would wait for it in
+        the next collective)."""
+        from .io.results import OutputError
+        message = self._failure
+        if sim.comm.rank == 0 and message is None:
+            try:
+                action()
+            except (OSError, RuntimeError) as error:     # OutputError, or an I/O error from h5py
+                message = str(error) if isinstance(error, OutputError) else \
+                    f"{self.directory}: cannot write the outputs ({error})"
+        if sim.comm.size > 1:
+            message = sim.comm.tompi4py().bcast(message, root=0)
+        if message is not None:
+            self._failure = message
+            raise OutputError(message)
 
     def start(self, sim):
-        if sim.comm.rank != 0:
-            return
+        self._on_rank0(sim, lambda: self._open(sim))
+
+    def _open(self, sim):
         from .io.results import ResultWriter, recover_result
         from .io.xdmf import TetherXdmfWriter
         provenance = sim.provenance()
@@ -246,30 +266,38 @@ class OutputFiles(Hook):
             self.writer = ResultWriter(path, provenance)
             self.xdmf = TetherXdmfWriter(self.directory, attributes=provenance)
 
-    def flush(self):
-        """Commit everything queued (before a checkpoint records the output cursor)."""
-        if self.writer is not None:
-            self.writer.write_steps(self.statistics.take())
-            self.writer.flush()
+    def flush(self, sim):
+        """Commit everything queued (before a checkpoint records the output cursor); collective."""
+        def commit():
+            if self.writer is not None:
+                self.writer.write_steps(self.statistics.take())
+                self.writer.flush()
+        self._on_rank0(sim, commit)
 
     def step(self, sim):
-        if self.writer is not None:
-            self.writer.heartbeat(sim.state.time)
+        # The heartbeat flush is rank 0's alone: a failure waits for the next collective point.
+        if self.writer is not None and self._failure is None:
+            try:
+                self.writer.heartbeat(sim.state.time)
+            except OSError as error:
+                self._failure = str(error)
 
     def remesh(self, sim, event):
         if self.writer is not None:
             self.writer.write_remesh(sim.state.remesh_events)
 
     def output(self, sim, frame):
-        if frame is None or self.writer is None:
-            return
-        self.writer.write_output(sim.state.time, frame)
-        self.xdmf.write(sim.state.time, frame["tether/position_orbital"],
-                        {"material_coordinate": frame["tether/material_coordinate"],
-                         "velocity": frame["tether/velocity_inertial"],
-                         "node_kind": sim.state.nodes.kind.astype(np.int32)},
-                        {"tension": frame["tether/element_tension"], "strain": frame["tether/element_strain"]})
-        self.writer.write_steps(self.statistics.take())
+        def write():
+            # Room for this output in both files (the XDMF heavy data is written at once).
+            self.writer.reserve(16 * sum(np.size(value) for value in frame.values()))
+            self.writer.write_output(sim.state.time, frame)
+            self.xdmf.write(sim.state.time, frame["tether/position_orbital"],
+                            {"material_coordinate": frame["tether/material_coordinate"],
+                             "velocity": frame["tether/velocity_inertial"],
+                             "node_kind": sim.state.nodes.kind.astype(np.int32)},
+                            {"tension": frame["tether/element_tension"], "strain": frame["tether/element_strain"]})
+            self.writer.write_steps(self.statistics.take())
+        self._on_rank0(sim, write)
 
     def finish(self, sim, result):
         if self.writer is None:
@@ -277,16 +305,23 @@ class OutputFiles(Hook):
         state = sim.state
         writer, self.writer = self.writer, None
         try:
-            writer.write_steps(self.statistics.take())
-            writer.write_remesh(state.remesh_events)
-            writer.set(status=result.status, wall_time=result.wall_time, steps=state.steps,
-                       remesh_events=len(state.remesh_events), reason=result.reason)
-            writer.close()
+            attributes = dict(status=result.status, wall_time=result.wall_time, steps=state.steps,
+                              remesh_events=len(state.remesh_events), reason=result.reason)
+            if self._failure is None:
+                writer.write_steps(self.statistics.take())
+                writer.write_remesh(state.remesh_events)
+                writer.set(**attributes)
+            else:                    # no new rows after a failed write: only the status, if it fits
+                for key, value in attributes.items():
+                    writer.file.attrs[key] = value
+                writer.file.flush()
         except OSError:
-            # The disk is full or failing: what was committed stays; say so only once.
-            if result.status != "failed":
-                raise
+            pass          # the disk is full or failing: what was committed stays, and was said
         finally:
+            try:
+                writer.file.close()
+            except Exception:
+                pass
             self.xdmf.close()
 
 
@@ -311,14 +346,14 @@ class Checkpoints(Hook):
 
     def write(self, sim):
         from .io.checkpoint import write_checkpoint
-        self.files.flush()
+        self.files.flush(sim)
         state = sim.run_state()                       # collective: every rank gathers
-        if sim.comm.rank == 0:
-            write_checkpoint(self.directory, state, sim.provenance())
+        self.files._on_rank0(sim, lambda: write_checkpoint(self.directory, state, sim.provenance()))
         self._last = wallclock.perf_counter()
 
     def finish(self, sim, result):
-        if result.status == "completed" or (result.status == "interrupted" and not sim.in_step):
+        if self.files._failure is None and (
+                result.status == "completed" or (result.status == "interrupted" and not sim.in_step)):
             self.write(sim)
 
 

@@ -39,7 +39,10 @@ OFFSETS = ("tether/node_offset", "tether/element_offset")
 STEP_FIELDS = ("time", "dt", "newton_iterations", "linear_iterations", "converged_reason", "wall_time")
 REMESH_NUMBERS = ("time", "material_coordinate", "energy_before", "energy_after", "nodes_after")
 #: Free space kept beyond a batch's size, bytes.
-SPACE_MARGIN = 4 << 20
+SPACE_MARGIN = 1 << 20
+#: A batch is written once it holds this many bytes (besides ``flush_every`` and
+#: ``flush_seconds``): the free-space check then asks for little more than it needs.
+FLUSH_BYTES = 1 << 20
 
 
 def open_result(path):
@@ -98,6 +101,7 @@ class ResultWriter:
         self.path = os.fspath(path)
         self.flush_every, self.flush_seconds = flush_every, flush_seconds
         self._buffer = []
+        self._buffer_bytes = 0
         self._steps = {name: [] for name in STEP_FIELDS}
         self._events = []
         self._last_flush = wallclock.perf_counter()
@@ -186,9 +190,11 @@ class ResultWriter:
     def write_output(self, time, frame: dict):
         """Queue one output time; written at the next flush."""
         self._buffer.append((time, frame))
+        self._buffer_bytes += 8 * (1 + sum(np.size(value) for value in frame.values()))
         self._sim_time = time
         # The first output creates the datasets and turns SWMR on at once.
-        if len(self._buffer) >= self.flush_every or self.flush_due() or "time" not in self.file:
+        if len(self._buffer) >= self.flush_every or self.flush_due() or "time" not in self.file \
+                or self._buffer_bytes > FLUSH_BYTES:
             self.flush()
 
     def write_steps(self, steps: dict):
@@ -210,11 +216,13 @@ class ResultWriter:
             self.flush()
 
     def _batch_bytes(self):
-        rows = sum(sum(np.asarray(v).size for v in frame.values()) + 1 for _, frame in self._buffer)
-        return 8 * (rows + len(self._steps["time"]) * len(STEP_FIELDS) + 8 * len(self._events))
+        return self._buffer_bytes + 8 * (len(self._steps["time"]) * len(STEP_FIELDS) + 8 * len(self._events))
 
-    def _check_space(self):
-        need = 2 * self._batch_bytes() + SPACE_MARGIN
+    def _check_space(self, extra=0):
+        """Refuse (OutputError) to write when the disk cannot hold twice what is about to be
+        written plus a margin: HDF5 that hits a full disk mid-write leaves dirty metadata that it
+        cannot flush (and may crash on close), so a write must not start without room."""
+        need = 2 * (self._batch_bytes() + extra) + SPACE_MARGIN
         try:
             stat = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
         except OSError:
@@ -224,12 +232,16 @@ class ResultWriter:
             raise OutputError(f"{self.path}: disk full ({free / 2**20:.1f} MiB free, {need / 2**20:.1f} MiB "
                               f"needed); the {self.outputs} outputs written so far are intact")
 
+    def reserve(self, nbytes):
+        """Check that the disk can take ``nbytes`` more (another file's write) besides the queue."""
+        self._check_space(nbytes)
+
     def flush(self):
         """Commit what is queued (module doc: everything else first, ``/time`` last)."""
         self._check_space()
         try:
             self._write_batch()
-        except OSError as error:
+        except (OSError, RuntimeError) as error:         # h5py reports some I/O failures as RuntimeError
             raise OutputError(f"{self.path}: cannot write ({error}); the {self.outputs} outputs committed "
                               f"before are intact") from None
         self._last_flush = wallclock.perf_counter()
@@ -270,6 +282,7 @@ class ResultWriter:
             self._append("time", np.asarray([t for t, _ in self._buffer], dtype=float))
             self.outputs += len(frames)
             self._buffer.clear()
+            self._buffer_bytes = 0
         f["heartbeat"][:] = [wallclock.time(), self._sim_time]
         f.flush()
 

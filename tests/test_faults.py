@@ -1,0 +1,187 @@
+"""Faults (README "What survives a fault"): kill -9 at random times, repeated signals, a full disk,
+a dead run told from a live one, restart on another number of ranks, failures under MPI.
+
+Each case runs the program as a user would (a subprocess), and checks the files it leaves."""
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from tts_petsc.io.results import open_result
+
+REPO = Path(__file__).resolve().parents[1]
+CASE2 = str(REPO / "runs" / "paper" / "case2_up.toml")
+TIMEOUT = 180
+
+
+def program(*args):
+    return [sys.executable, "-m", "tts_petsc", "run", *map(str, args)]
+
+
+def mpi_env():
+    env = dict(os.environ)
+    if os.geteuid() == 0:
+        env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    env.setdefault("OMPI_MCA_rmaps_base_oversubscribe", "1")
+    return env
+
+
+def our_errors(stderr, ranks):
+    """The program's error lines; nothing else on one rank, no traceback or PETSc error stack
+    (mpiexec adds its own banner about the exit code of the job under MPI)."""
+    assert "Traceback" not in stderr and "PETSC ERROR" not in stderr, stderr[-2000:]
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    errors = [line for line in lines if line.startswith("tts-petsc: error:")]
+    if ranks == 1:
+        assert lines == errors, stderr[-2000:]
+    return errors
+
+
+def check_consistent(path, climbers=True):
+    """Readable; every per-output dataset holds at least len(/time) rows, /time strictly
+    increasing and finite (no garbage rows), the committed rows finite.  Returns (file attrs, time)."""
+    with open_result(path) as f:
+        t = f["time"][()]
+        assert np.all(np.isfinite(t)) and np.all(np.diff(t) > 0), t[-5:]
+        n = len(t)
+        for name in ("libration/alpha", "energy/total", "cm/radius") + (("climbers/drive_force",) if climbers else ()):
+            rows = f[name][:n]
+            assert len(rows) == n and np.all(np.isfinite(rows)), name
+        offsets = f["tether/node_offset"][()]
+        assert len(offsets) >= n + 1 and f["tether/material_coordinate"].shape[0] >= offsets[n]
+        return dict(f.attrs), t, f["heartbeat"][()]
+
+
+def test_kill_9_at_random_times_leaves_readable_files_and_restart_completes(tmp_path):
+    rng = random.Random(20261215)
+    for trial in range(4):
+        out = tmp_path / f"run{trial}"
+        proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.output=1", "--checkpoint-every", "0.5"),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        time.sleep(rng.uniform(1.0, 4.0))
+        if proc.poll() is not None:
+            pytest.fail(f"the run ended before the kill: {proc.stderr.read()}")
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        attrs, t, heartbeat = check_consistent(out / "result.h5")
+        assert attrs["status"] == "running" and heartbeat[1] <= t[-1] + 1.0
+        done = subprocess.run(program("--restart", out, "--quiet"), capture_output=True, text=True, timeout=TIMEOUT)
+        if not (out / "checkpoint.h5").exists():                   # killed before the first one
+            assert done.returncode == 2 and "no checkpoint.h5" in done.stderr
+            continue
+        assert done.returncode == 0, done.stderr
+        attrs, t, _ = check_consistent(out / "result.h5")
+        assert attrs["status"] == "completed"
+        np.testing.assert_array_equal(t, np.arange(9801.0))         # every output, once
+        with h5py.File(out / "tether.h5", "r") as f:                # recovered, then appended
+            assert len(f["time"]) == 9801
+
+
+def test_a_live_run_beats_and_a_killed_one_does_not(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.dt=0.25", "time.output=500"),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(2.0)
+        first = check_consistent(out / "result.h5")[2]
+        time.sleep(6.0)                                       # more than the 5 s flush cadence
+        second = check_consistent(out / "result.h5")[2]
+        assert second[0] > first[0] and second[1] > first[1]  # wall clock and simulated time advance
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    attrs, _, beat = check_consistent(out / "result.h5")
+    assert attrs["status"] == "running" and time.time() - beat[0] > 0.0
+    time.sleep(1.0)
+    assert time.time() - check_consistent(out / "result.h5")[2][0] >= 1.0   # no longer beating
+
+
+def test_repeated_signals_leave_a_consistent_interrupted_result(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.output=1"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.5)
+    for _ in range(5):                                        # an impatient user, or a batch system
+        proc.send_signal(signal.SIGTERM)
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert stderr.count("tts-petsc: error:") == 1 and "--restart" in stderr and "Traceback" not in stderr
+    with h5py.File(out / "result.h5", "r") as f:              # closed cleanly: a plain open works
+        n = len(f["time"])
+        assert f.attrs["status"] == "interrupted"
+        assert all(f[name].shape[0] == n for name in ("libration/alpha", "energy/total", "cm/radius"))
+        assert f["tether/node_offset"].shape[0] == n + 1
+    with h5py.File(out / "checkpoint.h5", "r") as f:
+        assert f.attrs["outputs"] == n
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """An 8 MiB tmpfs (root can mount one here); skipped where mounting is not allowed."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a small tmpfs needs root")
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(mount)], capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    yield mount
+    subprocess.run(["umount", str(mount)], check=False)
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_full_disk_gives_one_line_exit_4_and_keeps_what_was_written(small_disk, ranks):
+    out = small_disk / "run"
+    # 400 elements, an output every step: ~70 kB an output, the disk is full after ~100 outputs.
+    scene = str(REPO / "tests" / "data" / "libration_4el.toml")
+    command = program(scene, "-o", out, "--quiet", "time.output=1", "tether.elements=400")
+    if ranks == 2:
+        command = ["mpiexec", "-n", "2", *command]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT, env=mpi_env())
+    assert done.returncode == 4, done.stderr[-2000:]
+    errors = our_errors(done.stderr, ranks)
+    assert len(errors) == 1, done.stderr[-2000:]
+    assert "disk full" in errors[0] or "No space" in errors[0]
+    attrs, t, _ = check_consistent(out / "result.h5", climbers=False)
+    assert len(t) > 10 and t[-1] < 200.0
+    assert attrs["status"] in ("failed", "running")          # "failed" when the attribute fitted
+
+
+def test_two_ranks_then_restart_on_one_rank(tmp_path):
+    """A run on 2 ranks that ends at 300 s, extended on 1 rank to 600 s, equals a 1-rank run to
+    600 s (backward Euler: to the Newton tolerance)."""
+    scene = str(REPO / "tests" / "data" / "libration_4el.toml")
+    common = ["--quiet", "-ts_type", "beuler", "time.output=10"]
+    first = subprocess.run(["mpiexec", "-n", "2", *program(scene, "-o", tmp_path / "cut", *common, "time.end=300")],
+                           capture_output=True, text=True, timeout=TIMEOUT, env=mpi_env())
+    assert first.returncode == 0, first.stderr
+    second = subprocess.run(program("--restart", tmp_path / "cut", "--quiet", "time.end=600", "-ts_type", "beuler"),
+                            capture_output=True, text=True, timeout=TIMEOUT)
+    assert second.returncode == 0, second.stderr
+    whole = subprocess.run(program(scene, "-o", tmp_path / "whole", *common, "time.end=600"),
+                           capture_output=True, text=True, timeout=TIMEOUT)
+    assert whole.returncode == 0, whole.stderr
+    with h5py.File(tmp_path / "cut" / "result.h5", "r") as a, h5py.File(tmp_path / "whole" / "result.h5", "r") as b:
+        np.testing.assert_array_equal(a["time"][()], b["time"][()])
+        assert a.attrs["mpi_size"] == 1                       # the last writer's provenance
+        alpha_a, alpha_b = a["libration/alpha"][()], b["libration/alpha"][()]
+        assert np.abs(alpha_a - alpha_b).max() <= 1e-9 * np.abs(alpha_b).max()
+        assert np.abs(alpha_b).max() > 1e-3                    # a librating tether, not a constant
+
+
+def test_solver_failure_under_mpi_ends_both_ranks_with_one_line(tmp_path):
+    done = subprocess.run(["mpiexec", "-n", "2", *program(CASE2, "-o", tmp_path / "run", "--quiet", "-snes_max_it", "1")],
+                          capture_output=True, text=True, timeout=60, env=mpi_env())
+    assert done.returncode == 3, done.stderr
+    errors = our_errors(done.stderr, 2)
+    assert len(errors) == 1 and "DIVERGED_MAX_IT" in errors[0], done.stderr
