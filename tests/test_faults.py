@@ -185,3 +185,42 @@ def test_solver_failure_under_mpi_ends_both_ranks_with_one_line(tmp_path):
     assert done.returncode == 3, done.stderr
     errors = our_errors(done.stderr, 2)
     assert len(errors) == 1 and "DIVERGED_MAX_IT" in errors[0], done.stderr
+
+
+def test_sigterm_to_an_mpi_job_stops_both_ranks_after_the_same_step(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(CASE2, "-o", out, "--quiet", "time.output=1")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=mpi_env(),
+                            start_new_session=True)
+    time.sleep(4.0)
+    assert proc.poll() is None, proc.stderr.read()
+    os.killpg(proc.pid, signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    # The ranks exit 130; Open MPI's mpiexec, signalled itself, reports 1 for the job.
+    assert proc.returncode in (130, 1), stderr[-2000:]
+    errors = our_errors(stderr, 2)
+    assert len(errors) == 1 and "interrupted at t =" in errors[0]
+    with h5py.File(out / "result.h5", "r") as f:
+        assert f.attrs["status"] == "interrupted"
+        n = len(f["time"])
+    with h5py.File(out / "checkpoint.h5", "r") as f:
+        assert f.attrs["outputs"] == n
+
+
+def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
+    """Every rank killed at once (a node lost): result.h5 and, after recover, every XDMF grid
+    readable by plain h5py."""
+    from tts_petsc.io.xdmf import recover
+    out = tmp_path / "run"
+    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(CASE2, "-o", out, "--quiet", "time.output=1")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=mpi_env(),
+                            start_new_session=True)
+    time.sleep(3.5)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    _, t, _ = check_consistent(out / "result.h5")
+    recover(out)
+    with h5py.File(out / "tether.h5", "r") as f:
+        steps = len(f["time"])
+    grids = (out / "tether.xdmf").read_text().count('GridType="Uniform"')
+    assert steps >= 1 and grids == steps and steps >= len(t) - 1

@@ -228,6 +228,13 @@ class Simulation:
         self.last_dt = self.state.time - t0
         ts.monitor(ts.getStepNumber(), self.state.time, self.U)
 
+    def _stop_agreed(self):
+        """Did any rank get a stop request?  (Signals reach the ranks at different steps: every
+        rank must stop after the same one, or one would wait for the other in a collective.)"""
+        if self.comm.size == 1:
+            return self.stop_requested
+        return bool(self.comm.tompi4py().allreduce(int(self.stop_requested)))
+
     def _output(self, hooks):
         frame = self.output_frame()
         for hook in hooks:
@@ -304,7 +311,7 @@ class Simulation:
                         hook.remesh(self, event)
                 for hook in hooks:
                     hook.after_step(self)
-                if self.stop_requested:
+                if self._stop_agreed():
                     raise KeyboardInterrupt("stop requested")
             result.status = "completed"
             self.ts.viewFromOptions("-ts_view")      # what TSSolve would do at its end
