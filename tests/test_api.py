@@ -120,3 +120,24 @@ def test_run_state_round_trip_after_remeshing():
     np.testing.assert_array_equal(back.state, state.state)
     np.testing.assert_array_equal(back.nodes.kind, state.nodes.kind)
     assert back.state[:, 6].tolist() == sorted(back.state[:, 6])        # tether order
+
+
+class PoisonAt(Hook):
+    """Puts a NaN into one velocity once the given step is done (outputs written): the next step
+    then starts from it, as from a step that diverged."""
+
+    def __init__(self, step):
+        self.at = step
+
+    def after_step(self, sim):
+        if sim.state.steps == self.at:
+            sim.U.getArray()[3] = np.nan
+
+
+def test_a_state_that_is_not_finite_stops_the_run():
+    """With -snes_type ksponly SNES never checks its residual: a NaN state would be accepted and
+    written; the run must stop with the time instead."""
+    scene = make_scene(time={"end": 10.0})
+    result = simulate(scene, options={"snes_type": "ksponly"}, hooks=[PoisonAt(3)], raise_on_failure=False)
+    assert result.status == "failed" and "not finite" in result.reason and "from t = 3 s" in result.reason
+    assert np.all(np.isfinite(result.energy_total))

@@ -224,6 +224,13 @@ class Simulation:
                 f"SNES {_reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())} after "
                 f"{snes.getIterationNumber()} Newton iterations; try a smaller time.dt, -snes_max_it 20, "
                 f"or -snes_monitor to see the residuals")
+        norm = self.U.norm()
+        if not np.isfinite(norm):
+            # A solver that does not test its own convergence (-snes_type ksponly) can accept a
+            # step whose state is NaN; no output may carry it.
+            raise SolverError(f"time step from t = {t0:.6g} s gave a state that is not finite (norm {norm}); "
+                              f"the step diverged without the solver noticing: use Newton "
+                              f"(-snes_type newtonls, the default) or a smaller time.dt")
         self.state.time = ts.getTime()
         self.last_dt = self.state.time - t0
         ts.monitor(ts.getStepNumber(), self.state.time, self.U)
