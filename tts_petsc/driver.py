@@ -40,6 +40,10 @@ from .run_state import RunState, output_due
 from .solver import create_ts, effective_options, remove_options
 
 
+#: Halvings of a time step whose Newton solve fails before the run gives up (dt / 1024).
+MAX_HALVINGS = 10
+
+
 class SolverError(RuntimeError):
     """A nonlinear or time-step solve failed; the message gives the time, the reasons, a hint."""
 
@@ -152,6 +156,7 @@ class Simulation:
         self.ts.setTime(t)
         self.ts.setSolution(self.U)
         self.ts.setErrorIfStepFails(False)
+        self._last_good = self.U.duplicate()
         owned = self.mesh.owned_nodes
         self._owned_climber_rows = np.flatnonzero(nodes.kind[owned] == CLIMBER)
 
@@ -205,25 +210,48 @@ class Simulation:
         return output_due(self.state.time, self.state.next_output, self.scene.time.dt) or self.at_end()
 
     def step(self):
-        """One time step of the TS; raises :class:`SolverError` if it fails."""
+        """One time step of ``time.dt`` (shorter only before ``time.end``); raises
+        :class:`SolverError` if it fails.
+
+        A sub-step whose Newton solve fails is rejected and retried at half the length, up to
+        :data:`MAX_HALVINGS` times, until the step is complete (slack/snap events, where the
+        tension law's kink defeats Newton); the next step starts again at ``time.dt``.  A multistep
+        method (BDF2) restarts its history at a rejected sub-step (one first-order step)."""
         ts = self.ts
         t0 = ts.getTime()
-        remaining = self.scene.time.end - t0
-        if remaining < ts.getTimeStep():
-            ts.setTimeStep(remaining)
+        dt = self.scene.time.dt
+        target = t0 + dt
+        self.U.copy(self._last_good)
+        t, halvings = t0, 0
         self.in_step = True
-        try:
-            ts.step()
-        except PETSc.Error as error:
-            raise SolverError(f"PETSc error at t = {t0:.6g} s: {error}") from error
+        while t < target - 1e-9 * dt:
+            h = min(dt / 2 ** halvings, target - t)
+            if target - (t + h) < 1e-9 * dt:
+                h = target - t                     # land on the step grid exactly
+            ts.setTimeStep(h)
+            try:
+                ts.step()
+            except PETSc.Error as error:
+                raise SolverError(f"PETSc error at t = {t:.6g} s: {error}") from error
+            if ts.getConvergedReason() < 0:
+                snes = ts.getSNES()
+                if halvings == MAX_HALVINGS:
+                    raise SolverError(
+                        f"time step from t = {t:.6g} s failed: TS {_reason_name(PETSc.TS.ConvergedReason, ts.getConvergedReason())}, "
+                        f"SNES {_reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())} after "
+                        f"{snes.getIterationNumber()} Newton iterations, also at dt = {h:.3g} s ({MAX_HALVINGS} "
+                        f"halvings); try a smaller time.dt, -snes_max_it 50, or -snes_monitor to see the residuals")
+                ts.setConvergedReason(PETSc.TS.ConvergedReason.ITERATING)
+                self._last_good.copy(self.U)           # reject: back to the last accepted state
+                ts.setTime(t)
+                ts.restartStep()                       # a multistep history may hold the failed try
+                halvings += 1
+                self.state.step_retries += 1
+                continue
+            t = ts.getTime()
+            self.U.copy(self._last_good)
         self.in_step = False
-        if ts.getConvergedReason() < 0:
-            snes = ts.getSNES()
-            raise SolverError(
-                f"time step from t = {t0:.6g} s failed: TS {_reason_name(PETSc.TS.ConvergedReason, ts.getConvergedReason())}, "
-                f"SNES {_reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())} after "
-                f"{snes.getIterationNumber()} Newton iterations; try a smaller time.dt, -snes_max_it 20, "
-                f"or -snes_monitor to see the residuals")
+        ts.setTimeStep(dt)
         norm = self.U.norm()
         if not np.isfinite(norm):
             # A solver that does not test its own convergence (-snes_type ksponly) can accept a
@@ -342,7 +370,7 @@ class Simulation:
         result.remesh_events = list(state.remesh_events)
         result.figures.update(wall_time=result.wall_time, steps=state.steps,
                               newton_iterations=state.newton_iterations,
-                              remesh_events=len(state.remesh_events))
+                              remesh_events=len(state.remesh_events), step_retries=state.step_retries)
         for hook in hooks:
             hook.finish(self, result)
 

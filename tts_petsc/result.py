@@ -97,6 +97,9 @@ class Result:
         """One line: status, steps, Newton iterations, remesh events, wall time."""
         events = self.remesh_events
         divides = sum(e["kind"] == "divide" for e in events)
-        text = (f"{self.status}: {self.steps} steps, {self.newton_iterations} Newton iterations, "
+        retries = self.figures.get("step_retries", 0)
+        text = (f"{self.status}: {self.steps} steps"
+                + (f" ({retries} sub-steps rejected and retried shorter)" if retries else "")
+                + f", {self.newton_iterations} Newton iterations, "
                 f"{len(events)} remesh events ({divides} divides), {self.wall_time:.2f} s wall")
         return text + (f"; {self.reason}" if self.reason else "")

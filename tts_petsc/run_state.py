@@ -54,6 +54,8 @@ class RunState:
         after the start or a rebuild of the mesh.
     steps, newton_iterations, linear_iterations : int
         Counters since t = 0.
+    step_retries : int
+        Sub-steps rejected (a failed Newton solve) and retried at half the length.
     next_output : float
         Time of the next output, s (the output cursor); ``outputs`` written so far.
     energy_initial : float or None
@@ -72,13 +74,14 @@ class RunState:
     steps: int = 0
     newton_iterations: int = 0
     linear_iterations: int = 0
+    step_retries: int = 0
     next_output: float = 0.0
     outputs: int = 0
     energy_initial: float | None = None
     remesh_events: list = field(default_factory=list)
 
     _SCALARS = ("time", "omega", "drive_work", "steps", "newton_iterations", "linear_iterations",
-                "next_output", "outputs")
+                "step_retries", "next_output", "outputs")
 
     def to_arrays(self) -> dict:
         """A flat dict of numpy arrays and numbers (an HDF5 group holds it as datasets);
@@ -118,6 +121,7 @@ class RunState:
                               if k.startswith("prescribed_start/")},
             drive_work=float(arrays["drive_work"]), drive_power=optional(arrays["drive_power"]),
             steps=int(arrays["steps"]), newton_iterations=int(arrays["newton_iterations"]),
-            linear_iterations=int(arrays["linear_iterations"]), next_output=float(arrays["next_output"]),
+            linear_iterations=int(arrays["linear_iterations"]),
+            step_retries=int(arrays.get("step_retries", 0)), next_output=float(arrays["next_output"]),
             outputs=int(arrays["outputs"]), energy_initial=optional(arrays["energy_initial"]),
             remesh_events=events)
