@@ -114,9 +114,10 @@ def test_run_state_round_trip_after_remeshing():
     state = sim.run_state()
     assert len(state.remesh_events) == 2 and state.state.shape == (state.nodes.count, 9)
     back = RunState.from_arrays(state.to_arrays())
-    for name in ("time", "omega", "drive_work", "drive_power", "steps", "newton_iterations", "next_output",
+    for name in ("time", "omega", "drive_work", "steps", "newton_iterations", "next_output",
                  "outputs", "energy_initial", "remesh_events"):
         assert getattr(back, name) == getattr(state, name), name
+    np.testing.assert_array_equal(back.drive_left, state.drive_left)
     np.testing.assert_array_equal(back.state, state.state)
     np.testing.assert_array_equal(back.nodes.kind, state.nodes.kind)
     assert back.state[:, 6].tolist() == sorted(back.state[:, 6])        # tether order

@@ -159,6 +159,7 @@ class Simulation:
         self._last_good = self.U.duplicate()
         owned = self.mesh.owned_nodes
         self._owned_climber_rows = np.flatnonzero(nodes.kind[owned] == CLIMBER)
+        self._owned_climber_numbers = nodes.climber[owned][self._owned_climber_rows]
 
     # -- views of the state ----------------------------------------------------------------------
     def rotating_state(self):
@@ -177,11 +178,16 @@ class Simulation:
         self.state.state = self.absolute_state()
         return self.state
 
-    def drive_power(self):
-        """sum_j lambda_j w_j over the climbers (W), reduced over ranks."""
+    def climber_drive(self):
+        """(q, 2) array: drive force lambda_j (N) and material rate w_j (m/s) of each climber,
+        by climber number, on every rank."""
+        out = np.zeros((len(self.scene.climbers), 2))
         arr = self.U.getArray(readonly=True).reshape(-1, 9)[self._owned_climber_rows]
-        local = float((arr[:, LAMBDA_DOF] * arr[:, W_DOF]).sum())
-        return self.comm.tompi4py().allreduce(local)
+        out[self._owned_climber_numbers] = arr[:, [LAMBDA_DOF, W_DOF]]
+        if self.comm.size > 1:
+            from mpi4py import MPI
+            self.comm.tompi4py().Allreduce(MPI.IN_PLACE, out)
+        return out
 
     def output_frame(self):
         """The diagnostics of README "Outputs" now, on rank 0 (None on other ranks)."""
@@ -291,7 +297,7 @@ class Simulation:
         event = {"time": t, "kind": action.kind, "material_coordinate": action.material,
                  "energy_before": before, "energy_after": after, "nodes_after": nodes.count}
         self.state.remesh_events.append(event)
-        self.state.drive_power = None
+        self.state.drive_left = None
         return event
 
     def default_hooks(self, output_dir=None, progress=True, keep_frames=False, checkpoint_seconds=60.0,

@@ -105,15 +105,38 @@ class SolverStatistics(Hook):
 
 
 class DriveWork(Hook):
-    """Integrates the climbers' drive power sum_j lambda_j w_j over each step (trapezoid) into
-    ``sim.state.drive_work``: the right-hand side of the energy balance."""
+    """Integrates the climbers' drive power sum_j lambda_j w_j over each step into
+    ``sim.state.drive_work``: the right-hand side of the energy balance dE/dt = sum_j lambda_j w_j.
+
+    Trapezoid, except for a climber whose speed jumps inside the step (a constant-speed profile
+    starting after a delay, or arriving): the step's drive force is then dominated by the
+    impulse spread over the step (:func:`tts_petsc.physics.profiles.impulse_acceleration`), whose
+    work is the impulse times the mean of the rates before and after the jump, so that step
+    counts h lambda_{n+1} (w_n + w_{n+1}) / 2.  (The trapezoid would weight the impulse by the
+    rate after the jump alone: zero at an arrival, and the balance would miss the energy the stop
+    takes out, without converging as dt -> 0.)"""
+
+    def __init__(self):
+        self._jumps = None
+
+    def start(self, sim):
+        from .physics.profiles import velocity_jumps
+        self._jumps = [velocity_jumps(c) for c in sim.scene.climbers]
 
     def step(self, sim):
+        from .physics.profiles import jump_in_step
         state = sim.state
-        power = sim.drive_power()
-        left = state.drive_power if state.drive_power is not None else power
-        state.drive_work += 0.5 * sim.last_dt * (left + power)
-        state.drive_power = power
+        right = sim.climber_drive()
+        left = state.drive_left if state.drive_left is not None else right
+        h, t = sim.last_dt, state.time
+        left_power, right_power = left[:, 0] * left[:, 1], right[:, 0] * right[:, 1]
+        work = 0.5 * h * (left_power.sum() + right_power.sum())
+        for j, jumps in enumerate(self._jumps):
+            if any(jump_in_step(tj, side, t, h) for tj, _, side in jumps):
+                work += 0.5 * h * right[j, 0] * (left[j, 1] + right[j, 1]) \
+                    - 0.5 * h * (left_power[j] + right_power[j])
+        state.drive_work += work
+        state.drive_left = right
 
 
 class Progress(Hook):

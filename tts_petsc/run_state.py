@@ -49,9 +49,9 @@ class RunState:
         circular path (``fixed = true``), m.
     drive_work : float
         Work of the climbers' drive forces since t = 0, sum_j int lambda_j w_j dt, J.
-    drive_power : float or None
-        Drive power at the end of the last step (left end of the next trapezoid), W; None right
-        after the start or a rebuild of the mesh.
+    drive_left : (q, 2) array or None
+        Drive force (N) and material rate (m/s) of each climber at the end of the last step (the
+        left end of the next step's work), None right after the start or a rebuild of the mesh.
     steps, newton_iterations, linear_iterations : int
         Counters since t = 0.
     step_retries : int
@@ -70,7 +70,7 @@ class RunState:
     omega: float
     prescribed_start: dict = field(default_factory=dict)
     drive_work: float = 0.0
-    drive_power: float | None = None
+    drive_left: np.ndarray | None = None
     steps: int = 0
     newton_iterations: int = 0
     linear_iterations: int = 0
@@ -87,7 +87,8 @@ class RunState:
         """A flat dict of numpy arrays and numbers (an HDF5 group holds it as datasets);
         ``RunState.from_arrays(s.to_arrays())`` equals ``s``.  None is stored as NaN."""
         out = {name: getattr(self, name) for name in self._SCALARS}
-        out["drive_power"] = np.nan if self.drive_power is None else self.drive_power
+        if self.drive_left is not None:
+            out["drive_left"] = np.asarray(self.drive_left, float)
         out["energy_initial"] = np.nan if self.energy_initial is None else self.energy_initial
         out.update({f"nodes/{k}": v for k, v in self.nodes.to_arrays().items()})
         if self.state is not None:
@@ -119,7 +120,8 @@ class RunState:
             omega=float(arrays["omega"]),
             prescribed_start={k.split("/", 1)[1]: np.asarray(v, float) for k, v in arrays.items()
                               if k.startswith("prescribed_start/")},
-            drive_work=float(arrays["drive_work"]), drive_power=optional(arrays["drive_power"]),
+            drive_work=float(arrays["drive_work"]),
+            drive_left=None if "drive_left" not in arrays else np.asarray(arrays["drive_left"], float),
             steps=int(arrays["steps"]), newton_iterations=int(arrays["newton_iterations"]),
             linear_iterations=int(arrays["linear_iterations"]),
             step_retries=int(arrays.get("step_retries", 0)), next_output=float(arrays["next_output"]),

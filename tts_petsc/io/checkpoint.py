@@ -25,7 +25,7 @@ import numpy as np
 from ..run_state import RunState
 from ..scene import SceneError
 
-FORMAT = 1
+FORMAT = 2          #: 2: per-climber drive state (drive_left) instead of a summed power
 NAME = "checkpoint.h5"
 
 

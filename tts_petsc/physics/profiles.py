@@ -67,12 +67,19 @@ def velocity_jumps(climber):
     return jumps
 
 
+def jump_in_step(tj, side, t, h):
+    """Does the jump at tj (``side`` as in :func:`velocity_jumps`) fall in the step of length h
+    ending at t?  (A delayed start at a step's end belongs to that step; an arrival at a step's
+    start to the step after it, since the path keeps its old speed at the arrival time.)"""
+    return (t - h < tj <= t) if side == "right" else (t - h <= tj < t)
+
+
 def impulse_acceleration(jumps, t, h):
     """Acceleration (m/s^2) that spreads the velocity jumps inside the step ending at t, of
     length h, over that step (what backward Euler does with a jump; first order at that step)."""
     a = 0.0
     for tj, dv, side in jumps:
-        if (t - h < tj <= t) if side == "right" else (t - h <= tj < t):
+        if jump_in_step(tj, side, t, h):
             a += dv / h
     return a
 
