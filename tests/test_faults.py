@@ -45,6 +45,24 @@ def our_errors(stderr, ranks):
     return errors
 
 
+def kill_everything_writing(proc, out):
+    """SIGKILL mpiexec's process group and every process whose command line names ``out``
+    (Open MPI may start the ranks outside mpiexec's group), and wait until none is left."""
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    for _ in range(100):
+        found = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
+        if not found:
+            return
+        for pid in found:
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        time.sleep(0.1)
+    raise AssertionError(f"processes writing {out} survived SIGKILL")
+
+
 def check_consistent(path, climbers=True):
     """Readable; every per-output dataset holds at least len(/time) rows, /time strictly
     increasing and finite (no garbage rows), the committed rows finite.  Returns (file attrs, time)."""
@@ -216,8 +234,7 @@ def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=mpi_env(),
                             start_new_session=True)
     time.sleep(3.5)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=30)
+    kill_everything_writing(proc, out)
     _, t, _ = check_consistent(out / "result.h5")
     recover(out)
     with h5py.File(out / "tether.h5", "r") as f:
