@@ -34,3 +34,20 @@ def test_slack_tether_released_horizontal_swings_and_snaps_to_60_s(integrator):
     assert max(reach) <= 1000.0 * np.sqrt(1.0 + 2.0 * strain) * (1 + 1e-9)
     assert min(f["tether/element_tension"].min() for f in result.frames) >= 0.0
     print(result.summary())
+
+
+def test_steps_too_long_for_the_libration_are_warned_about():
+    from scenes import make_scene
+    quiet = simulate(make_scene(time={"end": 200.0, "dt": 1.0}))
+    assert quiet.warnings == []
+    coarse = simulate(make_scene(time={"end": 1000.0, "dt": 100.0}))
+    assert coarse.status == "completed"
+    assert any("libration" in w for w in coarse.warnings), coarse.warnings
+
+
+def test_a_dissipating_integrator_is_warned_about():
+    """Backward Euler on the swinging tether loses a large part of the energy it releases."""
+    scene = scene_from_dict(dict(SWING, tether={"length": 1000.0, "elements": 20},
+                                 time={"end": 10.0, "dt": 0.05, "output": 0.5}))
+    result = simulate(scene)
+    assert any("energy balance is off" in w for w in result.warnings), result.warnings

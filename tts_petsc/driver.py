@@ -205,6 +205,10 @@ class Simulation:
     def provenance(self) -> dict:
         return monitors.provenance(self.scene, self.options, __version__, git_revision(), self.comm.size)
 
+    def prescribed_body_moves(self):
+        """A ``fixed`` body on a circular orbit: its constraint does work (energy balance moot)."""
+        return bool(self.state.prescribed_start) and self.gravity.orbiting
+
     def print(self, text):
         PETSc.Sys.Print(text, comm=self.comm)
 
@@ -309,7 +313,7 @@ class Simulation:
             hooks.append(monitors.Progress())
         if self.scene.remesh is not None:
             hooks.append(monitors.RemeshPlanner())
-        hooks += [monitors.Series(keep_frames), monitors.EnergyBalance()]
+        hooks += [monitors.Series(keep_frames), monitors.EnergyBalance(), monitors.AccuracyWatch()]
         if output_dir is not None:
             files = monitors.OutputFiles(output_dir, statistics, resume=resume)
             hooks.append(files)

@@ -177,8 +177,9 @@ class EnergyBalance(Hook):
     """Tracks the energy balance total - total(0) = drive_work at output times (rank 0) and
     reports its largest residual among the run's figures (``energy_residual_max``, J, and the
     energy scale it is measured against, ``energy_scale``: the largest of the drive work and of
-    the kinetic and strain energy changes).  Not meaningful with a prescribed (``fixed``) body,
-    whose constraint does work: the figure is then NaN."""
+    the kinetic and strain energy changes).  Not meaningful with a prescribed (``fixed``) body
+    that moves (on its orbit), whose constraint does work: the figure is then NaN (a body fixed
+    under uniform gravity does no work)."""
 
     def __init__(self):
         self.residual_max = 0.0
@@ -195,9 +196,85 @@ class EnergyBalance(Hook):
         self.scale = max(self.scale, abs(float(frame["energy/drive_work"])))
 
     def finish(self, sim, result):
-        prescribed = sim.scene.main.fixed or sim.scene.sub.fixed
-        result.figures["energy_residual_max"] = float("nan") if prescribed else self.residual_max
+        result.figures["energy_residual_max"] = float("nan") if sim.prescribed_body_moves() else self.residual_max
         result.figures["drive_work"] = float(sim.state.drive_work)
+        result.figures["energy_scale"] = self.scale
+
+
+class AccuracyWatch(Hook):
+    """Warns (one line each, printed once and kept in ``result.warnings`` and ``result.h5``'s
+    ``warnings`` attribute) when the run's own figures say its answer is poor:
+
+    * ``time.dt`` above 1/50 of the libration period (in orbit 2 pi / (sqrt(3) omega), the
+      in-plane pitch of a gravity-gradient-stabilised tether; under uniform gravity the pendulum
+      2 pi sqrt(L / g)): implicit steps damp and slow the libration (Case 2 at dt = 100 s keeps
+      half its amplitude);
+    * ``time.dt`` above half the transverse period 2 l / c of the shortest taut segment
+      (c = sqrt(T / rho A), the wave speed of NOTES): its oscillation is not resolved, and the
+      implicit step damps it;
+    * the energy balance residual |E - E0 - W| above :attr:`ENERGY_FRACTION` of the energy
+      scale (the largest |W| and |E - E0| so far), once it is above the round-off of the total
+      energy (1e-12 of it); not with a prescribed body that moves (in orbit), whose constraint
+      does work."""
+
+    LIBRATION_STEPS = 50
+    ENERGY_FRACTION = 0.01
+
+    def __init__(self):
+        self.warnings = []
+        self._said = set()
+        self._scale = 0.0
+
+    def warn(self, sim, kind, text):
+        if kind in self._said:
+            return
+        self._said.add(kind)
+        self.warnings.append(text)
+        sim.print(f"tts-petsc: warning: {text}")
+
+    def start(self, sim):
+        scene = sim.scene
+        if sim.gravity.orbiting:
+            period = 2.0 * np.pi / (np.sqrt(3.0) * sim.state.omega)
+            what = "the in-plane libration period 2 pi / (sqrt(3) omega)"
+        else:
+            period = 2.0 * np.pi * np.sqrt(scene.tether.length / max(scene.gravity.g, 1e-30))
+            what = "the pendulum period 2 pi sqrt(L / g)"
+        if scene.time.dt > period / self.LIBRATION_STEPS:
+            self.warn(sim, "libration", f"time.dt = {scene.time.dt:g} s is above 1/{self.LIBRATION_STEPS} of "
+                      f"{what} = {period:.4g} s: the implicit steps damp and slow the libration; "
+                      f"time.dt <= {period / self.LIBRATION_STEPS:.3g} s resolves it")
+
+    def output(self, sim, frame):
+        if frame is None:
+            return
+        tension = frame["tether/element_tension"]
+        lengths = np.diff(frame["tether/material_coordinate"])
+        taut = tension > 0.0
+        if taut.any():
+            mu_l = sim.scene.tether.linear_density
+            periods = 2.0 * lengths[taut] * np.sqrt(mu_l / tension[taut])
+            k = int(np.argmin(periods))
+            if sim.scene.time.dt > 0.5 * periods[k]:
+                self.warn(sim, "transverse", f"at t = {sim.state.time:g} s the shortest taut segment "
+                          f"({lengths[taut][k]:.4g} m at {tension[taut][k]:.4g} N) oscillates with a period of "
+                          f"{periods[k]:.3g} s, under 2 time.dt = {2 * sim.scene.time.dt:g} s: the implicit "
+                          f"steps damp that oscillation instead of following it")
+        if sim.prescribed_body_moves() or sim.state.energy_initial is None:
+            return
+        change = abs(frame["energy/total"] - sim.state.energy_initial)
+        work = abs(frame["energy/drive_work"])
+        self._scale = max(self._scale, change, work)
+        residual = abs(frame["energy/total"] - sim.state.energy_initial - frame["energy/drive_work"])
+        floor = 1e-12 * abs(frame["energy/total"])
+        if residual > max(self.ENERGY_FRACTION * self._scale, floor):
+            self.warn(sim, "energy", f"at t = {sim.state.time:g} s the energy balance is off by "
+                      f"{residual:.3g} J, over {100 * self.ENERGY_FRACTION:g} % of the energy exchanged "
+                      f"({self._scale:.3g} J): the integrator dissipates or the steps are too long; "
+                      f"a smaller time.dt or -ts_type bdf -ts_bdf_order 2 reduces it")
+
+    def finish(self, sim, result):
+        result.warnings = list(self.warnings)
 
 
 class Series(Hook):
@@ -333,7 +410,7 @@ class OutputFiles(Hook):
             if self._failure is None:
                 writer.write_steps(self.statistics.take())
                 writer.write_remesh(state.remesh_events)
-                writer.set(**attributes)
+                writer.set(**attributes, warnings=json.dumps(result.warnings))
             else:                    # no new rows after a failed write: only the status, if it fits
                 for key, value in attributes.items():
                     writer.file.attrs[key] = value

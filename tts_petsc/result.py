@@ -44,6 +44,8 @@ class Result:
     wall_time : float
         s.
     remesh_events : list of dict
+    warnings : list of str
+        What the run found doubtful about its own answer (monitors.AccuracyWatch).
     """
 
     status: str
@@ -58,6 +60,7 @@ class Result:
     linear_iterations: int = 0
     wall_time: float = 0.0
     remesh_events: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
