@@ -51,3 +51,67 @@ def test_a_dissipating_integrator_is_warned_about():
                                  time={"end": 10.0, "dt": 0.05, "output": 0.5}))
     result = simulate(scene)
     assert any("energy balance is off" in w for w in result.warnings), result.warnings
+
+
+def case2(**changes):
+    from scenes import CASE2
+    data = {k: (dict(v) if isinstance(v, dict) else list(v) if isinstance(v, list) else v) for k, v in CASE2.items()}
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key].update(value)
+        else:
+            data[key] = value
+    data.setdefault("petsc", {"ts_type": "bdf", "ts_bdf_order": 2})
+    return scene_from_dict(data)
+
+
+def balance(result):
+    """Largest |E - E0 - W| over the run, J."""
+    return float(np.abs(result.energy_total - result.energy_total[0] - result.drive_work).max())
+
+
+@pytest.mark.parametrize("factor", [1e-3, 1e3])
+def test_very_soft_and_very_stiff_tethers(factor):
+    """Young's modulus x1e-3 (strain ~0.1: a rubber band) and x1e3 (axial period 1e-3 s, far below
+    dt): the run completes, tensions stay >= 0 and the balance closes to a small part of the work."""
+    result = simulate(case2(tether={"youngs_modulus": 72e9 * factor}, time={"end": 300.0}), keep_frames=True)
+    assert result.status == "completed"
+    assert min(f["tether/element_tension"].min() for f in result.frames) >= 0.0
+    strain = max(f["tether/element_strain"].max() for f in result.frames)
+    assert (strain > 0.05) if factor < 1 else (strain < 1e-6)
+    assert balance(result) < 0.01 * abs(result.drive_work[-1]) + 1e-3
+
+
+def test_fast_climber_to_a_metre_from_the_satellite_with_remeshing():
+    """100 m/s over 9,899 m to 1 m from the main satellite, remeshed every 1 km: the run completes
+    past the arrival with the climber at rest where its path ends, and either the energy balance
+    closes or the run says it does not.  (It does not: as the element between the satellite and
+    the climber shrinks below ~10 m its axial and transverse periods fall far below dt, and the
+    drive force swings to tens of kN; README "Model notes", open.  The fixed-mesh run of the
+    same climber closes to 0.1 J.)"""
+    climber = {"mass": 100.0, "start": 9900.0, "direction": "up", "speed": 100.0, "distance": 9899.0,
+               "profile": "start-stop", "tau": 0.3}
+    scene = case2(tether={"elements": 10}, climbers=[climber], time={"end": 160.0, "dt": 0.1, "output": 1.0},
+                  remesh={"standard_length": 1000.0, "max_length": 1650.0, "min_length": 490.0})
+    result = simulate(scene)
+    assert result.status == "completed" and len(result.remesh_events) > 5
+    np.testing.assert_allclose(result.climber_material_coordinate[-10:, 0], 1.0, atol=1e-9)
+    assert np.all(np.isfinite(result.alpha))
+    closes = balance(result) < 0.02 * abs(result.drive_work).max()
+    assert closes or any("energy balance is off" in w for w in result.warnings), result.warnings
+
+
+def test_ten_climbers_keep_their_order_and_the_balance():
+    """Ten climbers queued 50 m apart (start-stop, 2 m/s, delays 30 s apart) over a remeshed
+    tether: lines in tether order, every climber arrives, the balance closes."""
+    climbers = [{"mass": 10.0, "start": 9500.0 + 50.0 * j, "direction": "up", "speed": 2.0,
+                 "distance": 2000.0 - 50.0 * j, "profile": "start-stop", "tau": 0.5, "delay": 30.0 * j}
+                for j in range(10)]
+    scene = case2(tether={"elements": 10}, climbers=climbers, time={"end": 1900.0, "dt": 1.0, "output": 10.0},
+                  remesh={"standard_length": 1000.0, "max_length": 1650.0, "min_length": 490.0})
+    result = simulate(scene)
+    assert result.status == "completed" and result.alpha.shape[1] == 11
+    p = result.climber_material_coordinate
+    assert np.all(np.diff(p, axis=1) > 0)                      # never touch, never pass
+    np.testing.assert_allclose(p[-1], [c.end for c in scene.climbers], atol=1e-9)
+    assert balance(result) < 0.01 * abs(result.drive_work).max()
