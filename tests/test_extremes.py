@@ -54,15 +54,10 @@ def test_a_dissipating_integrator_is_warned_about():
 
 
 def case2(**changes):
-    from scenes import CASE2
-    data = {k: (dict(v) if isinstance(v, dict) else list(v) if isinstance(v, list) else v) for k, v in CASE2.items()}
-    for key, value in changes.items():
-        if isinstance(value, dict) and isinstance(data.get(key), dict):
-            data[key].update(value)
-        else:
-            data[key] = value
-    data.setdefault("petsc", {"ts_type": "bdf", "ts_bdf_order": 2})
-    return scene_from_dict(data)
+    """The Case 2 test scene (tests/scenes.py) with BDF2 unless the changes name solver options."""
+    from scenes import make_scene
+    changes.setdefault("petsc", {"ts_type": "bdf", "ts_bdf_order": 2})
+    return make_scene(**changes)
 
 
 def balance(result):

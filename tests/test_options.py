@@ -49,7 +49,7 @@ def refusal(options, command_line, scene=None, capfd=None):
     return message
 
 
-def accepted(options, command_line, scene=None):
+def assert_accepted(options, command_line, scene=None):
     for key, value in command_line.items():
         options.setValue(key, value)
     sim = Simulation(scene or make_scene(time={"end": 3.0, "dt": 1.0}))
@@ -149,12 +149,12 @@ def test_all_unused_options_are_named(options):
 
 
 def test_allow_unused_options_switches_the_check_off(options):
-    accepted(options, {"ts_typo": "bdf", solver.ALLOW_UNUSED: None})
+    assert_accepted(options, {"ts_typo": "bdf", solver.ALLOW_UNUSED: None})
 
 
 def test_scene_option_of_a_type_the_command_line_replaced_is_a_note(options, capfd):
     solver._noted.clear()              # printed once per process: earlier tests may have seen it
-    accepted(options, {"ts_type": "beuler"}, with_petsc(ts_type="bdf", ts_bdf_order=2))
+    assert_accepted(options, {"ts_type": "beuler"}, with_petsc(ts_type="bdf", ts_bdf_order=2))
     out, _ = capfd.readouterr()
     assert "note: petsc.ts_bdf_order = '2' (the scene's [petsc] table)" in out
 
@@ -178,7 +178,7 @@ def test_options_read_outside_the_set_up_are_not_refused(names):
 
 def test_types_petsc4py_does_not_list_are_left_to_petsc(options):
     # Registered in PETSc 3.18, missing from petsc4py's SNES.Type: PETSc decides, not a list.
-    accepted(options, {"snes_type": "newtontrdc"})
+    assert_accepted(options, {"snes_type": "newtontrdc"})
 
 
 @pytest.mark.skipif(PETSc.Sys.hasExternalPackage("spai"), reason="this PETSc has SPAI")
@@ -188,7 +188,7 @@ def test_type_of_a_missing_package_says_so(options):
 
 
 def test_options_read_by_the_objects_count_as_read(options):
-    accepted(options, {"ts_monitor": None, "snes_monitor": None, "ksp_monitor": None,
+    assert_accepted(options, {"ts_monitor": None, "snes_monitor": None, "ksp_monitor": None,
                        "snes_lag_jacobian": "2", "snes_ksp_ew": None,
                        "pc_factor_mat_ordering_type": "nd", "ts_max_snes_failures": "2"})
 
@@ -278,7 +278,7 @@ def test_contradiction_from_the_scene_names_the_scene_key(options):
     {"ts_type": "theta", "ts_theta_theta": "1"}, {"ts_type": "cn"}, {"ts_adapt_type": "none"},
 ])
 def test_supported_integrators_are_accepted(options, command_line):
-    accepted(options, command_line)
+    assert_accepted(options, command_line)
 
 
 # --------------------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ def edited(*edits):
     return data
 
 
-def refused(data, key, *fragments):
+def assert_refused(data, key, *fragments):
     with pytest.raises(SceneError) as info:
         scene_from_dict(data)
     message = str(info.value)
@@ -46,22 +46,22 @@ def climber(**changes):
 
 
 def test_orbit_radius_below_the_tether_length_is_refused():
-    refused(edited((("orbit", "radius"), 9000.0)), "orbit.radius", "must exceed the tether length")
+    assert_refused(edited((("orbit", "radius"), 9000.0)), "orbit.radius", "must exceed the tether length")
 
 
 def test_orbit_radius_where_gravity_would_tear_the_tether_is_refused():
     # 20 km: the gravity gradient would stretch the 10 km tether by ~1e4 (the static
     # equilibrium then fails with "nodes out of order"); the message gives the smallest radius.
-    message = refused(edited((("orbit", "radius"), 2e4)), "orbit.radius", "at least")
+    message = assert_refused(edited((("orbit", "radius"), 2e4)), "orbit.radius", "at least")
     r_min = float(message.split("at least ")[1].split(" m")[0])
     scene_from_dict(edited((("orbit", "radius"), 1.01 * r_min)))
-    refused(edited((("orbit", "radius"), 0.99 * r_min)), "orbit.radius")
+    assert_refused(edited((("orbit", "radius"), 0.99 * r_min)), "orbit.radius")
 
 
 def test_orbit_radius_where_round_off_swamps_the_strain_is_refused():
     # 1e10 m: the gravity-gradient strain (~1e-13) is 1e3 times below the round-off strain of
     # positions at that radius; the static equilibrium fails ("nodes out of order").
-    message = refused(edited((("orbit", "radius"), 1e10)), "orbit.radius", "round-off",
+    message = assert_refused(edited((("orbit", "radius"), 1e10)), "orbit.radius", "round-off",
                       "at most")
     r_max = float(message.split("at most ")[1].split(" m")[0])
     assert 1e8 < r_max < 1e9
@@ -71,15 +71,15 @@ def test_orbit_radius_where_round_off_swamps_the_strain_is_refused():
 def test_orbit_radius_bound_counts_the_shortest_element():
     # Climbers queued 20 m apart make 20 m elements: the round-off bound is lower.
     queued = [dict(CASE2["climbers"][0], start=9900.0 - 20.0 * j, distance=9000.0) for j in range(3)]
-    one = refused(edited((("orbit", "radius"), 1e10)), "orbit.radius")
-    three = refused(edited((("orbit", "radius"), 1e10), (("climbers",), queued)), "orbit.radius")
+    one = assert_refused(edited((("orbit", "radius"), 1e10)), "orbit.radius")
+    three = assert_refused(edited((("orbit", "radius"), 1e10), (("climbers",), queued)), "orbit.radius")
     bound = lambda m: float(m.split("at most ")[1].split(" m")[0])
     assert bound(three) < 0.8 * bound(one)      # (20 m / 100 m) ** (1/4) = 0.67, masses aside
 
 
 def test_uniform_gravity_that_would_tear_the_tether_is_refused():
     data = edited((("gravity",), {"model": "uniform", "g": 1e4}))
-    refused(data, "gravity.g", "at most")
+    assert_refused(data, "gravity.g", "at most")
 
 
 # --------------------------------------------------------------------------------------------
@@ -90,7 +90,7 @@ def test_uniform_gravity_that_would_tear_the_tether_is_refused():
 @pytest.mark.parametrize("start", [L - 1e-9, 1e-9, L - 0.5e-6 * L])      # the bound: 1e-6 L
 def test_climber_starting_next_to_a_satellite_is_refused(start):
     data = edited((("climbers",), climber(start=start, distance=start / 2, direction="up")))
-    refused(data, "climbers[0].start", "satellite", "1e-06 L")
+    assert_refused(data, "climbers[0].start", "satellite", "1e-06 L")
 
 
 @pytest.mark.parametrize("distance", [9900.0 - 1e-9, 9900.0])       # 1 nm short of p = 0, p = 0
@@ -100,12 +100,12 @@ def test_climber_path_ending_on_or_next_to_a_satellite_is_refused(distance, reme
     if remesh:
         data["tether"]["elements"] = 10
         data["remesh"] = dict(REMESH)
-    refused(data, "climbers[0].distance", "main satellite", "would vanish")
+    assert_refused(data, "climbers[0].distance", "main satellite", "would vanish")
 
 
 def test_climber_path_ending_on_the_sub_satellite_is_refused():
     data = edited((("climbers",), climber(start=100.0, direction="down", distance=9900.0)))
-    refused(data, "climbers[0].distance", "0 m from the sub satellite")
+    assert_refused(data, "climbers[0].distance", "0 m from the sub satellite")
 
 
 def test_climber_stopping_at_the_minimum_gap_is_accepted():
@@ -116,18 +116,18 @@ def test_climber_stopping_at_the_minimum_gap_is_accepted():
 def test_climbers_a_nanometre_apart_are_refused():
     pair = [dict(CASE2["climbers"][0], start=5000.0, distance=1000.0),
             dict(CASE2["climbers"][0], start=5000.0 + 1e-9, distance=1000.0)]
-    refused(edited((("climbers",), pair)), "climbers[1].start", "apart")
+    assert_refused(edited((("climbers",), pair)), "climbers[1].start", "apart")
 
 
 def test_climber_faster_than_the_axial_wave_is_refused():
     wave = math.sqrt(72e9 / 1440.0)
-    refused(edited((("climbers",), climber(speed=1e4))), "climbers[0].speed", f"{wave:.6g} m/s")
+    assert_refused(edited((("climbers",), climber(speed=1e4))), "climbers[0].speed", f"{wave:.6g} m/s")
     scene_from_dict(edited((("climbers",), climber(speed=0.9 * wave))))
 
 
 @pytest.mark.parametrize("tau", [0.0, -0.1, 1.5])
 def test_tau_out_of_range_is_refused_for_a_constant_profile_too(tau):
-    refused(edited((("climbers",), climber(profile="constant", tau=tau))), "climbers[0].tau")
+    assert_refused(edited((("climbers",), climber(profile="constant", tau=tau))), "climbers[0].tau")
 
 
 def test_tau_in_range_with_a_constant_profile_is_accepted():
@@ -141,9 +141,9 @@ def test_tau_in_range_with_a_constant_profile_is_accepted():
 
 def test_element_counts_beyond_memory_are_refused():
     no_climber = edited((("climbers",), []))
-    refused(edited((("climbers",), []), (("tether", "elements"), 10 ** 7)), "tether.elements",
+    assert_refused(edited((("climbers",), []), (("tether", "elements"), 10 ** 7)), "tether.elements",
             "500,000", "24 GiB")
-    refused(edited((("climbers",), []), (("tether", "elements"), 10 ** 30)), "tether.elements")
+    assert_refused(edited((("climbers",), []), (("tether", "elements"), 10 ** 30)), "tether.elements")
     # The static-equilibrium start is linear in memory: no lower limit for it.
     data = copy.deepcopy(no_climber)
     data["tether"]["elements"] = 30_000
@@ -152,7 +152,7 @@ def test_element_counts_beyond_memory_are_refused():
 
 @pytest.mark.parametrize("dt, output", [(1.0, 2.5), (1.0, 1.5), (0.3, 1.0)])
 def test_output_interval_not_a_multiple_of_the_step_is_refused(dt, output):
-    refused(edited((("time", "dt"), dt), (("time", "output"), output)), "time.output",
+    assert_refused(edited((("time", "dt"), dt), (("time", "output"), output)), "time.output",
             "multiple of time.dt")
 
 
@@ -163,7 +163,7 @@ def test_output_interval_a_multiple_of_the_step_is_accepted(dt, output):
 
 
 def test_more_steps_than_the_time_stepper_allows_are_refused():
-    refused(edited((("time", "dt"), 1e-6), (("time", "end"), 1e4), (("time", "output"), 1e-6)),
+    assert_refused(edited((("time", "dt"), 1e-6), (("time", "end"), 1e4), (("time", "output"), 1e-6)),
             "time.dt", "1e+09")
 
 
@@ -176,12 +176,12 @@ def test_limits_hold_for_scene_files_and_overrides(tmp_path):
 
 
 def test_end_time_not_a_multiple_of_the_step_shortens_the_last_steps():
-    """time.end = 10.5 s with dt = 1 s: PETSc's MATCHSTEP takes the last 1.5 s as two steps of
-    0.75 s; the last output is at time.end."""
+    """time.end = 10.5 s with dt = 1 s: ten steps on the grid (an output at each), then one step
+    of 0.5 s to end on time.end, the last output."""
     from tts_petsc.driver import simulate
     data = edited((("time",), {"end": 10.5, "dt": 1.0, "output": 1.0}))
     result = simulate(scene_from_dict(data), keep_frames=True)
     assert result.status == "completed"
     assert result.times[-1] == pytest.approx(10.5, abs=1e-12)
-    assert list(result.times[:-1]) == [float(k) for k in range(10)]
+    assert list(result.times[:-1]) == [float(k) for k in range(11)]
     assert result.steps == 11

@@ -230,7 +230,7 @@ class Simulation:
         ts = self.ts
         t0 = ts.getTime()
         dt = self.scene.time.dt
-        target = t0 + dt
+        target = min(t0 + dt, self.scene.time.end)          # the last step ends on time.end
         self.U.copy(self._last_good)
         t, halvings = t0, 0
         self.in_step = True
