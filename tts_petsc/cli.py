@@ -57,8 +57,27 @@ def _parser() -> argparse.ArgumentParser:
                           "(the -tts_allow_unused_options option)")
     run.add_argument("overrides", nargs="*", metavar="section.key=value",
                      help="scene overrides, e.g. time.dt=0.5 climbers.0.speed=2")
+    sweep = commands.add_parser("sweep", help="run the members of a sweep file (README 'Sweeps')")
+    sweep.add_argument("sweep_file", help="sweep file (TOML): a base scene and its variations")
+    sweep.add_argument("-o", "--output", help="output directory (required unless --list)")
+    sweep.add_argument("--list", action="store_true",
+                       help="print the members (and, with -o, their status) without running them")
+    sweep.add_argument("--group-size", type=int, metavar="N",
+                       help="MPI ranks per member (default: the sweep file's group_size, or 1)")
+    sweep.add_argument("--member-time-limit", type=float, metavar="SECONDS",
+                       help="wall time a member may take before it fails (default: the sweep file's "
+                            "member_time_limit, or none)")
+    sweep.add_argument("--retry-failed", action="store_true",
+                       help="run the members that failed in an earlier run again")
+    sweep.add_argument("--force", action="store_true",
+                       help="run every member again, also into a directory of another sweep")
+    sweep.add_argument("--quiet", action="store_true", help="no progress lines")
+    sweep.add_argument("--allow-unused-options", action="store_true",
+                       help="do not refuse PETSc options that no solver object reads")
+    sweep.add_argument("overrides", nargs="*", metavar="section.key=value",
+                       help="scene overrides for every member (as [set] in the sweep file)")
     bench = commands.add_parser("bench", help="benchmarks (see README 'Benchmarks')")
-    bench.add_argument("which", choices=["case2", "tradeoff"], help="which benchmark")
+    bench.add_argument("which", choices=["case2", "tradeoff", "sweep"], help="which benchmark")
     return parser
 
 
@@ -309,6 +328,9 @@ def _main(world, argv):
         return args, extra
 
     args, extra = _agree(world, parse)
+    if args.command == "sweep":
+        _sweep(world, args, extra, petsc_args)
+        return
     if args.command == "run":
         _agree(world, lambda: _check_run_arguments(args, extra))
     if args.command == "bench":
@@ -349,6 +371,58 @@ def _main(world, argv):
         _fail(world, f"interrupted at t = {sim.state.time:g} s; {output}/result.h5 holds the outputs so far; "
                      f"continue with: tts-petsc run --restart {output}", 130)
     PETSc.Sys.Print(f"tts-petsc: {result.summary()}; outputs in {output}/")
+
+
+def _sweep(world, args, extra, petsc_args):
+    """``tts-petsc sweep SWEEP.toml -o DIR``: every refusal on every rank (exit 2) before any
+    member runs; then the members (tts_petsc/sweep/schedule.py); exit 0 all completed, 3 a member
+    failed (the others ran), 4 the summary cannot be written, 130 interrupted."""
+    from .sweep import load_sweep
+    from .sweep.summary import check_directory, listing
+    sweep = _agree(world, lambda: load_sweep(args.sweep_file, list(args.overrides) + extra))
+    if args.list:
+        text = _agree(world, lambda: listing(sweep, args.output) if world.rank == 0 else "")
+        if world.rank == 0:
+            print(text, flush=True)
+        return
+
+    def check_arguments():
+        if args.output is None:
+            raise _Refusal("sweep needs -o/--output DIR (or --list to print the members)")
+        if world.comm is None:
+            raise _Refusal("sweep needs mpi4py (apt-get install python3-mpi4py, or pip install mpi4py)")
+        size = args.group_size if args.group_size is not None else sweep.group_size or 1
+        where = "--group-size" if args.group_size is not None else "group_size"
+        if size < 1:
+            raise _Refusal(f"{where} {size}: must be at least 1 (MPI ranks per member)")
+        if size > world.size:
+            raise _Refusal(f"{where} {size}: the job has {world.size} MPI rank(s); choose at most {world.size} "
+                           f"or run on more ranks (mpiexec -n {size} ...)")
+        limit = args.member_time_limit if args.member_time_limit is not None else sweep.member_time_limit
+        if limit is not None and not limit > 0:
+            raise _Refusal(f"--member-time-limit {limit:g}: must be a positive number of seconds")
+        return size, limit
+
+    group_size, limit = _agree(world, check_arguments)
+    directory = _agree(world, lambda: check_directory(args.output, sweep, args.force)
+                       if world.rank == 0 else Path(args.output))
+    _agree(world, lambda: _init_petsc(petsc_args, args.allow_unused_options))
+    from .sweep.schedule import SweepRun
+    runner = SweepRun(sweep, directory, world.comm, group_size=group_size, member_time_limit=limit,
+                      retry_failed=args.retry_failed, force=args.force, progress=not args.quiet)
+    start = _agree(world, lambda: runner.plan() if world.rank == 0 else "")
+    if world.rank == 0 and not args.quiet:
+        print(start, flush=True)
+
+    def handler(signum, frame):
+        runner.request_stop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+    code, message = runner.run()
+    if code:
+        _fail(world, message, code)
 
 
 def _check_run_arguments(args, extra):
