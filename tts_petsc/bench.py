@@ -1,4 +1,4 @@
-"""Benchmarks: ``tts-petsc bench case2`` and ``tts-petsc bench tradeoff`` (README "Benchmarks").
+"""Benchmarks: ``tts-petsc bench case2``, ``tradeoff`` and ``sweep`` (README "Benchmarks").
 
 ``case2``
     The paper's Case 2 scene (``runs/paper/case2_up.toml``: BDF2, dt = 1 s, 9,800 s) without
@@ -9,6 +9,10 @@
 ``tradeoff``
     Libration error against wall time over (a) the time step, (b) the integrator, (c) the element
     count (a tether without climbers: a fixed mesh cannot let a climber cross a normal node).
+
+``sweep``
+    ``tts-petsc sweep`` of 8 Case 2 members of unequal cost on 1 and on 2 ranks (groups of 1):
+    wall times and the speed-up.
 
 The environment variable ``TTS_BENCH_SCALE`` (default 1) multiplies every simulated time span
 (the tests run a tiny version).  Output times are common to all runs of a study, so errors are
@@ -364,12 +368,101 @@ def tradeoff(scale: float | None = None, dts=(0.5, 1.0, 2.0, 5.0, 10.0), integra
     return runs
 
 
+# ---------------------------------------------------------------------------------------------
+# bench sweep
+# ---------------------------------------------------------------------------------------------
+
+#: ``time.end`` of the 8 members of ``bench sweep`` (s of Case 2): costs from 1 to 9.8.
+SWEEP_ENDS = (1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 6000.0, 8000.0, 9800.0)
+
+
+def _mpi_environment() -> dict:
+    """The environment of a child ``mpiexec``: Open MPI refuses root without its two variables,
+    and 2 ranks on fewer cores without oversubscription."""
+    env = dict(os.environ)
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    env.setdefault("OMPI_MCA_rmaps_base_oversubscribe", "1")
+    return env
+
+
+def _summary(path: Path) -> list[dict]:
+    import csv
+    with open(path, newline="") as stream:
+        return list(csv.DictReader(stream))
+
+
+def sweep(scale: float | None = None, ranks=(1, 2), ends=SWEEP_ENDS, scene_path=CASE2_SCENE):
+    """``tts-petsc sweep`` of 8 Case 2 members of unequal cost (``time.end`` = ``ends``), run as
+    a user runs it (``mpiexec -n N tts-petsc sweep``, groups of 1 rank, files written) on each
+    number of ``ranks``: wall time of the whole command, the sum of the members' own wall times,
+    the speed-up over the first, and whether the summaries' figures agree."""
+    import shutil
+    import subprocess
+    import tempfile
+    from .scene import SceneError
+    from .sweep.spec import toml_value
+    if PETSc.COMM_WORLD.size > 1:
+        raise SceneError("bench sweep starts mpiexec itself: run it as one process (tts-petsc bench sweep)")
+    mpiexec = shutil.which("mpiexec")
+    if mpiexec is None:
+        raise SceneError("bench sweep needs mpiexec on the PATH (apt-get install openmpi-bin)")
+    scale = time_scale() if scale is None else scale
+    ends = [round(end * scale, 6) for end in ends]
+    _print("tts-petsc bench sweep")
+    for line in machine_lines():
+        _print(line)
+    _print(f"sweep: {len(ends)} members of {Path(scene_path).name} (BDF2, dt = 1 s, outputs every 10 s "
+           f"written), time.end = {', '.join(f'{e:g}' for e in ends)} s (costs 1 : {ends[-1] / ends[0]:.1f}), "
+           f"groups of 1 rank")
+    walls, summaries = {}, {}
+    with tempfile.TemporaryDirectory(prefix="tts-bench-sweep-") as folder:
+        folder = Path(folder)
+        sweep_file = folder / "bench.toml"
+        sweep_file.write_text(f"scene = {toml_value(str(Path(scene_path).resolve()))}\nname = \"bench\"\n"
+                              f"[set]\ntime.output = 10.0\n[grid]\ntime.end = {toml_value(ends)}\n")
+        for n in ranks:
+            out = folder / f"ranks{n}"
+            command = [mpiexec, "-n", str(n), sys.executable, "-m", "tts_petsc", "sweep", str(sweep_file),
+                       "-o", str(out), "--quiet"]
+            started = wallclock.perf_counter()
+            done = subprocess.run(command, capture_output=True, text=True, env=_mpi_environment())
+            walls[n] = wallclock.perf_counter() - started
+            if done.returncode != 0:
+                _print(f"{n} rank(s): FAILED (exit {done.returncode}): {done.stderr.strip()[-2000:]}")
+                return walls
+            summaries[n] = _summary(out / "summary.csv")
+    first = ranks[0]
+    _print("")
+    _print(f"{'ranks':>5}  {'wall s':>8}  {'members':>7}  {'sum of member walls s':>21}  {'longest member s':>16}  "
+           f"{'speed-up':>8}")
+    for n in ranks:
+        rows = summaries[n]
+        member_walls = [float(r["wall_time_s"]) for r in rows]
+        _print(f"{n:>5}  {walls[n]:>8.2f}  {len(rows):>7}  {sum(member_walls):>21.2f}  {max(member_walls):>16.2f}  "
+               f"{walls[first] / walls[n]:>8.2f}")
+    figures = [k for k in summaries[first][0] if k.endswith(("_deg", "_N", "_W", "_J", "_m")) or ".line" in k]
+    worst = 0.0
+    for n in ranks[1:]:
+        for a, b in zip(summaries[first], summaries[n]):
+            for key in figures:
+                x, y = float(a[key] or "nan"), float(b[key] or "nan")
+                if np.isfinite(x) and np.isfinite(y):
+                    worst = max(worst, abs(x - y) / max(abs(x), 1e-300))
+    _print(f"figures of the summaries (every member on one rank in each): max relative difference {worst:.1e}")
+    _print(f"bench sweep: speed-up on {ranks[-1]} ranks {walls[first] / walls[ranks[-1]]:.2f}x")
+    return walls
+
+
 def main(which: str) -> None:
     """Entry point of ``tts-petsc bench WHICH`` (PETSc already initialised)."""
     if which == "case2":
         case2()
     elif which == "tradeoff":
         tradeoff()
+    elif which == "sweep":
+        sweep()
     else:
-        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2 or tradeoff")
+        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2, tradeoff or sweep")
     sys.stdout.flush()
