@@ -37,3 +37,18 @@ def test_tradeoff_prints_one_table_per_study(capsys, monkeypatch):
     for r in rows:
         assert len(r) == len(bench.COLUMNS), r        # study integrator dt elements wall steps err E
         float(r[6]), float(r[7])
+
+
+def test_sweep_prints_wall_times_and_speedup_of_1_and_2_ranks(capsys):
+    """A tiny `bench sweep` (8 members of 10 .. 98 s): both mpiexec runs complete and their
+    summaries agree (every member runs on one rank either way)."""
+    import shutil
+    import pytest
+    if shutil.which("mpiexec") is None:
+        pytest.skip("mpiexec not found")
+    walls = bench.sweep(scale=0.01)
+    out = capsys.readouterr().out
+    assert set(walls) == {1, 2}
+    rows = [line.split() for line in out.splitlines() if re.match(r"\s+[12]\s+[\d.]+\s+8\s", line)]
+    assert [r[0] for r in rows] == ["1", "2"] and rows[0][-1] == "1.00"
+    assert "max relative difference 0.0e+00" in out and "bench sweep: speed-up on 2 ranks" in out

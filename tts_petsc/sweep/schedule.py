@@ -360,7 +360,8 @@ class SweepRun:
         folder = member_dir(self.directory, member.name)
         leader = self.group.rank == 0
         row = {"index": member.index, "name": member.name, "parameters": member.parameters,
-               "status": "failed", "reason": "", "ranks": self.group.size, "wall_time_s": math.nan,
+               "status": "failed", "reason": "", "group": self.world.rank // self.group_size,
+               "ranks": self.group.size, "wall_time_s": math.nan,
                "end_time_s": math.nan, "steps": 0, "newton_iterations": 0, "step_retries": 0,
                "remesh_events": 0, "figures": {}, "samples": {}, "fingerprint": self.sweep.fingerprint,
                "command": member.command(folder)}

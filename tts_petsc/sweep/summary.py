@@ -37,7 +37,7 @@ RECORD = "member.json"
 MANIFEST = "sweep.json"
 SUMMARY_CSV, SUMMARY_H5 = "summary.csv", "summary.h5"
 #: Per-member run counters of the summary, after its status and reason.
-RUN_FIELDS = ("ranks", "wall_time_s", "end_time_s", "steps", "newton_iterations", "step_retries",
+RUN_FIELDS = ("group", "ranks", "wall_time_s", "end_time_s", "steps", "newton_iterations", "step_retries",
               "remesh_events")
 SAMPLES = ("climbers_position_orbital_m", "alpha_deg", "beta_deg")
 
@@ -158,8 +158,8 @@ def _dataset(group, name, values):
     """Numbers (NaN where missing) or strings ("" where missing)."""
     import h5py
     present = [v for v in values if v is not None]
-    if present and all(isinstance(v, (int, float)) for v in present):
-        integral = all(isinstance(v, int) for v in present) and len(present) == len(values)
+    if all(isinstance(v, (int, float)) for v in present):         # also none present: all NaN
+        integral = bool(present) and all(isinstance(v, int) for v in present) and len(present) == len(values)
         data = np.array([np.nan if v is None else v for v in values], dtype=np.int64 if integral else float)
         group.create_dataset(name, data=data)
     else:
