@@ -1,9 +1,13 @@
-"""Convergence index R_{j,k} of the paper's Table 3 (Sec. III.B) from result.h5 files.
+"""Convergence index R_{j,k} of the paper's Table 3 (Sec. III.B) from result.h5 files, or from a
+sweep's summary.
 
     python postprocess/convergence_index.py coarse.h5 finer.h5 [finest.h5 ...] [--times 100 2000 ...]
+    python postprocess/convergence_index.py --summary DIR/summary.h5 [--by label.elements]
 
 R_{j,k} = |X_c,k - X_c,j| / |X_c,j| x 100 %, X_c the climber's position in the orbital frame
-(relative to the CM), for successive files j, k.  Reads the HDF5 files only.
+(relative to the CM), for successive files j, k.  With ``--summary``: the completed members of a
+sweep (``runs/sweeps/discretization.toml``), ordered by the parameter ``--by`` (default: the
+summary's order), at the sweep's ``samples`` times (``/samples``).  Reads the HDF5 files only.
 """
 import argparse
 import json
@@ -27,12 +31,37 @@ def climber_position(path, times):
     return name, np.array([X[np.argmin(np.abs(t - s))] for s in times])
 
 
+def summary_positions(path, by=None):
+    """(label, climber position at each sample time) of the completed members of a summary."""
+    import h5py
+    with h5py.File(path, "r") as h5:
+        if "samples" not in h5:
+            sys.exit(f"convergence_index.py: error: {path} has no /samples (give the sweep file samples = [...])")
+        times = h5["samples/time"][()]
+        X = h5["samples/climbers_position_orbital_m"][()][:, :, 0, :]
+        names = [n.decode() if isinstance(n, bytes) else n for n in h5["name"][()]]
+        status = [s.decode() if isinstance(s, bytes) else s for s in h5["status"][()]]
+        if by is not None and by not in h5.get("parameters", {}):
+            sys.exit(f"convergence_index.py: error: --by {by}: not a parameter of {path}")
+        keys = h5["parameters"][by][()] if by is not None else range(len(names))
+    rows = sorted((k, i) for i, k in enumerate(keys) if status[i] == "completed")
+    label = (lambda k, i: f"{k:g}") if by is not None else (lambda k, i: names[i])
+    return times, [(label(k, i), X[i]) for k, i in rows]
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("results", nargs="+")
+    parser.add_argument("results", nargs="*")
     parser.add_argument("--times", nargs="+", type=float, default=PAPER_TIMES)
+    parser.add_argument("--summary", help="a sweep's summary.h5 instead of result files")
+    parser.add_argument("--by", help="with --summary: order the members by this parameter")
     args = parser.parse_args(argv)
-    data = [climber_position(p, args.times) for p in args.results]
+    if args.summary:
+        args.times, data = summary_positions(args.summary, args.by)
+    else:
+        data = [climber_position(p, args.times) for p in args.results]
+    if len(data) < 2:
+        sys.exit("convergence_index.py: error: give at least two results (or a summary with two completed members)")
     header = "Time (s)" + "".join(f"  R[{a[0]},{b[0]}] (%)" for a, b in zip(data, data[1:]))
     print(header)
     for i, t in enumerate(args.times):
