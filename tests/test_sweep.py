@@ -505,3 +505,41 @@ def test_plot_sweep_draws_lines_and_a_heat_map_from_the_summary(tmp_path):
     bad = subprocess.run([sys.executable, str(script), str(tmp_path / "summary.h5"), "nosuch", "--x", "climbers.0.tau"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "nosuch" in bad.stderr and "residual_tether_alpha_deg" in bad.stderr
+
+
+def test_shipped_sweeps_expand_to_valid_scenes():
+    import importlib.util
+    sweeps = REPO / "runs" / "sweeps"
+    counts = {"cruise_tau": 15, "discretization": 4, "climbers": 13}
+    for name, count in counts.items():
+        sweep = load_sweep(sweeps / f"{name}.toml")
+        assert len(sweep.members) == count
+        scenes = [m.load_scene()[0] for m in sweep.members]            # none refused
+        if name == "climbers":
+            assert [len(s.climbers) for s in scenes] == [1] + [2] * 4 + [3] * 4 + [4] * 4
+            assert all(sum(c.mass for c in s.climbers) == pytest.approx(100.0) for s in scenes)
+        if name == "discretization":
+            assert [s.tether.elements for s in scenes] == [2, 4, 10, 20] and sweep.samples[-1] == 9500.0
+    spec = importlib.util.spec_from_file_location("make_climbers", sweeps / "make_climbers.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.sweep_text() == (sweeps / "climbers.toml").read_text()      # the file is the script's
+
+
+def test_table_3_from_a_summary(tmp_path):
+    """convergence_index.py --summary: R between members ordered by a parameter, at the samples."""
+    from tts_petsc.sweep.summary import write_summary
+    rows = []
+    for i, (elements, x) in enumerate(((10, 1.01), (2, 1.0), (4, 1.001), (20, 1.0101))):
+        rows.append({"index": i, "name": f"{i:03d}", "parameters": {}, "status": "completed", "reason": "",
+                     "samples": {"time": [100.0, 2000.0], "climbers_position_orbital_m": [[[x * 1000.0, 0.0, 0.0]]] * 2,
+                                 "alpha_deg": [[0.0, 0.0]] * 2, "beta_deg": [[0.0, 0.0]] * 2}})
+        rows[-1]["parameters"]["label.elements"] = elements
+    write_summary(tmp_path, rows, {"sweep": "t"})
+    done = subprocess.run([sys.executable, str(REPO / "postprocess" / "convergence_index.py"), "--summary",
+                           str(tmp_path / "summary.h5"), "--by", "label.elements"], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert lines[0].split() == ["Time", "(s)", "R[2,4]", "(%)", "R[4,10]", "(%)", "R[10,20]", "(%)"]
+    assert [float(v) for v in lines[1].split()] == [100.0, 0.1, 0.899, 0.010]

@@ -38,14 +38,19 @@ def climber(n, j, interval):
             f"delay = {interval * j!r} }}")
 
 
-def main():
+def sweep_text() -> str:
+    """The content of climbers.toml."""
     text = HEAD
     for n in COUNTS:
         for interval in (INTERVALS if n > 1 else (0.0,)):     # one climber: no interval
             climbers = ",\n  ".join(climber(n, j, interval) for j in range(n))
             text += (f"\n[[variants]]\nlabel = {{ climbers = {n}, interval_s = {interval!r} }}\n"
                      f"climbers = [\n  {climbers},\n]\n")
-    (HERE / "climbers.toml").write_text(text)
+    return text
+
+
+def main():
+    (HERE / "climbers.toml").write_text(sweep_text())
 
 
 if __name__ == "__main__":
