@@ -543,3 +543,27 @@ def test_table_3_from_a_summary(tmp_path):
     lines = done.stdout.splitlines()
     assert lines[0].split() == ["Time", "(s)", "R[2,4]", "(%)", "R[4,10]", "(%)", "R[10,20]", "(%)"]
     assert [float(v) for v in lines[1].split()] == [100.0, 0.1, 0.899, 0.010]
+
+
+def test_a_summary_that_cannot_be_written_stops_the_hand_out_with_exit_code_4(tmp_path, monkeypatch):
+    """In-process, one rank: the second summary write fails (a full disk); no member starts after
+    it, the records written so far stay, and the outcome is exit 4 with one line."""
+    from mpi4py import MPI
+    from tts_petsc.sweep import schedule
+    sweep = load_sweep(write(tmp_path / "s.toml", f"scene = {q(CASE2)}\n[grid]\ntime.end = [3.0, 2.0, 1.0]\n"))
+    real, calls = schedule.write_summary, []
+
+    def failing(directory, rows, attributes):
+        calls.append(len(rows))
+        if len(calls) > 1:
+            raise OSError(28, "No space left on device")
+        real(directory, rows, attributes)
+
+    monkeypatch.setattr(schedule, "write_summary", failing)
+    runner = schedule.SweepRun(sweep, tmp_path / "out", MPI.COMM_WORLD, progress=False)
+    assert "3 to run" in runner.plan()
+    code, message = runner.run()
+    assert code == 4 and "cannot write the summary" in message and "No space left" in message
+    assert calls == [0, 1]
+    records = sorted(p.parent.name for p in (tmp_path / "out" / "members").glob("*/member.json"))
+    assert records == ["000_end=3"]                     # the longest first; the others never started

@@ -1,5 +1,6 @@
-"""Command line: ``tts-petsc run SCENE -o DIR [--force] [--allow-unused-options] [section.key=value ...] [-petsc_option ...]``
-or ``tts-petsc run --restart DIR [time.end=T] [-petsc_option ...]``.
+"""Command line: ``tts-petsc run SCENE -o DIR [--force] [--allow-unused-options] [section.key=value ...] [-petsc_option ...]``,
+``tts-petsc run --restart DIR [time.end=T] [-petsc_option ...]``, ``tts-petsc sweep SWEEP.toml -o DIR
+[--list] [--group-size N] [--retry-failed] [--force] ...`` (README "Sweeps") or ``tts-petsc bench WHICH``.
 
 Arguments of the form ``section.key=value`` override scene keys; arguments starting with a single
 dash (``-ts_type bdf``, ``-log_view``) go to the PETSc options database and win over the scene's

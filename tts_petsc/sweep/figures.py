@@ -7,8 +7,8 @@ gives (``tests/test_sweep.py`` recomputes them from the file):
 ``max_abs_alpha_deg``          per line: max over outputs of abs(alpha) (Eq. 25; lines main ->
 ``max_abs_beta_deg``           climbers in tether order -> sub), degrees
 ``residual_alpha_deg``         per line: max abs(alpha), abs(beta) over the outputs at or after
-``residual_beta_deg``          the last climber's arrival (``last_arrival_s``); NaN if the run
-                               ends before it; the whole run without climbers
+``residual_beta_deg``          the last climber's arrival (``last_arrival_s``, to 1e-6 s); NaN if
+                               the run ends before it; the whole run without climbers
 ``residual_tether_alpha_deg``  the same for the chord main -> sub satellite (the libration of
 ``residual_tether_beta_deg``   the system as a whole)
 ``tension_min_N``              min and max element tension over the outputs

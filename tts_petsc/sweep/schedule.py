@@ -299,6 +299,9 @@ class SweepRun:
                 sent = self.control.isend({"row": row, "stopping": self.stop_requested}, dest=0, tag=REQUEST)
                 index = _wait(self.control.irecv(source=0, tag=ASSIGN))
                 _wait(sent)
+                row = None
+                if index >= 0 and self.stop_requested:
+                    continue          # signalled while waiting: not started (missing, run next time)
                 index = self._bcast_in_group(index)
                 if index < 0:
                     break

@@ -380,8 +380,6 @@ def load_sweep(path, overrides=()) -> Sweep:
         key, equals, raw = text.partition("=")
         if not equals or not key.strip():
             raise SweepError(f"{text!r}: an override must be written section.key=value (e.g. time.dt=0.5)")
-        if key.strip() in common:
-            raise SweepError(f"{text!r}: {key.strip()} is also set in [set] of {path}; set it in one place")
     grid = _arrays(f, _table(f, data, "grid"), "grid")
     zips = data.get("zip", [])
     if isinstance(zips, dict):
