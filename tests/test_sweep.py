@@ -567,3 +567,12 @@ def test_a_summary_that_cannot_be_written_stops_the_hand_out_with_exit_code_4(tm
     assert calls == [0, 1]
     records = sorted(p.parent.name for p in (tmp_path / "out" / "members").glob("*/member.json"))
     assert records == ["000_end=3"]                     # the longest first; the others never started
+
+
+def test_sweep_files_figures_and_summaries_need_no_petsc():
+    code = ("import sys; sys.modules['petsc4py'] = None; sys.modules['mpi4py'] = None\n"
+            "import tts_petsc.sweep.spec, tts_petsc.sweep.figures, tts_petsc.sweep.summary\n"
+            "try:\n    import tts_petsc.sweep.schedule\nexcept ImportError:\n    print('schedule needs petsc')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "schedule needs petsc"
