@@ -73,7 +73,8 @@ from .element import gauss_points
 _jit = njit(cache=True, error_model="numpy")
 
 __all__ = ["element_params", "params_for", "fused_element_terms", "element_residual",
-           "fused_element_terms_into", "element_residual_into"]
+           "fused_element_terms_into", "element_residual_into", "element_terms", "cross_matrix",
+           "climber_table", "jump_table", "climber_paths", "climber_paths_into"]
 
 #: Offsets in the parameter vector built by :func:`element_params`.
 MU_L, EA, ETA, GRAVITY_MODEL, GRAVITY_MU, GRAVITY_RADIUS, GRAVITY_G = range(7)
@@ -597,9 +598,7 @@ def _element_pass(q, v, a, Oa, params, jac, f, Jq, Jv, M):
                 raise ValueError("element pass: Jq, Jv and M must be (nc, 8, 8)")
     if params.shape[0] < QUAD + 2 * int(params[NQ]):
         raise ValueError("element pass: params is shorter than its quadrature; build it with element_params")
-    mu_l, EA_, eta = params[MU_L], params[EA], params[ETA]
-    o0, o1, o2 = params[OMEGA], params[OMEGA + 1], params[OMEGA + 2]
-    W = ((0.0, -o2, o1), (o2, 0.0, -o0), (-o1, o0, 0.0))      # omega x = W x
+    W = cross_matrix(params)
     JI = np.empty((8, _NZ))                 # gradient of the inertia force in z
     H4 = np.empty((4, 4))                   # reduced (d, l) blocks
     for k in range(nc):
@@ -608,17 +607,34 @@ def _element_pass(q, v, a, Oa, params, jac, f, Jq, Jv, M):
         vk = (v[k, 0], v[k, 1], v[k, 2], v[k, 3], v[k, 4], v[k, 5], v[k, 6], v[k, 7])
         ak = (a[k, 0], a[k, 1], a[k, 2], a[k, 3], a[k, 4], a[k, 5], a[k, 6], a[k, 7])
         Oak = (Oa[k, 0], Oa[k, 1], Oa[k, 2])
-        Va, Aa = _shifted_motion(qk, vk, ak, Oak, W, 0)
-        Vb, Ab = _shifted_motion(qk, vk, ak, Oak, W, 1)
-        _inertia(mu_l, qk, Va, Vb, vk[6], vk[7], Aa, Ab, ak[6], ak[7], f, k, jac, JI)
-        if jac:
-            _mass_matrix(mu_l, qk, M, k)
-            _frame_chain(JI, M, W, Jq, Jv, k)
-        _frame_potential(mu_l, params, qk, Oak, f, k, jac, Jq)
-        _elastic(EA_, qk, f, k, jac, Jq, H4)
-        _gravity(mu_l, params, qk, Oak, f, k, jac, Jq)
-        if eta > 0.0:
-            _damping(EA_, eta, qk, vk, f, k, jac, Jq, Jv, H4)
+        element_terms(qk, vk, ak, Oak, params, W, jac, f, Jq, Jv, M, k, JI, H4)
+
+
+@_jit
+def cross_matrix(params):
+    """The cross-product matrix W of the frame's rotation rate (omega x = W x), as a tuple of
+    its rows."""
+    o0, o1, o2 = params[OMEGA], params[OMEGA + 1], params[OMEGA + 2]
+    return ((0.0, -o2, o1), (o2, 0.0, -o0), (-o1, o0, 0.0))
+
+
+@_jit
+def element_terms(qk, vk, ak, Oak, params, W, jac, f, Jq, Jv, M, k, JI, H4):
+    """One element's f[k] and, with ``jac``, Jq[k], Jv[k], M[k] (every entry overwritten), from
+    its q, v, a (8-tuples) and O_a (3-tuple); W from :func:`cross_matrix`, JI (8, 12) and H4 (4, 4)
+    scratch.  The body of the element loop, also called by :mod:`tts_petsc.compiled_assembly`."""
+    mu_l, EA_, eta = params[MU_L], params[EA], params[ETA]
+    Va, Aa = _shifted_motion(qk, vk, ak, Oak, W, 0)
+    Vb, Ab = _shifted_motion(qk, vk, ak, Oak, W, 1)
+    _inertia(mu_l, qk, Va, Vb, vk[6], vk[7], Aa, Ab, ak[6], ak[7], f, k, jac, JI)
+    if jac:
+        _mass_matrix(mu_l, qk, M, k)
+        _frame_chain(JI, M, W, Jq, Jv, k)
+    _frame_potential(mu_l, params, qk, Oak, f, k, jac, Jq)
+    _elastic(EA_, qk, f, k, jac, Jq, H4)
+    _gravity(mu_l, params, qk, Oak, f, k, jac, Jq)
+    if eta > 0.0:
+        _damping(EA_, eta, qk, vk, f, k, jac, Jq, Jv, H4)
 
 
 # -- public entries --------------------------------------------------------------------------------
@@ -679,3 +695,93 @@ def element_residual_into(q, v, a, Oa, params, f):
     """:func:`element_residual` into a preallocated (nc, 8) array f, every entry overwritten."""
     dummy = np.zeros((1, 8, 8))
     _element_pass(q, v, a, Oa, params, False, f, dummy, dummy, dummy)
+
+
+# -- climber paths (the twin of physics/profiles.py) -------------------------------------------------
+#: Columns of :func:`climber_table`: profile (CONSTANT or START_STOP), speed V (m/s), distance L
+#: (m), sign of travel in p, start p0 (m), delay t_d (s), tau.
+CL_PROFILE, CL_SPEED, CL_DISTANCE, CL_SIGN, CL_START, CL_DELAY, CL_TAU = range(7)
+CONSTANT, START_STOP = 0, 1
+#: Columns of :func:`jump_table`: time (s), jump of dp/dt (m/s), side (1: "right", 0: "left"),
+#: climber index.
+JUMP_TIME, JUMP_DV, JUMP_SIDE, JUMP_CLIMBER = range(4)
+
+
+def climber_table(climbers):
+    """(n_climbers, 7) float64 table of the scene's climbers for :func:`climber_paths_into`."""
+    rows = [[CONSTANT if c.profile == "constant" else START_STOP, c.speed, c.distance, c.sign, c.start,
+             c.delay, c.tau] for c in climbers]
+    return np.array(rows, dtype=float).reshape(len(rows), 7)
+
+
+def jump_table(climbers):
+    """(n_jumps, 4) float64 table of every climber's speed jumps
+    (:func:`tts_petsc.physics.profiles.velocity_jumps`) for :func:`climber_paths_into`."""
+    from .profiles import velocity_jumps
+    rows = [[tj, dv, 1.0 if side == "right" else 0.0, j]
+            for j, c in enumerate(climbers) for tj, dv, side in velocity_jumps(c)]
+    return np.array(rows, dtype=float).reshape(len(rows), 4)
+
+
+@_jit
+def _climber_path(c, t):
+    """p, dp/dt, d^2p/dt^2 of the climber in row c of a climber table at time t: the formulas of
+    :func:`tts_petsc.physics.profiles.climber_path`, operation for operation."""
+    V, L, sign = c[CL_SPEED], c[CL_DISTANCE], c[CL_SIGN]
+    tp = t - c[CL_DELAY]
+    if c[CL_PROFILE] == CONSTANT:
+        T = L / V
+        if tp < 0.0:
+            s, sd = 0.0, 0.0
+        elif tp > T:
+            s, sd = L, 0.0
+        else:
+            s, sd = V * tp, V
+        sdd = 0.0
+    else:
+        tau = c[CL_TAU]
+        ta, tb, tc = tau * L / V, L / V, (1.0 + tau) * L / V
+        k = np.pi / ta
+        if tp <= 0.0:
+            s, sd, sdd = 0.0, 0.0, 0.0
+        elif tp <= ta:
+            s = 0.5 * V * tp - tau * L / (2 * np.pi) * np.sin(k * tp)
+            sd = 0.5 * V * (1.0 - np.cos(k * tp))
+            sdd = 0.5 * V * k * np.sin(k * tp)
+        elif tp <= tb:
+            s, sd, sdd = V * tp - 0.5 * tau * L, V, 0.0
+        elif tp <= tc:
+            u = tp - tb
+            s = 0.5 * V * tp + 0.5 * (1.0 - tau) * L + tau * L / (2 * np.pi) * np.sin(k * u)
+            sd = 0.5 * V * (1.0 + np.cos(k * u))
+            sdd = -0.5 * V * k * np.sin(k * u)
+        else:
+            s, sd, sdd = L, 0.0, 0.0
+    return c[CL_START] + sign * s, sign * sd, sign * sdd
+
+
+@_jit
+def climber_paths_into(table, jumps, t, h, out):
+    """Material coordinate, rate and acceleration of every climber at time t into out (n, 3);
+    with a step length h > 0 the speed jumps inside the step (t - h, t] enter the acceleration as
+    an impulse spread over the step (:func:`tts_petsc.physics.profiles.impulse_acceleration`)."""
+    n = table.shape[0]
+    if out.shape[0] != n or out.shape[1] != 3 or table.shape[1] != 7 or jumps.shape[1] != 4:
+        raise ValueError("climber paths: table (n, 7), jumps (m, 4), out (n, 3)")
+    for j in range(n):
+        out[j, 0], out[j, 1], out[j, 2] = _climber_path(table[j], t)
+    if h > 0.0:
+        for i in range(jumps.shape[0]):
+            tj = jumps[i, JUMP_TIME]
+            inside = (t - h < tj <= t) if jumps[i, JUMP_SIDE] == 1.0 else (t - h <= tj < t)
+            if inside:
+                j = int(jumps[i, JUMP_CLIMBER])
+                out[j, 2] += jumps[i, JUMP_DV] / h
+
+
+def climber_paths(climbers, t, h=None):
+    """(n_climbers, 3) array of (p, dp/dt, d^2p/dt^2) of the scene's climbers at time t (the
+    impulse of a speed jump with a step length h, as :meth:`TetherProblem.material_targets`)."""
+    out = np.empty((len(climbers), 3))
+    climber_paths_into(climber_table(climbers), jump_table(climbers), float(t), float(h or 0.0), out)
+    return out
