@@ -83,13 +83,16 @@ class TetherProblem:
         self._local_f = mesh.create_local_vector()
         self._build_index_maps()
         self.kernels = kernels
+        self._assembly = None
         if kernels == "compiled":
+            from .compiled_assembly import CompiledAssembly
             from .physics import compiled
             self._compiled = compiled
             self._params = compiled.params_for(scene, frame)
             nc = len(mesh.cell_local_dofs)
             self._f = np.empty((nc, 8))
             self._Jq, self._Jv, self._M = (np.empty((nc, 8, 8)) for _ in range(3))
+            self._assembly = CompiledAssembly(self)
         elif kernels != "numpy":
             raise ValueError(f"kernels = {kernels!r}: 'compiled' or 'numpy'")
 
@@ -225,6 +228,11 @@ class TetherProblem:
 
     # -- PETSc callbacks ---------------------------------------------------------------------------
     def ifunction(self, ts, t, U, Udot, F):
+        """F(t, U, dU/dt) (module docstring).  With the compiled kernels, one numba pass over the
+        local elements and vertices (:mod:`tts_petsc.compiled_assembly`); what follows is the
+        numpy reference that pass is tested against."""
+        if self._assembly is not None:
+            return self._assembly.ifunction(ts, t, U, Udot, F)
         m = self.mesh
         u, ud = self._local_arrays(U, Udot)
         P, Pd, Pdd = self.material_targets(t, self._step(ts))
@@ -258,6 +266,11 @@ class TetherProblem:
         m.dm.localToGlobal(self._local_f, F, addv=ADD)
 
     def ijacobian(self, ts, t, U, Udot, shift, J, P):
+        """dF/dU + shift dF/d(dU/dt) into P.  With the compiled kernels, the values of the whole
+        local matrix from one numba pass, at positions computed once per mesh
+        (:mod:`tts_petsc.compiled_assembly`); what follows is the numpy reference."""
+        if self._assembly is not None:
+            return self._assembly.ijacobian(ts, t, U, Udot, shift, J, P)
         m = self.mesh
         u, ud = self._local_arrays(U, Udot)
         P.zeroEntries()

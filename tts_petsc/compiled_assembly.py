@@ -1,0 +1,393 @@
+r"""The compiled twin of ``TetherProblem.ifunction`` / ``ijacobian``: one numba pass over the local
+elements and the owned vertices that produces the whole local residual, and one that produces
+the values of the whole local Jacobian in a fixed order.
+
+:class:`~tts_petsc.assembly.TetherProblem` with ``kernels="numpy"`` is the readable definition
+of both (the DAE rows are in its module docstring); ``tests/test_compiled_assembly.py`` holds this
+module to it at round-off level on random states.  What a pass does, in the order of the numpy
+callbacks (so that every sum is taken in the same order):
+
+1. the climber paths P, dP/dt, d^2P/dt^2 of every climber at t (:func:`~tts_petsc.physics.
+   compiled.climber_paths_into`, Eq. 26 and the speed-jump impulse), looked up per vertex;
+2. for each local element: its q, v, a gathered from the state arrays (positions relative to the
+   element's first node's reference O_a, dw/dt from the path), the element pass
+   (:func:`~tts_petsc.physics.compiled.element_terms`), and its rows scattered into the V and
+   lambda rows of its two vertices (the V rows of a prescribed body left out);
+3. for each owned vertex: the point mass's inertia and gravity in the V rows, dX/dt - V, the
+   p, w and lambda rows (a prescribed body: X - X_pres(t), V - V_pres(t)).
+
+The residual pass writes (after zeroing) the whole array it is given: the local (ghosted) vector
+of the rank, or on one rank the global vector itself, whose layout is then the same.  The Jacobian
+pass writes (after zeroing) a value array through per-mesh positions (:class:`JacobianLayout`):
+either the value array of the matrix itself (a sequential AIJ matrix made by
+:meth:`tts_petsc.mesh.TetherMesh.create_matrix`: no PETSc call at all), or that of a CSR of this
+rank's contributions, added into any matrix with global indices in one ``setValuesIJV`` call
+(ghost rows go to their owner at assembly).  Nothing is allocated per call.
+
+Per-mesh arrays (built once by :class:`CompiledAssembly`; numba cannot take the Python objects):
+
+* ``cells`` (nc, 2) int64: local vertex of each element's nodes a, b;
+* ``cell_f`` (nc, 6): O_a and O_b - O_a of each element, m;
+* ``vert_i`` (nv, 4) int64: offset of the vertex's 9 dofs in the state arrays, its climber (-1:
+  none), its prescribed-body slot (-1: free), 1 if owned;
+* ``vert_f`` (nv, 5): point mass (kg), reference position O (m), material coordinate at
+  creation (m: P of a node without climber);
+* ``params``: :func:`~tts_petsc.physics.compiled.element_params` (gravity, frame, tether);
+* ``climbers`` (n, 7) and ``jumps`` (m, 4): :func:`~tts_petsc.physics.compiled.climber_table`,
+  :func:`~tts_petsc.physics.compiled.jump_table`;
+* ``prescribed`` (n_fixed, 6): X_pres, V_pres of each prescribed body in rotating axes (per call).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .layout import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF
+from .physics import compiled as ck
+from .physics.compiled import CENTRAL, GRAVITY_G, GRAVITY_MODEL, GRAVITY_MU, ORIGIN
+
+_jit = njit(cache=True, error_model="numpy")
+
+#: Columns of ``vert_i`` and ``vert_f``.
+VI_DOF, VI_CLIMBER, VI_PRESCRIBED, VI_OWNED = range(4)
+VF_MASS, VF_O, VF_MATERIAL = 0, 1, 4
+
+
+@_jit
+def _targets(vert_i, vert_f, v, paths):
+    """P, dP/dt, d^2P/dt^2 of local vertex v (a climber's path, or its fixed material point)."""
+    c = vert_i[v, VI_CLIMBER]
+    if c >= 0:
+        return paths[c, 0], paths[c, 1], paths[c, 2]
+    return vert_f[v, VF_MATERIAL], 0.0, 0.0
+
+
+@_jit
+def _gather(u, ud, oa, ob, dO, zdd_a, zdd_b):
+    """q, v, a (8-tuples) of an element from the state arrays (TetherProblem.element_arrays)."""
+    qk = (u[oa], u[oa + 1], u[oa + 2], u[ob] + dO[0], u[ob + 1] + dO[1], u[ob + 2] + dO[2],
+          u[oa + P_DOF], u[ob + P_DOF])
+    vk = (u[oa + 3], u[oa + 4], u[oa + 5], u[ob + 3], u[ob + 4], u[ob + 5], u[oa + W_DOF], u[ob + W_DOF])
+    ak = (ud[oa + 3], ud[oa + 4], ud[oa + 5], ud[ob + 3], ud[ob + 4], ud[ob + 5], zdd_a, zdd_b)
+    return qk, vk, ak
+
+
+@_jit
+def _check(u, ud, out, cells, cell_f, vert_i, vert_f, climbers, paths):
+    """numba does not check bounds: refuse arrays that do not fit each other."""
+    nc, nv = cells.shape[0], vert_i.shape[0]
+    if (cells.shape[1] != 2 or cell_f.shape[0] != nc or cell_f.shape[1] != 6 or vert_i.shape[1] != 4
+            or vert_f.shape[0] != nv or vert_f.shape[1] != 5 or u.shape[0] != ud.shape[0]):
+        raise ValueError("compiled assembly: per-mesh arrays of mismatched shapes")
+    for v in range(nv):
+        if vert_i[v, VI_DOF] < 0 or vert_i[v, VI_DOF] + DOFS_PER_NODE > u.shape[0] \
+                or vert_i[v, VI_CLIMBER] >= climbers.shape[0]:
+            raise ValueError("compiled assembly: a vertex's dofs or climber out of range")
+    for k in range(nc):
+        if not (0 <= cells[k, 0] < nv and 0 <= cells[k, 1] < nv):
+            raise ValueError("compiled assembly: an element's vertex out of range")
+    if paths.shape[0] != climbers.shape[0]:
+        raise ValueError("compiled assembly: paths and climbers differ in length")
+
+
+@_jit
+def _gravity_gradient(params, X0, X1, X2):
+    """grad phi at absolute X (CentralField.gradient / UniformField.gradient)."""
+    if int(params[GRAVITY_MODEL]) == CENTRAL:
+        r2 = X0 * X0 + X1 * X1 + X2 * X2
+        k1 = params[GRAVITY_MU] / (r2 * np.sqrt(r2))
+        return k1 * X0, k1 * X1, k1 * X2
+    return 0.0, 0.0, params[GRAVITY_G]
+
+
+@_jit
+def residual_pass(u, ud, f, t, h, cells, cell_f, vert_i, vert_f, params, climbers, jumps, prescribed):
+    """The whole local residual F(t, U, dU/dt) into f (zeroed first; same layout as u).
+
+    u, ud: state and its rate (local or, on one rank, global arrays); t: time (s); h: step length
+    (s; 0: no impulse of speed jumps); the per-mesh arrays of the module docstring."""
+    paths = np.empty((climbers.shape[0], 3))
+    _check(u, ud, f, cells, cell_f, vert_i, vert_f, climbers, paths)
+    if f.shape[0] != u.shape[0] or prescribed.shape[1] != 6:
+        raise ValueError("residual pass: f must match u, prescribed must be (n, 6)")
+    ck.climber_paths_into(climbers, jumps, t, h, paths)
+    W = ck.cross_matrix(params)
+    fe = np.empty((1, 8))
+    dummy = np.zeros((1, 8, 8))
+    JI = np.empty((8, 12))
+    H4 = np.empty((4, 4))
+    f[:] = 0.0
+    for k in range(cells.shape[0]):
+        va, vb = cells[k, 0], cells[k, 1]
+        oa, ob = vert_i[va, VI_DOF], vert_i[vb, VI_DOF]
+        zdd_a = _targets(vert_i, vert_f, va, paths)[2]
+        zdd_b = _targets(vert_i, vert_f, vb, paths)[2]
+        qk, vk, ak = _gather(u, ud, oa, ob, (cell_f[k, 3], cell_f[k, 4], cell_f[k, 5]), zdd_a, zdd_b)
+        Oak = (cell_f[k, 0], cell_f[k, 1], cell_f[k, 2])
+        ck.element_terms(qk, vk, ak, Oak, params, W, False, fe, dummy, dummy, dummy, 0, JI, H4)
+        if vert_i[va, VI_PRESCRIBED] < 0:
+            for i in range(3):
+                f[oa + 3 + i] += fe[0, i]
+        if vert_i[vb, VI_PRESCRIBED] < 0:
+            for i in range(3):
+                f[ob + 3 + i] += fe[0, 3 + i]
+        f[oa + LAMBDA_DOF] += fe[0, 6]
+        f[ob + LAMBDA_DOF] += fe[0, 7]
+    o0, o1, o2 = params[ORIGIN], params[ORIGIN + 1], params[ORIGIN + 2]
+    for v in range(vert_i.shape[0]):
+        if vert_i[v, VI_OWNED] == 0:
+            continue
+        o = vert_i[v, VI_DOF]
+        # X = (X0 + O) + x, as TetherProblem.ifunction forms it.
+        X = ((o0 + vert_f[v, VF_O]) + u[o], (o1 + vert_f[v, VF_O + 1]) + u[o + 1],
+             (o2 + vert_f[v, VF_O + 2]) + u[o + 2])
+        V = (u[o + 3], u[o + 4], u[o + 5])
+        slot = vert_i[v, VI_PRESCRIBED]
+        if slot >= 0:
+            for i in range(3):
+                f[o + i] += X[i] - prescribed[slot, i]
+                f[o + 3 + i] += V[i] - prescribed[slot, 3 + i]
+        else:
+            m = vert_f[v, VF_MASS]
+            g = _gravity_gradient(params, X[0], X[1], X[2])
+            for i in range(3):
+                WV = W[i][0] * V[0] + W[i][1] * V[1] + W[i][2] * V[2]
+                W2X = 0.0
+                for j in range(3):
+                    W2X += (W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]) * X[j]
+                f[o + i] += ud[o + i] - V[i]
+                f[o + 3 + i] += m * (ud[o + 3 + i] + 2.0 * WV + W2X + g[i])
+        P, Pd, _ = _targets(vert_i, vert_f, v, paths)
+        f[o + P_DOF] += u[o + P_DOF] - P
+        f[o + W_DOF] += u[o + W_DOF] - Pd
+        f[o + LAMBDA_DOF] += -u[o + LAMBDA_DOF]
+
+
+@_jit
+def jacobian_pass(u, ud, vals, t, h, shift, cells, cell_f, vert_i, vert_f, params, climbers, jumps,
+                  cell_pos, node_pos):
+    """The values of dF/dU + shift dF/d(dU/dt) into vals (zeroed first) at per-mesh positions.
+
+    cell_pos (nc, 8, 16): position in vals of each element entry, rows (V_a, V_b, lambda_a,
+    lambda_b), columns (X_a, X_b, p_a, p_b) then (V_a, V_b, w_a, w_b); -1 for an entry that is
+    left out.  node_pos (nv, 9, 9): position of each entry of an owned vertex's 9 x 9 block."""
+    paths = np.empty((climbers.shape[0], 3))
+    _check(u, ud, u, cells, cell_f, vert_i, vert_f, climbers, paths)
+    nc, nv, nvals = cells.shape[0], vert_i.shape[0], vals.shape[0]
+    if (cell_pos.shape[0] != nc or cell_pos.shape[1] != 8 or cell_pos.shape[2] != 16
+            or node_pos.shape[0] != nv or node_pos.shape[1] != 9 or node_pos.shape[2] != 9):
+        raise ValueError("jacobian pass: cell_pos must be (nc, 8, 16) and node_pos (nv, 9, 9)")
+    for k in range(nc):
+        for r in range(8):
+            for c in range(16):
+                if cell_pos[k, r, c] >= nvals:
+                    raise ValueError("jacobian pass: a position beyond the value array")
+    for v in range(nv):
+        if vert_i[v, VI_OWNED] != 0:
+            for r in range(9):
+                for c in range(9):
+                    if not 0 <= node_pos[v, r, c] < nvals:
+                        raise ValueError("jacobian pass: an owned vertex's position out of range")
+    ck.climber_paths_into(climbers, jumps, t, h, paths)
+    W = ck.cross_matrix(params)
+    fe = np.empty((1, 8))
+    Jq = np.empty((1, 8, 8))
+    Jv = np.empty((1, 8, 8))
+    M = np.empty((1, 8, 8))
+    JI = np.empty((8, 12))
+    H4 = np.empty((4, 4))
+    vals[:] = 0.0
+    for k in range(nc):
+        va, vb = cells[k, 0], cells[k, 1]
+        oa, ob = vert_i[va, VI_DOF], vert_i[vb, VI_DOF]
+        zdd_a = _targets(vert_i, vert_f, va, paths)[2]
+        zdd_b = _targets(vert_i, vert_f, vb, paths)[2]
+        qk, vk, ak = _gather(u, ud, oa, ob, (cell_f[k, 3], cell_f[k, 4], cell_f[k, 5]), zdd_a, zdd_b)
+        Oak = (cell_f[k, 0], cell_f[k, 1], cell_f[k, 2])
+        ck.element_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, JI, H4)
+        fixed_a = vert_i[va, VI_PRESCRIBED] >= 0
+        fixed_b = vert_i[vb, VI_PRESCRIBED] >= 0
+        for r in range(8):
+            if (r < 3 and fixed_a) or (3 <= r < 6 and fixed_b):
+                continue                      # a prescribed body's V rows: V - V_pres(t)
+            for c in range(8):
+                p = cell_pos[k, r, c]
+                if p >= 0:
+                    vals[p] += Jq[0, r, c]
+            for c in range(8):
+                p = cell_pos[k, r, 8 + c]
+                if p >= 0:
+                    # dw/dt comes from the path, not from dU/dt: no shift M in the w columns.
+                    vals[p] += Jv[0, r, c] + shift * M[0, r, c] if c < 6 else Jv[0, r, c]
+    o0, o1, o2 = params[ORIGIN], params[ORIGIN + 1], params[ORIGIN + 2]
+    central = int(params[GRAVITY_MODEL]) == CENTRAL
+    gmu = params[GRAVITY_MU]
+    for v in range(nv):
+        if vert_i[v, VI_OWNED] == 0:
+            continue
+        o = vert_i[v, VI_DOF]
+        if vert_i[v, VI_PRESCRIBED] >= 0:
+            for i in range(3):
+                vals[node_pos[v, i, i]] += 1.0
+                vals[node_pos[v, 3 + i, 3 + i]] += 1.0
+        else:
+            m = vert_f[v, VF_MASS]
+            # X = (x + O) + X0, as TetherProblem.ijacobian forms it.
+            X = ((u[o] + vert_f[v, VF_O]) + o0, (u[o + 1] + vert_f[v, VF_O + 1]) + o1,
+                 (u[o + 2] + vert_f[v, VF_O + 2]) + o2)
+            c1 = c2 = 0.0
+            if central:
+                r2 = X[0] * X[0] + X[1] * X[1] + X[2] * X[2]
+                r = np.sqrt(r2)
+                c1 = gmu / (r2 * r)
+                c2 = 3.0 * gmu / (r2 * r2 * r)
+            for i in range(3):
+                vals[node_pos[v, i, i]] += shift
+                vals[node_pos[v, i, 3 + i]] += -1.0
+                for j in range(3):
+                    W2 = W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]
+                    hess = -c2 * (X[i] * X[j])
+                    if i == j:
+                        hess = c1 - c2 * (X[i] * X[j])
+                    vals[node_pos[v, 3 + i, j]] += m * (hess + W2)
+                    dv = shift + 2.0 * W[i][j] if i == j else 2.0 * W[i][j]
+                    vals[node_pos[v, 3 + i, 3 + j]] += m * dv
+        vals[node_pos[v, P_DOF, P_DOF]] += 1.0
+        vals[node_pos[v, W_DOF, W_DOF]] += 1.0
+        vals[node_pos[v, LAMBDA_DOF, LAMBDA_DOF]] += -1.0
+
+
+# -- the PETSc side: per-mesh arrays and the two callbacks ----------------------------------------
+class CompiledAssembly:
+    """The residual and Jacobian callbacks of a :class:`~tts_petsc.assembly.TetherProblem` on its
+    mesh, through :func:`residual_pass` and :func:`jacobian_pass` (module docstring).
+
+    Built once per mesh (a remesh builds a new problem); per call, the Python work is getting
+    the arrays of the vectors, the prescribed bodies' positions (scenes with a ``fixed`` body)
+    and one numba call; in parallel also the ghost exchange and, for the Jacobian, one
+    ``setValuesIJV`` call."""
+
+    def __init__(self, problem):
+        from petsc4py import PETSc
+        self._PETSc = PETSc
+        self.problem = problem
+        m = self.mesh = problem.mesh
+        nv = len(m.vertex_node)
+        # One rank: local and global vectors have the same layout, so the passes read U, dU/dt and
+        # write F directly (no scatters).
+        self.serial = (m.comm.size == 1 and np.array_equal(m.vertex_local_dofs, m.vertex_global_dofs)
+                       and m.create_local_vector().getSize() == m.create_global_vector().getSize())
+        self.fixed_nodes = sorted(n for n in problem.prescribed if n in set(m.vertex_node.tolist()))
+        slot = np.full(nv, -1, dtype=np.int64)
+        for s, node in enumerate(self.fixed_nodes):
+            slot[m.vertex_node == node] = s
+        self.vert_i = np.ascontiguousarray(np.column_stack([
+            m.vertex_local_dofs[:, 0], m.nodes.climber[m.vertex_node], slot, m.owned]).astype(np.int64))
+        self.vert_f = np.ascontiguousarray(np.column_stack([
+            problem.node_mass[m.vertex_node], problem.node_reference[m.vertex_node],
+            m.nodes.material[m.vertex_node]]).astype(float))
+        self.cells = np.ascontiguousarray(m.cell_vertices, dtype=np.int64).reshape(-1, 2)
+        self.cell_f = np.ascontiguousarray(np.column_stack([problem._cell_Oa, problem._cell_dO])).reshape(-1, 6)
+        self.params = problem._params
+        self.climbers = ck.climber_table(problem.climbers)
+        self.jumps = ck.jump_table(problem.climbers)
+        self.prescribed = np.zeros((len(self.fixed_nodes), 6))
+        # Global rows and columns of every entry the Jacobian pass writes.
+        self._cell_rows = problem.e_rows_global
+        self._cell_cols = np.concatenate([problem.e_q_global, problem.e_v_global], axis=1)
+        node_rows = np.zeros((nv, 9), dtype=np.int64)
+        node_rows[m.owned] = problem.v_global
+        self._node_rows = node_rows
+        self._own_layout = None          # positions in this mesh's matrices (one rank)
+        self._any_layout = None          # a CSR of this rank's entries for setValuesIJV
+        if not self.serial:
+            self._local = m.create_local_vector()
+            self._local_dot = m.create_local_vector()
+            self._local_f = m.create_local_vector()
+
+    # -- positions of the Jacobian's entries ----------------------------------------------------
+    def _entries(self):
+        """Global (rows, cols) of the element entries (nc, 8, 16) and of the owned vertices'
+        blocks (nv, 9, 9; rows of vertices not owned: unused)."""
+        nc = len(self.cells)
+        cell_r = np.broadcast_to(self._cell_rows[:, :, None], (nc, 8, 16))
+        cell_c = np.broadcast_to(self._cell_cols[:, None, :], (nc, 8, 16))
+        nv = len(self.vert_i)
+        node_r = np.broadcast_to(self._node_rows[:, :, None], (nv, 9, 9))
+        node_c = np.broadcast_to(self._node_rows[:, None, :], (nv, 9, 9))
+        return cell_r, cell_c, node_r, node_c
+
+    def own_layout(self):
+        """(cell_pos, node_pos) in the value array of this mesh's sequential matrices."""
+        if self._own_layout is None:
+            from .mesh import csr_positions
+            indptr, indices = self.mesh.matrix_pattern()
+            cell_r, cell_c, node_r, node_c = self._entries()
+            cell_pos = csr_positions(indptr, indices, cell_r.ravel(), cell_c.ravel()).reshape(cell_r.shape)
+            node_pos = csr_positions(indptr, indices, node_r.ravel(), node_c.ravel()).reshape(node_r.shape)
+            owned = self.vert_i[:, VI_OWNED] != 0
+            if (cell_pos < 0).any() or (node_pos[owned] < 0).any():
+                raise RuntimeError("compiled assembly: an entry outside the matrix's pattern")
+            self._own_layout = (cell_pos.astype(np.int64), node_pos.astype(np.int64))
+        return self._own_layout
+
+    def any_layout(self):
+        """(rows, indptr, indices, values, cell_pos, node_pos): a CSR of this rank's entries
+        (ghost rows included) for one ``setValuesIJV`` call with ADD_VALUES into any matrix."""
+        if self._any_layout is None:
+            from .mesh import contribution_csr
+            cell_r, cell_c, node_r, node_c = self._entries()
+            owned = self.vert_i[:, VI_OWNED] != 0
+            rows = np.concatenate([cell_r.ravel(), node_r[owned].ravel()])
+            cols = np.concatenate([cell_c.ravel(), node_c[owned].ravel()])
+            row_ids, indptr, indices, pos = contribution_csr(rows, cols)
+            nc = cell_r.size
+            node_pos = np.zeros(node_r.shape, dtype=np.int64)
+            node_pos[owned] = pos[nc:].reshape(-1, 9, 9)
+            self._any_layout = (row_ids, indptr, indices, np.zeros(len(indices)),
+                                pos[:nc].reshape(cell_r.shape).astype(np.int64), node_pos)
+        return self._any_layout
+
+    # -- callbacks ------------------------------------------------------------------------------
+    def _arrays(self, U, Udot):
+        if self.serial:
+            return U.getArray(readonly=True), Udot.getArray(readonly=True)
+        dm = self.mesh.dm
+        dm.globalToLocal(U, self._local)
+        dm.globalToLocal(Udot, self._local_dot)
+        return self._local.getArray(readonly=True), self._local_dot.getArray(readonly=True)
+
+    def _prescribed_values(self, t):
+        for s, node in enumerate(self.fixed_nodes):
+            X, V = self.problem._prescribed_rotating(node, t)
+            self.prescribed[s, :3], self.prescribed[s, 3:] = X, V
+        return self.prescribed
+
+    def ifunction(self, ts, t, U, Udot, F):
+        h = ts.getTimeStep() if ts is not None else 0.0
+        u, ud = self._arrays(U, Udot)
+        f = F.getArray() if self.serial else self._local_f.getArray()
+        residual_pass(u, ud, f, t, h, self.cells, self.cell_f, self.vert_i, self.vert_f, self.params,
+                      self.climbers, self.jumps, self._prescribed_values(t) if self.fixed_nodes else self.prescribed)
+        if not self.serial:
+            F.zeroEntries()
+            self.mesh.dm.localToGlobal(self._local_f, F, addv=self._PETSc.InsertMode.ADD_VALUES)
+
+    def ijacobian(self, ts, t, U, Udot, shift, J, P):
+        h = ts.getTimeStep() if ts is not None else 0.0
+        u, ud = self._arrays(U, Udot)
+        values = self.mesh.matrix_values(P)
+        if values is not None:                       # our matrix: its own value array
+            cell_pos, node_pos = self.own_layout()
+            jacobian_pass(u, ud, values, t, h, shift, self.cells, self.cell_f, self.vert_i, self.vert_f,
+                          self.params, self.climbers, self.jumps, cell_pos, node_pos)
+        else:
+            rows, indptr, indices, values, cell_pos, node_pos = self.any_layout()
+            jacobian_pass(u, ud, values, t, h, shift, self.cells, self.cell_f, self.vert_i, self.vert_f,
+                          self.params, self.climbers, self.jumps, cell_pos, node_pos)
+            P.zeroEntries()
+            P.setValuesIJV(indptr, indices, values, addv=self._PETSc.InsertMode.ADD_VALUES, rowmap=rows)
+        P.assemble()
+        if J != P:
+            J.assemble()
+        return True
