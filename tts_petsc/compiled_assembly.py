@@ -48,6 +48,15 @@ from .physics.compiled import CENTRAL, GRAVITY_G, GRAVITY_MODEL, GRAVITY_MU, ORI
 
 _jit = njit(cache=True, error_model="numpy")
 
+#: The entries of a vertex's 9 x 9 block that the Jacobian pass writes: X-X and X-V diagonals
+#: (dX/dt - V), the V-X and V-V blocks of the point mass, the p, w and lambda diagonals.
+NODE_ENTRIES = np.zeros((DOFS_PER_NODE, DOFS_PER_NODE), dtype=bool)
+for _i in range(3):
+    NODE_ENTRIES[_i, _i] = NODE_ENTRIES[_i, 3 + _i] = True
+NODE_ENTRIES[3:6, 0:6] = True
+NODE_ENTRIES[P_DOF, P_DOF] = NODE_ENTRIES[W_DOF, W_DOF] = NODE_ENTRIES[LAMBDA_DOF, LAMBDA_DOF] = True
+NODE_ENTRIES.flags.writeable = False
+
 #: Columns of ``vert_i`` and ``vert_f``.
 VI_DOF, VI_CLIMBER, VI_PRESCRIBED, VI_OWNED = range(4)
 VF_MASS, VF_O, VF_MATERIAL = 0, 1, 4
@@ -170,24 +179,15 @@ def jacobian_pass(u, ud, vals, t, h, shift, cells, cell_f, vert_i, vert_f, param
 
     cell_pos (nc, 8, 16): position in vals of each element entry, rows (V_a, V_b, lambda_a,
     lambda_b), columns (X_a, X_b, p_a, p_b) then (V_a, V_b, w_a, w_b); -1 for an entry that is
-    left out.  node_pos (nv, 9, 9): position of each entry of an owned vertex's 9 x 9 block."""
+    left out.  node_pos (nv, 9, 9): position of each :data:`NODE_ENTRIES` entry of an owned
+    vertex's 9 x 9 block.  The positions are not checked here (numba does not check bounds
+    either): :class:`CompiledAssembly` builds them once, within its value arrays."""
     paths = np.empty((climbers.shape[0], 3))
     _check(u, ud, u, cells, cell_f, vert_i, vert_f, climbers, paths)
-    nc, nv, nvals = cells.shape[0], vert_i.shape[0], vals.shape[0]
+    nc, nv = cells.shape[0], vert_i.shape[0]
     if (cell_pos.shape[0] != nc or cell_pos.shape[1] != 8 or cell_pos.shape[2] != 16
             or node_pos.shape[0] != nv or node_pos.shape[1] != 9 or node_pos.shape[2] != 9):
         raise ValueError("jacobian pass: cell_pos must be (nc, 8, 16) and node_pos (nv, 9, 9)")
-    for k in range(nc):
-        for r in range(8):
-            for c in range(16):
-                if cell_pos[k, r, c] >= nvals:
-                    raise ValueError("jacobian pass: a position beyond the value array")
-    for v in range(nv):
-        if vert_i[v, VI_OWNED] != 0:
-            for r in range(9):
-                for c in range(9):
-                    if not 0 <= node_pos[v, r, c] < nvals:
-                        raise ValueError("jacobian pass: an owned vertex's position out of range")
     ck.climber_paths_into(climbers, jumps, t, h, paths)
     W = ck.cross_matrix(params)
     fe = np.empty((1, 8))
@@ -292,61 +292,40 @@ class CompiledAssembly:
         self.climbers = ck.climber_table(problem.climbers)
         self.jumps = ck.jump_table(problem.climbers)
         self.prescribed = np.zeros((len(self.fixed_nodes), 6))
-        # Global rows and columns of every entry the Jacobian pass writes.
-        self._cell_rows = problem.e_rows_global
-        self._cell_cols = np.concatenate([problem.e_q_global, problem.e_v_global], axis=1)
-        node_rows = np.zeros((nv, 9), dtype=np.int64)
-        node_rows[m.owned] = problem.v_global
-        self._node_rows = node_rows
-        self._own_layout = None          # positions in this mesh's matrices (one rank)
-        self._any_layout = None          # a CSR of this rank's entries for setValuesIJV
+        self._jacobian_layout(problem)
         if not self.serial:
             self._local = m.create_local_vector()
             self._local_dot = m.create_local_vector()
             self._local_f = m.create_local_vector()
 
-    # -- positions of the Jacobian's entries ----------------------------------------------------
-    def _entries(self):
-        """Global (rows, cols) of the element entries (nc, 8, 16) and of the owned vertices'
-        blocks (nv, 9, 9; rows of vertices not owned: unused)."""
-        nc = len(self.cells)
-        cell_r = np.broadcast_to(self._cell_rows[:, :, None], (nc, 8, 16))
-        cell_c = np.broadcast_to(self._cell_cols[:, None, :], (nc, 8, 16))
-        nv = len(self.vert_i)
-        node_r = np.broadcast_to(self._node_rows[:, :, None], (nv, 9, 9))
-        node_c = np.broadcast_to(self._node_rows[:, None, :], (nv, 9, 9))
-        return cell_r, cell_c, node_r, node_c
-
-    def own_layout(self):
-        """(cell_pos, node_pos) in the value array of this mesh's sequential matrices."""
-        if self._own_layout is None:
-            from .mesh import csr_positions
-            indptr, indices = self.mesh.matrix_pattern()
-            cell_r, cell_c, node_r, node_c = self._entries()
-            cell_pos = csr_positions(indptr, indices, cell_r.ravel(), cell_c.ravel()).reshape(cell_r.shape)
-            node_pos = csr_positions(indptr, indices, node_r.ravel(), node_c.ravel()).reshape(node_r.shape)
-            owned = self.vert_i[:, VI_OWNED] != 0
-            if (cell_pos < 0).any() or (node_pos[owned] < 0).any():
-                raise RuntimeError("compiled assembly: an entry outside the matrix's pattern")
-            self._own_layout = (cell_pos.astype(np.int64), node_pos.astype(np.int64))
-        return self._own_layout
-
-    def any_layout(self):
-        """(rows, indptr, indices, values, cell_pos, node_pos): a CSR of this rank's entries
-        (ghost rows included) for one ``setValuesIJV`` call with ADD_VALUES into any matrix."""
-        if self._any_layout is None:
-            from .mesh import contribution_csr
-            cell_r, cell_c, node_r, node_c = self._entries()
-            owned = self.vert_i[:, VI_OWNED] != 0
-            rows = np.concatenate([cell_r.ravel(), node_r[owned].ravel()])
-            cols = np.concatenate([cell_c.ravel(), node_c[owned].ravel()])
-            row_ids, indptr, indices, pos = contribution_csr(rows, cols)
-            nc = cell_r.size
-            node_pos = np.zeros(node_r.shape, dtype=np.int64)
-            node_pos[owned] = pos[nc:].reshape(-1, 9, 9)
-            self._any_layout = (row_ids, indptr, indices, np.zeros(len(indices)),
-                                pos[:nc].reshape(cell_r.shape).astype(np.int64), node_pos)
-        return self._any_layout
+    def _jacobian_layout(self, problem):
+        """Global rows and columns of every entry the Jacobian pass writes (elements: (nc, 8, 16);
+        owned vertices: the :data:`NODE_ENTRIES` of their 9 x 9 blocks), registered with the mesh
+        (its matrices get exactly these entries), and their positions in the value array."""
+        m = self.mesh
+        nc, nv = len(self.cells), len(self.vert_i)
+        owned = self.vert_i[:, VI_OWNED] != 0
+        cell_r = np.broadcast_to(problem.e_rows_global[:, :, None], (nc, 8, 16))
+        cell_c = np.broadcast_to(np.concatenate([problem.e_q_global, problem.e_v_global], axis=1)[:, None, :],
+                                 (nc, 8, 16))
+        node_dofs = problem.v_global.astype(np.int64)               # (n_owned, 9)
+        node_r = np.broadcast_to(node_dofs[:, :, None], (len(node_dofs), 9, 9))[:, NODE_ENTRIES]
+        node_c = np.broadcast_to(node_dofs[:, None, :], (len(node_dofs), 9, 9))[:, NODE_ENTRIES]
+        rows = np.concatenate([cell_r.ravel(), node_r.ravel()])
+        cols = np.concatenate([cell_c.ravel(), node_c.ravel()])
+        self.csr_rows, self.csr_indptr, self.csr_indices, pos = m.use_jacobian_entries(rows, cols)
+        if len(self.csr_indices) >= 2 ** 31:
+            raise ValueError("compiled assembly: more than 2^31 matrix entries on one rank")
+        pos = pos.astype(np.int32)
+        self.cell_pos = pos[:cell_r.size].reshape(nc, 8, 16)
+        node_pos = np.full((nv, 9, 9), -1, dtype=np.int32)
+        own_pos = node_pos[owned]
+        own_pos[:, NODE_ENTRIES] = pos[cell_r.size:].reshape(len(node_dofs), -1)
+        node_pos[owned] = own_pos
+        self.node_pos = node_pos
+        for a in (self.cell_pos, self.node_pos):      # checked here once: the passes trust them
+            a.flags.writeable = False
+        self.values = np.zeros(len(self.csr_indices))  # this rank's entries, for setValuesIJV
 
     # -- callbacks ------------------------------------------------------------------------------
     def _arrays(self, U, Udot):
@@ -377,16 +356,15 @@ class CompiledAssembly:
         h = ts.getTimeStep() if ts is not None else 0.0
         u, ud = self._arrays(U, Udot)
         values = self.mesh.matrix_values(P)
-        if values is not None:                       # our matrix: its own value array
-            cell_pos, node_pos = self.own_layout()
-            jacobian_pass(u, ud, values, t, h, shift, self.cells, self.cell_f, self.vert_i, self.vert_f,
-                          self.params, self.climbers, self.jumps, cell_pos, node_pos)
-        else:
-            rows, indptr, indices, values, cell_pos, node_pos = self.any_layout()
-            jacobian_pass(u, ud, values, t, h, shift, self.cells, self.cell_f, self.vert_i, self.vert_f,
-                          self.params, self.climbers, self.jumps, cell_pos, node_pos)
+        own = values is not None                    # our sequential matrix: its own value array
+        if own and len(values) != len(self.values):
+            raise RuntimeError("compiled assembly: the matrix's pattern is not this assembly's")
+        jacobian_pass(u, ud, values if own else self.values, t, h, shift, self.cells, self.cell_f, self.vert_i,
+                      self.vert_f, self.params, self.climbers, self.jumps, self.cell_pos, self.node_pos)
+        if not own:
             P.zeroEntries()
-            P.setValuesIJV(indptr, indices, values, addv=self._PETSc.InsertMode.ADD_VALUES, rowmap=rows)
+            P.setValuesIJV(self.csr_indptr, self.csr_indices, self.values,
+                           addv=self._PETSc.InsertMode.ADD_VALUES, rowmap=self.csr_rows)
         P.assemble()
         if J != P:
             J.assemble()

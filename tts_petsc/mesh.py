@@ -60,7 +60,7 @@ class TetherMesh:
         partitioner.setFromOptions()
         migration = dm.distribute() if comm.size > 1 else None
         self.dm = dm
-        self._pattern = None
+        self._owned_pattern = None
         self._build_section()
         self._build_maps(self._original_points(migration))
 
@@ -141,72 +141,71 @@ class TetherMesh:
         return self.dm.createLocalVector()
 
     def create_matrix(self):
-        """A preallocated matrix of the DM's nonzero pattern (every dof of a vertex coupled to
-        every dof of itself and of its neighbours), new entries refused.
+        """A preallocated matrix for the Jacobian, new entries refused.
 
-        On one rank it is a sequential AIJ matrix (the DM's type: the DM takes no options) over
-        arrays made here (:meth:`matrix_pattern`, the same pattern, block size 9), whose value array the
-        compiled Jacobian fills in place (:meth:`matrix_values`); otherwise the DM's matrix."""
-        if self.comm.size == 1:
-            indptr, indices = self.matrix_pattern()
-            values = np.zeros(len(indices))
-            n = len(indptr) - 1
-            # Each matrix its own index arrays: MatZeroRows may rewrite them (consistent_initial_rates).
-            mat = PETSc.Mat().createAIJWithArrays((n, n), (indptr.copy(), indices.copy(), values),
-                                                  comm=self.comm)
-            mat.setBlockSize(DOFS_PER_NODE)              # as the DM's (petsc4py 3.18 drops bsize here)
-            if mat.getAttr("__csr__")[2] is values:       # petsc4py kept our array: PETSc's values
-                mat.setAttr(_VALUES_ATTR, (id(self), values))
-        else:
+        Its nonzero pattern is the DM's (every dof of a vertex coupled to every dof of itself and
+        of its neighbours) unless :meth:`use_jacobian_entries` gave the entries the assembly
+        writes; then exactly those (their union over the ranks): ~105 entries per node instead of
+        243, which makes PETSc's LU 3x faster.  Such a matrix is, on one rank, a sequential AIJ
+        matrix over arrays this mesh made, whose value array :meth:`matrix_values` returns."""
+        if self._owned_pattern is None:
             mat = self.dm.createMatrix()
+        else:
+            indptr, indices = self._owned_pattern
+            n_local = len(indptr) - 1
+            if self.comm.size == 1:
+                values = np.zeros(len(indices))
+                # Each matrix its own index arrays: MatZeroRows rewrites them (consistent_initial_rates).
+                mat = PETSc.Mat().createAIJWithArrays((n_local, n_local), (indptr.copy(), indices.copy(), values),
+                                                      comm=self.comm)
+                if mat.getAttr("__csr__")[2] is values:       # petsc4py kept our array: PETSc's values
+                    mat.setAttr(_VALUES_ATTR, (id(self), values))
+            else:
+                n = self.create_global_vector().getSize()
+                mat = PETSc.Mat().createAIJ(((n_local, n), (n_local, n)), csr=(indptr, indices), comm=self.comm)
+            mat.setBlockSize(DOFS_PER_NODE)              # as the DM's (petsc4py 3.18 drops bsize on creation)
         mat.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         return mat
 
+    def use_jacobian_entries(self, rows, cols):
+        """From now on, :meth:`create_matrix` preallocates exactly the entries (rows[i], cols[i])
+        (global indices, ghost rows included) that this rank's assembly writes, together with
+        those of the other ranks (collective).
+
+        Returns the CSR of this rank's entries, for ``Mat.setValuesIJV``: (row indices, row
+        pointers, column indices, position of each entry (rows[i], cols[i]) in its value array).
+        On one rank this CSR is the matrices' own (rows 0..n-1)."""
+        contributions = contribution_csr(rows, cols)
+        row_ids, indptr, indices, _ = contributions
+        rstart, rend = self.create_global_vector().getOwnershipRange()
+        if self.comm.size == 1:
+            if not np.array_equal(row_ids, np.arange(rend)):
+                raise ValueError("use_jacobian_entries: every row needs an entry (a diagonal)")
+            self._owned_pattern = (indptr, indices)
+            return contributions
+        # Entries of rows another rank owns go to it; each rank's rows then get the union.
+        comm = self.comm.tompi4py()
+        starts = np.array(comm.allgather(rstart))
+        r = np.repeat(row_ids.astype(np.int64), np.diff(indptr))
+        owner = np.searchsorted(starts, r, side="right") - 1
+        outgoing = [(r[owner == k], indices[owner == k]) for k in range(comm.size)]
+        incoming = comm.alltoall(outgoing)
+        own_ids, own_ptr, own_idx, _ = contribution_csr(np.concatenate([x[0] for x in incoming]),
+                                                        np.concatenate([x[1] for x in incoming]))
+        if not np.array_equal(own_ids, np.arange(rstart, rend)):
+            raise ValueError("use_jacobian_entries: every row needs an entry (a diagonal)")
+        self._owned_pattern = (own_ptr, own_idx)
+        return contributions
+
     def matrix_values(self, mat):
-        """The value array (in the CSR order of :meth:`matrix_pattern`) of a matrix made by this
-        mesh's :meth:`create_matrix` on one rank, which writing changes the matrix (then
-        ``mat.assemble()``); None for any other matrix."""
+        """The value array (in the CSR order :meth:`use_jacobian_entries` returned) of a matrix
+        made by this mesh's :meth:`create_matrix` on one rank after :meth:`use_jacobian_entries`:
+        writing it changes the matrix (then ``mat.assemble()``, so that solvers see the change).
+        None for any other matrix."""
         attr = mat.getAttr(_VALUES_ATTR)
         if attr is None or attr[0] != id(self):
             return None
         return attr[1]
-
-    def matrix_pattern(self):
-        """CSR row pointers and sorted column indices (PETSc.IntType) of the global matrix's
-        nonzero pattern on one rank: each of a vertex's 9 rows couples to the 9 dofs of the
-        vertex and of each vertex it shares an element with (DMPlex's FEM adjacency, which
-        ``tests/test_compiled_assembly.py`` checks against ``dm.createMatrix()``).  Built once."""
-        if self._pattern is None:
-            if self.comm.size != 1:
-                raise RuntimeError("matrix_pattern: one rank only (in parallel the DM preallocates)")
-            offset = self.vertex_global_dofs[:, 0]
-            nv = len(offset)
-            by_dof = np.argsort(offset)
-            if not np.array_equal(offset[by_dof], DOFS_PER_NODE * np.arange(nv)):
-                raise RuntimeError("matrix_pattern: vertex dofs are not 9 consecutive per vertex")
-            # Vertex adjacency (each vertex with itself and its elements' other vertex), sorted
-            # by the row vertex's dofs, then the column vertex's: a table (nv, max degree) of the
-            # column vertices' first dofs, padded with -1, rows in dof order.
-            a, b = self.cell_vertices[:, 0], self.cell_vertices[:, 1]
-            rv = np.concatenate([np.arange(nv), a, b])
-            cv = np.concatenate([np.arange(nv), b, a])
-            order = np.lexsort((offset[cv], offset[rv]))
-            rv, cv = rv[order], cv[order]
-            row = np.empty(nv, dtype=np.int64)
-            row[by_dof] = np.arange(nv)
-            degree = np.bincount(row[rv], minlength=nv)
-            first = np.concatenate([[0], np.cumsum(degree)[:-1]])
-            table = np.full((nv, degree.max()), -1, dtype=np.int64)
-            table[row[rv], np.arange(len(rv)) - np.repeat(first, degree)] = offset[cv]
-            # Each of a vertex's 9 rows holds the 9 dofs of every column vertex.
-            width = table.shape[1] * DOFS_PER_NODE
-            cols = (table[:, :, None] + np.arange(DOFS_PER_NODE)).reshape(nv, 1, width).astype(PETSc.IntType)
-            keep = np.repeat(table >= 0, DOFS_PER_NODE, axis=1)[:, None, :]
-            shape = (nv, DOFS_PER_NODE, width)
-            indices = np.broadcast_to(cols, shape)[np.broadcast_to(keep, shape)]
-            indptr = np.concatenate([[0], np.cumsum(np.repeat(DOFS_PER_NODE * degree, DOFS_PER_NODE))])
-            self._pattern = (indptr.astype(PETSc.IntType), indices.astype(PETSc.IntType))
-        return self._pattern
 
     def field_index_sets(self):
         """Global index sets of the ``state`` and ``multiplier`` fields (for PCFIELDSPLIT)."""
@@ -222,6 +221,10 @@ class TetherMesh:
         """Node-ordered (n_nodes, 9) array of a global vector: on every rank, or only on rank 0
         (None elsewhere) with ``root_only``."""
         arr = vec.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
+        if self.comm.size == 1:                       # no pickled collective (~30 us a call)
+            full = np.empty((self.nodes.count, DOFS_PER_NODE))
+            full[self.owned_nodes] = arr
+            return full
         local = (self.owned_nodes, arr.copy())
         comm = self.comm.tompi4py()
         parts = comm.gather(local, root=0) if root_only else comm.allgather(local)
@@ -236,19 +239,6 @@ class TetherMesh:
         """Set a global vector from a node-ordered (n_nodes, 9) array known on every rank."""
         arr = vec.getArray().reshape(-1, DOFS_PER_NODE)
         arr[:] = full[self.owned_nodes]
-
-
-def csr_positions(indptr, indices, rows, cols):
-    """Position of each entry (rows[i], cols[i]) in the value array of a CSR pattern (row
-    pointers ``indptr``, sorted column indices ``indices``); -1 where the pattern lacks it."""
-    indptr = np.asarray(indptr, dtype=np.int64)
-    n = max(int(indices.max(initial=-1)), len(indptr) - 2, int(np.max(cols, initial=-1))) + 1
-    keys = np.repeat(np.arange(len(indptr) - 1, dtype=np.int64), np.diff(indptr)) * n + indices
-    want = np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64)
-    pos = np.searchsorted(keys, want)
-    found = pos < len(keys)
-    found[found] = keys[pos[found]] == want[found]
-    return np.where(found, pos, -1)
 
 
 def contribution_csr(rows, cols):
