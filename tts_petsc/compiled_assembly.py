@@ -257,6 +257,85 @@ def jacobian_pass(u, ud, vals, t, h, shift, cells, cell_f, vert_i, vert_f, param
         vals[node_pos[v, LAMBDA_DOF, LAMBDA_DOF]] += -1.0
 
 
+@_jit
+def _entry(e, cell_rows, cell_cols, node_dofs, mask_r, mask_c):
+    """(row, column) of entry e of :func:`jacobian_csr`'s list."""
+    n_cell = cell_rows.shape[0] * 128
+    if e < n_cell:
+        k = e // 128
+        return cell_rows[k, (e // 16) % 8], cell_cols[k, e % 16]
+    e -= n_cell
+    v, j = e // mask_r.shape[0], e % mask_r.shape[0]
+    return node_dofs[v, mask_r[j]], node_dofs[v, mask_c[j]]
+
+
+@_jit
+def jacobian_csr(cell_rows, cell_cols, node_dofs, mask_r, mask_c, n_global):
+    """The distinct entries the Jacobian pass writes as a CSR over the rows they touch.
+
+    The entries: for each element k, rows cell_rows[k] (8) x columns cell_cols[k] (16), then for
+    each owned vertex v the entries (node_dofs[v, mask_r[j]], node_dofs[v, mask_c[j]]) of its
+    block (global indices in [0, n_global)).  Returns (row indices ascending, row pointers, sorted
+    column indices, the position in the CSR's value array of every entry: (nc, 8, 16) and
+    (n_vertices, len(mask_r)), int32).  Linear in the entries but for a sort within each row."""
+    nc, nn, nm = cell_rows.shape[0], node_dofs.shape[0], mask_r.shape[0]
+    n = nc * 128 + nn * nm
+    local = np.full(n_global, -1, dtype=np.int64)
+    for e in range(n):
+        local[_entry(e, cell_rows, cell_cols, node_dofs, mask_r, mask_c)[0]] = 0
+    n_rows = 0
+    for r in range(n_global):
+        if local[r] == 0:
+            local[r] = n_rows
+            n_rows += 1
+    row_ids = np.empty(n_rows, dtype=np.int64)
+    for r in range(n_global):
+        if local[r] >= 0:
+            row_ids[local[r]] = r
+    start = np.zeros(n_rows + 1, dtype=np.int64)
+    for e in range(n):
+        start[local[_entry(e, cell_rows, cell_cols, node_dofs, mask_r, mask_c)[0]] + 1] += 1
+    for l in range(n_rows):
+        start[l + 1] += start[l]
+    fill = start[:-1].copy()
+    bucket = np.empty(n, dtype=np.int64)            # entries grouped by row
+    for e in range(n):
+        l = local[_entry(e, cell_rows, cell_cols, node_dofs, mask_r, mask_c)[0]]
+        bucket[fill[l]] = e
+        fill[l] += 1
+    indptr = np.zeros(n_rows + 1, dtype=np.int64)
+    indices = np.empty(n, dtype=np.int64)
+    pos = np.empty(n, dtype=np.int32)
+    longest = 0
+    for l in range(n_rows):
+        longest = max(longest, start[l + 1] - start[l])
+    c = np.empty(longest, dtype=np.int64)            # a row's columns and entries, sorted
+    ent = np.empty(longest, dtype=np.int64)
+    nnz = 0
+    for l in range(n_rows):
+        a, b = start[l], start[l + 1]
+        for j in range(b - a):                         # insertion sort: rows are short (~40)
+            e = bucket[a + j]
+            col = _entry(e, cell_rows, cell_cols, node_dofs, mask_r, mask_c)[1]
+            i = j
+            while i > 0 and c[i - 1] > col:
+                c[i] = c[i - 1]
+                ent[i] = ent[i - 1]
+                i -= 1
+            c[i] = col
+            ent[i] = e
+        last = -1
+        for j in range(b - a):
+            if c[j] != last:
+                last = c[j]
+                indices[nnz] = last
+                nnz += 1
+            pos[ent[j]] = nnz - 1
+        indptr[l + 1] = nnz
+    return (row_ids, indptr, indices[:nnz].copy(), pos[:nc * 128].copy().reshape(nc, 8, 16),
+            pos[nc * 128:].copy().reshape(nn, nm))
+
+
 # -- the PETSc side: per-mesh arrays and the two callbacks ----------------------------------------
 class CompiledAssembly:
     """The residual and Jacobian callbacks of a :class:`~tts_petsc.assembly.TetherProblem` on its
@@ -302,26 +381,30 @@ class CompiledAssembly:
         """Global rows and columns of every entry the Jacobian pass writes (elements: (nc, 8, 16);
         owned vertices: the :data:`NODE_ENTRIES` of their 9 x 9 blocks), registered with the mesh
         (its matrices get exactly these entries), and their positions in the value array."""
+        PETSc = self._PETSc
         m = self.mesh
         nc, nv = len(self.cells), len(self.vert_i)
         owned = self.vert_i[:, VI_OWNED] != 0
-        cell_r = np.broadcast_to(problem.e_rows_global[:, :, None], (nc, 8, 16))
-        cell_c = np.broadcast_to(np.concatenate([problem.e_q_global, problem.e_v_global], axis=1)[:, None, :],
-                                 (nc, 8, 16))
-        node_dofs = problem.v_global.astype(np.int64)               # (n_owned, 9)
-        node_r = np.broadcast_to(node_dofs[:, :, None], (len(node_dofs), 9, 9))[:, NODE_ENTRIES]
-        node_c = np.broadcast_to(node_dofs[:, None, :], (len(node_dofs), 9, 9))[:, NODE_ENTRIES]
-        rows = np.concatenate([cell_r.ravel(), node_r.ravel()])
-        cols = np.concatenate([cell_c.ravel(), node_c.ravel()])
-        self.csr_rows, self.csr_indptr, self.csr_indices, pos = m.use_jacobian_entries(rows, cols)
-        if len(self.csr_indices) >= 2 ** 31:
+        cell_rows = np.ascontiguousarray(problem.e_rows_global, dtype=np.int64)
+        cell_cols = np.ascontiguousarray(np.concatenate([problem.e_q_global, problem.e_v_global], axis=1),
+                                         dtype=np.int64).reshape(nc, 16)
+        node_dofs = np.ascontiguousarray(problem.v_global, dtype=np.int64).reshape(-1, 9)   # owned
+        mask_r, mask_c = (x.astype(np.int64) for x in np.nonzero(NODE_ENTRIES))
+        n_global = m.create_global_vector().getSize()
+        for a in (cell_rows, cell_cols, node_dofs):
+            if a.size and (a.min() < 0 or a.max() >= n_global):
+                raise ValueError("compiled assembly: a matrix entry outside the global matrix")
+        row_ids, indptr, indices, self.cell_pos, own_pos = jacobian_csr(cell_rows, cell_cols, node_dofs, mask_r,
+                                                                         mask_c, n_global)
+        if len(indices) >= 2 ** 31:
             raise ValueError("compiled assembly: more than 2^31 matrix entries on one rank")
-        pos = pos.astype(np.int32)
-        self.cell_pos = pos[:cell_r.size].reshape(nc, 8, 16)
+        m.use_jacobian_pattern(row_ids, indptr, indices)
+        self.csr_rows = row_ids.astype(PETSc.IntType)
+        self.csr_indptr, self.csr_indices = indptr.astype(PETSc.IntType), indices.astype(PETSc.IntType)
         node_pos = np.full((nv, 9, 9), -1, dtype=np.int32)
-        own_pos = node_pos[owned]
-        own_pos[:, NODE_ENTRIES] = pos[cell_r.size:].reshape(len(node_dofs), -1)
-        node_pos[owned] = own_pos
+        block = np.full((len(node_dofs), 9, 9), -1, dtype=np.int32)
+        block[:, mask_r, mask_c] = own_pos
+        node_pos[owned] = block
         self.node_pos = node_pos
         for a in (self.cell_pos, self.node_pos):      # checked here once: the passes trust them
             a.flags.writeable = False

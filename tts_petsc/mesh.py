@@ -144,7 +144,7 @@ class TetherMesh:
         """A preallocated matrix for the Jacobian, new entries refused.
 
         Its nonzero pattern is the DM's (every dof of a vertex coupled to every dof of itself and
-        of its neighbours) unless :meth:`use_jacobian_entries` gave the entries the assembly
+        of its neighbours) unless :meth:`use_jacobian_pattern` gave the entries the assembly
         writes; then exactly those (their union over the ranks): ~105 entries per node instead of
         243, which makes PETSc's LU 3x faster.  Such a matrix is, on one rank, a sequential AIJ
         matrix over arrays this mesh made, whose value array :meth:`matrix_values` returns."""
@@ -167,39 +167,39 @@ class TetherMesh:
         mat.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         return mat
 
-    def use_jacobian_entries(self, rows, cols):
-        """From now on, :meth:`create_matrix` preallocates exactly the entries (rows[i], cols[i])
-        (global indices, ghost rows included) that this rank's assembly writes, together with
-        those of the other ranks (collective).
-
-        Returns the CSR of this rank's entries, for ``Mat.setValuesIJV``: (row indices, row
-        pointers, column indices, position of each entry (rows[i], cols[i]) in its value array).
-        On one rank this CSR is the matrices' own (rows 0..n-1)."""
-        contributions = contribution_csr(rows, cols)
-        row_ids, indptr, indices, _ = contributions
+    def use_jacobian_pattern(self, row_ids, indptr, indices):
+        """From now on, :meth:`create_matrix` preallocates exactly the entries this rank's
+        assembly writes, given as a CSR over the rows it touches (global row indices ``row_ids``
+        ascending, ghost rows included; row pointers; sorted distinct global columns), together
+        with those the other ranks write into this rank's rows (collective).  On one rank the
+        matrices' CSR is this one (every row must be there)."""
+        row_ids = np.asarray(row_ids, dtype=np.int64)
         rstart, rend = self.create_global_vector().getOwnershipRange()
-        if self.comm.size == 1:
-            if not np.array_equal(row_ids, np.arange(rend)):
-                raise ValueError("use_jacobian_entries: every row needs an entry (a diagonal)")
-            self._owned_pattern = (indptr, indices)
-            return contributions
-        # Entries of rows another rank owns go to it; each rank's rows then get the union.
-        comm = self.comm.tompi4py()
-        starts = np.array(comm.allgather(rstart))
-        r = np.repeat(row_ids.astype(np.int64), np.diff(indptr))
-        owner = np.searchsorted(starts, r, side="right") - 1
-        outgoing = [(r[owner == k], indices[owner == k]) for k in range(comm.size)]
-        incoming = comm.alltoall(outgoing)
-        own_ids, own_ptr, own_idx, _ = contribution_csr(np.concatenate([x[0] for x in incoming]),
-                                                        np.concatenate([x[1] for x in incoming]))
-        if not np.array_equal(own_ids, np.arange(rstart, rend)):
-            raise ValueError("use_jacobian_entries: every row needs an entry (a diagonal)")
-        self._owned_pattern = (own_ptr, own_idx)
-        return contributions
+        owned = (row_ids >= rstart) & (row_ids < rend)
+        if not np.array_equal(row_ids[owned], np.arange(rstart, rend)):
+            raise ValueError("use_jacobian_pattern: every owned row needs an entry (a diagonal)")
+        indptr = np.asarray(indptr, dtype=np.int64)
+        lengths = np.diff(indptr)
+        entry_row = np.repeat(np.arange(len(row_ids)), lengths)
+        keep = owned[entry_row]
+        own_len, own_idx = lengths[owned], indices[keep]
+        if self.comm.size > 1:
+            # Rows another rank owns go to it as (row, column) pairs (a few: the ghost vertices').
+            comm = self.comm.tompi4py()
+            starts = np.array(comm.allgather(rstart))
+            r = row_ids[entry_row[~keep]]
+            c = indices[~keep]
+            owner = np.searchsorted(starts, r, side="right") - 1
+            incoming = comm.alltoall([(r[owner == k], c[owner == k]) for k in range(comm.size)])
+            in_r = np.concatenate([x[0] for x in incoming]).astype(np.int64) - rstart
+            in_c = np.concatenate([x[1] for x in incoming])
+            own_len, own_idx = _merge_rows(own_len, own_idx, in_r, in_c)
+        own_ptr = np.concatenate([[0], np.cumsum(own_len)])
+        self._owned_pattern = (own_ptr.astype(PETSc.IntType), np.asarray(own_idx, dtype=PETSc.IntType))
 
     def matrix_values(self, mat):
-        """The value array (in the CSR order :meth:`use_jacobian_entries` returned) of a matrix
-        made by this mesh's :meth:`create_matrix` on one rank after :meth:`use_jacobian_entries`:
+        """The value array (in the CSR order given to :meth:`use_jacobian_pattern`) of a matrix
+        made by this mesh's :meth:`create_matrix` on one rank after :meth:`use_jacobian_pattern`:
         writing it changes the matrix (then ``mat.assemble()``, so that solvers see the change).
         None for any other matrix."""
         attr = mat.getAttr(_VALUES_ATTR)
@@ -241,16 +241,16 @@ class TetherMesh:
         arr[:] = full[self.owned_nodes]
 
 
-def contribution_csr(rows, cols):
-    """The distinct entries (rows[i], cols[i]) (global indices) as a CSR over the rows they
-    touch: (row indices, row pointers, column indices, position of each entry in the CSR's
-    value array); for one ``Mat.setValuesIJV(indptr, indices, values, rowmap=rows)`` call."""
-    rows = np.asarray(rows, dtype=np.int64).ravel()
-    cols = np.asarray(cols, dtype=np.int64).ravel()
-    n = int(max(rows.max(initial=-1), cols.max(initial=-1))) + 1
-    keys, pos = np.unique(rows * n + cols, return_inverse=True)
-    r, c = keys // n, keys % n
-    row_ids, starts = np.unique(r, return_index=True)
-    indptr = np.append(starts, len(keys))
-    return (row_ids.astype(PETSc.IntType), indptr.astype(PETSc.IntType), c.astype(PETSc.IntType),
-            pos.reshape(-1))
+def _merge_rows(lengths, indices, rows, cols):
+    """A CSR (row lengths, sorted columns) with the entries (rows[i], cols[i]) added to its rows
+    (a few rows: a Python loop over the rows touched)."""
+    starts = np.concatenate([[0], np.cumsum(lengths)])
+    segments, new_lengths = [], lengths.copy()
+    done = 0
+    for row in np.unique(rows):
+        merged = np.union1d(indices[starts[row]:starts[row + 1]], cols[rows == row])
+        segments += [indices[done:starts[row]], merged]
+        done = starts[row + 1]
+        new_lengths[row] = len(merged)
+    segments.append(indices[done:])
+    return new_lengths, np.concatenate(segments)
