@@ -58,7 +58,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("overrides", nargs="*", metavar="section.key=value",
                      help="scene overrides, e.g. time.dt=0.5 climbers.0.speed=2")
     bench = commands.add_parser("bench", help="benchmarks (see README 'Benchmarks')")
-    bench.add_argument("which", choices=["case2", "tradeoff"], help="which benchmark")
+    bench.add_argument("which", choices=["case2", "tradeoff", "scaling"], help="which benchmark")
     return parser
 
 
