@@ -1,5 +1,8 @@
-"""`tts-petsc bench`: tiny versions of both benchmarks print their tables (no timing asserts)."""
+"""`tts-petsc bench`: tiny versions of the benchmarks print their tables (no timing asserts)."""
 import re
+import shutil
+
+import pytest
 
 from petsc4py import PETSc
 
@@ -37,3 +40,29 @@ def test_tradeoff_prints_one_table_per_study(capsys, monkeypatch):
     for r in rows:
         assert len(r) == len(bench.COLUMNS), r        # study integrator dt elements wall steps err E
         float(r[6]), float(r[7])
+
+
+def test_case2_splits_the_time_outside_tsstep(capsys):
+    bench.case2(scale=0.002)
+    out = capsys.readouterr().out
+    for label in ("state copies, norm", "outputs", "step hooks, loop"):
+        assert re.search(rf"^\s+{label}\s+(\d+\s+)?[\d.]+\s+[\d.-]+", out, re.M), label
+
+
+@pytest.mark.parametrize("ranks", [(1,), pytest.param((1, 2), marks=[
+    pytest.mark.mpi, pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")])])
+def test_scaling_prints_one_row_per_point(capsys, ranks):
+    points = bench.scaling(scale=0.01, elements=(20, 60), ranks=ranks)     # 20 and 10 steps
+    out = capsys.readouterr().out
+    assert "MiB max" in out and "us/step/el" in out
+    rows = [line.split() for line in out.splitlines() if re.match(r"\s+\d+\s+\d+\s+\d+\s", line)]
+    assert [(int(r[0]), int(r[1])) for r in rows] == [(k, n) for k in ranks for n in (20, 60)]
+    for point, row in zip(points, rows):
+        assert "error" not in point, point
+        assert point["status"] == "completed" and point["steps"] == bench.scaling_steps(point["elements"], 0.01)
+        assert point["dofs"] == 9 * (point["elements"] + 1)
+        assert 0 < point["per_step_s"] < 10 and 0 < point["setup_s"]
+        assert point["rss_max_bytes"] > 50 * 2 ** 20                 # a Python with PETSc and numba
+        assert point["rss_sum_bytes"] >= point["ranks"] * 50 * 2 ** 20
+        assert len(row) == 14
+        float(row[5]), float(row[6])

@@ -85,6 +85,7 @@ class Run:
     energy_residual: float = float("nan")                                  # max |E - E0 - W|, J
     events: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)                            # in force for the run
+    timers: dict = field(default_factory=dict)                             # name -> [calls, s]
     error: str | None = None
 
 
@@ -103,6 +104,11 @@ def run_scene(data: dict, options: dict, label: dict, events=(), force=True) -> 
     run = Run(label=label)
     data = dict(data, petsc=dict(options))
     sim = Simulation(scene_from_dict(data), options=options if force else None)
+    if events:
+        # Where the time outside TSStep goes: the loop's step (TSStep and the state's copies and
+        # norm around it) and its outputs (diagnostics and output hooks), timed on this instance.
+        for name, attr in (("step", "step"), ("outputs", "_output")):
+            setattr(sim, attr, _timed(run.timers, name, getattr(sim, attr)))
     try:
         run.options = dict(sim.options)
         before = _perf(events)
@@ -122,6 +128,20 @@ def run_scene(data: dict, options: dict, label: dict, events=(), force=True) -> 
         return run
     finally:
         sim.ts.destroy()
+
+
+def _timed(timers: dict, name: str, function):
+    """``function`` counting its calls and wall time into ``timers[name]``."""
+    timers[name] = [0, 0.0]
+
+    def timed(*args, **kwargs):
+        started = wallclock.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            timers[name][0] += 1
+            timers[name][1] += wallclock.perf_counter() - started
+    return timed
 
 
 def alpha_error(run: Run, ref: Run, t_max: float | None = None) -> np.ndarray:
@@ -252,7 +272,12 @@ def case2(scale: float | None = None, dt_ref: float = 0.25, scene_path=CASE2_SCE
     inner = sum(ev[k][1] for k in ("SNESFunctionEval", "SNESJacobianEval", "KSPSetUp", "PCSetUp", "KSPSolve"))
     row("rest of SNESSolve", 2, ev["SNESSolve"][1] - inner, note="   (line search, norms, options)")
     row("rest of TSStep", 1, ev["TSStep"][1] - ev["SNESSolve"][1], note="   (BDF history, predictor)")
-    row("outside TSStep", 0, run.wall - ev["TSStep"][1], note="   (monitors, outputs, TS set-up)")
+    row("outside TSStep", 0, run.wall - ev["TSStep"][1], note="   (hooks, outputs)")
+    steps, outputs = run.timers["step"], run.timers["outputs"]
+    row("state copies, norm", 1, steps[1] - ev["TSStep"][1], count=steps[0],
+        note="   (the loop's step around TSStep)")
+    row("outputs", 1, outputs[1], count=outputs[0], note="   (diagnostics gathered, output hooks)")
+    row("step hooks, loop", 1, run.wall - steps[1] - outputs[1], note="   (statistics, drive work, ...)")
     _print(f"  ({'%.0f' % (1e6 * (ev['SNESFunctionEval'][1] + ev['SNESJacobianEval'][1]) / max(run.steps, 1))} us "
            f"per step in the Python residual and Jacobian callbacks)")
 
