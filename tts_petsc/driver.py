@@ -181,6 +181,8 @@ class Simulation:
         """sum_j lambda_j w_j over the climbers (W), reduced over ranks."""
         arr = self.U.getArray(readonly=True).reshape(-1, 9)[self._owned_climber_rows]
         local = float((arr[:, LAMBDA_DOF] * arr[:, W_DOF]).sum())
+        if self.comm.size == 1:
+            return local                    # a pickled allreduce costs ~5 us, every step
         return self.comm.tompi4py().allreduce(local)
 
     def output_frame(self):
