@@ -64,5 +64,5 @@ def test_scaling_prints_one_row_per_point(capsys, ranks):
         assert 0 < point["per_step_s"] < 10 and 0 < point["setup_s"]
         assert point["rss_max_bytes"] > 50 * 2 ** 20                 # a Python with PETSc and numba
         assert point["rss_sum_bytes"] >= point["ranks"] * 50 * 2 ** 20
-        assert len(row) == 14
+        assert len(row) == 15
         float(row[5]), float(row[6])

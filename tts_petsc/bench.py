@@ -425,9 +425,11 @@ class _StepClock(Hook):
 
     def start(self, sim):
         self.times = [wallclock.perf_counter()]
+        self.cpu = [wallclock.process_time()]
 
     def step(self, sim):
         self.times.append(wallclock.perf_counter())
+        self.cpu.append(wallclock.process_time())
         if len(self.times) == 2:
             self.after_first = _perf(self.events)
 
@@ -456,11 +458,13 @@ def scaling_point(elements: int, steps: int, scene_path=CASE2_SCENE) -> dict:
     after = _perf(SCALING_EVENTS)
     dts = np.diff(clock.times)
     rest = dts[1:]
+    cpu = (clock.cpu[-1] - clock.cpu[1]) / len(rest)         # this process's CPU time per step
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024.0        # bytes (Linux: kB)
     events = {k: (after[k][1] - clock.after_first[k][1]) / len(rest) for k in SCALING_EVENTS}
     point = {"ranks": comm.size, "elements": elements, "dofs": sim.U.getSize(), "steps": result.steps,
              "setup_s": comm.allreduce(setup, MPI.MAX), "first_step_s": comm.allreduce(float(dts[0]), MPI.MAX),
              "per_step_s": comm.allreduce(float(rest.mean()), MPI.MAX),
+             "cpu_per_step_s": comm.allreduce(cpu, MPI.MAX),
              "newton_per_step": result.newton_iterations / max(result.steps, 1),
              "events_per_step_s": {k: comm.allreduce(v, MPI.MAX) for k, v in events.items()},
              "rss_max_bytes": comm.allreduce(rss, MPI.MAX), "rss_sum_bytes": comm.allreduce(rss, MPI.SUM),
@@ -523,10 +527,11 @@ def scaling(scale: float | None = None, elements=SCALING_ELEMENTS, ranks=SCALING
            "consistent multipliers, solvers); memory: peak resident set (ru_maxrss) of the largest rank, "
            "and of all ranks")
     head = (f"{'ranks':>5} {'elements':>8} {'steps':>5} {'set-up s':>8} {'1st step s':>10} {'per step ms':>11} "
-            f"{'us/step/el':>10} {'Newton':>6} {'resid':>5} {'Jac':>5} {'LU':>5} {'solve':>5} "
+            f"{'us/step/el':>10} {'cpu ms':>8} {'Newton':>6} {'resid':>5} {'Jac':>5} {'LU':>5} {'solve':>5} "
             f"{'MiB max':>8} {'MiB sum':>8}")
-    _print("(resid, Jac, LU, solve: % of a step in the residual and Jacobian callbacks, MatLUFactorNum, "
-           "MatSolve; Newton: iterations per step)")
+    _print("(cpu ms: CPU time of the process per step, the largest rank: less sensitive than wall time to "
+           "other jobs on the machine; resid, Jac, LU, solve: % of a step in the residual and Jacobian "
+           "callbacks, MatLUFactorNum, MatSolve; Newton: iterations per step)")
     _print(head)
     points = []
     for r in ranks:
@@ -542,7 +547,8 @@ def scaling(scale: float | None = None, elements=SCALING_ELEMENTS, ranks=SCALING
             ev = point["events_per_step_s"]
             share = [100.0 * ev[k] / per for k in SCALING_EVENTS]
             _print(f"{r:>5} {n:>8} {point['steps']:>5} {point['setup_s']:>8.2f} {point['first_step_s']:>10.3f} "
-                   f"{1e3 * per:>11.3f} {1e6 * per / n:>10.2f} {point['newton_per_step']:>6.2f} "
+                   f"{1e3 * per:>11.3f} {1e6 * per / n:>10.2f} {1e3 * point['cpu_per_step_s']:>8.3f} "
+                   f"{point['newton_per_step']:>6.2f} "
                    + " ".join(f"{x:>5.0f}" for x in share)
                    + f" {point['rss_max_bytes'] / 2 ** 20:>8.0f} {point['rss_sum_bytes'] / 2 ** 20:>8.0f}")
     _print(f"bench scaling: {wallclock.perf_counter() - started:.1f} s in all")
