@@ -18,11 +18,17 @@ callbacks (so that every sum is taken in the same order):
 
 The residual pass writes (after zeroing) the whole array it is given: the local (ghosted) vector
 of the rank, or on one rank the global vector itself, whose layout is then the same.  The Jacobian
-pass writes (after zeroing) a value array through per-mesh positions (:class:`JacobianLayout`):
-either the value array of the matrix itself (a sequential AIJ matrix made by
-:meth:`tts_petsc.mesh.TetherMesh.create_matrix`: no PETSc call at all), or that of a CSR of this
-rank's contributions, added into any matrix with global indices in one ``setValuesIJV`` call
-(ghost rows go to their owner at assembly).  Nothing is allocated per call.
+pass writes (after zeroing) a value buffer through per-mesh positions: the entries of every
+element (8 rows x 16 columns) and of every owned vertex (:data:`NODE_ENTRIES`), the matrix's
+pattern being exactly these entries (:func:`jacobian_csr`, registered with
+:meth:`tts_petsc.mesh.TetherMesh.use_jacobian_pattern`: ~105 entries a node, where the DM's
+pattern has 243).  The buffer is the matrix's own value arrays (a matrix of
+:meth:`~tts_petsc.mesh.TetherMesh.create_matrix`: sequential AIJ, or MPI AIJ over split
+diagonal/off-diagonal arrays), so no PETSc call sets values, except one ``setValuesIJV`` with
+ADD_VALUES for the rows of ghost vertices (their owner adds them at assembly); for any other
+matrix the whole buffer goes in one ``setValuesIJV`` call.  (Measured with petsc4py 3.18: one
+``setValuesIJV`` of all entries costs ~45 ns an entry, 0.24 s a call at 1e5 elements on 2 ranks,
+six times the pass itself; ``setValuesCSR`` takes owned rows only, and 3.18 has no COO assembly.)
 
 Per-mesh arrays (built once by :class:`CompiledAssembly`; numba cannot take the Python objects):
 
@@ -343,8 +349,8 @@ class CompiledAssembly:
 
     Built once per mesh (a remesh builds a new problem); per call, the Python work is getting
     the arrays of the vectors, the prescribed bodies' positions (scenes with a ``fixed`` body)
-    and one numba call; in parallel also the ghost exchange and, for the Jacobian, one
-    ``setValuesIJV`` call."""
+    and one numba call; in parallel also the ghost exchange and, for the Jacobian, the ghost
+    rows' ``setValuesIJV``."""
 
     def __init__(self, problem):
         from petsc4py import PETSc
@@ -398,17 +404,22 @@ class CompiledAssembly:
                                                                          mask_c, n_global)
         if len(indices) >= 2 ** 31:
             raise ValueError("compiled assembly: more than 2^31 matrix entries on one rank")
-        m.use_jacobian_pattern(row_ids, indptr, indices)
-        self.csr_rows = row_ids.astype(PETSc.IntType)
-        self.csr_indptr, self.csr_indices = indptr.astype(PETSc.IntType), indices.astype(PETSc.IntType)
+        layout, position = m.use_jacobian_pattern(row_ids, indptr, indices)
+        self.layout = layout
+        if layout.size >= 2 ** 31:
+            raise ValueError("compiled assembly: more than 2^31 matrix entries on one rank")
+        # Positions in the matrices' value buffer ([diag | off | ghost], mesh.MatrixLayout).
+        position = position.astype(np.int32)
+        self.cell_pos = position[self.cell_pos]
         node_pos = np.full((nv, 9, 9), -1, dtype=np.int32)
         block = np.full((len(node_dofs), 9, 9), -1, dtype=np.int32)
-        block[:, mask_r, mask_c] = own_pos
+        block[:, mask_r, mask_c] = position[own_pos]
         node_pos[owned] = block
         self.node_pos = node_pos
         for a in (self.cell_pos, self.node_pos):      # checked here once: the passes trust them
             a.flags.writeable = False
-        self.values = np.zeros(len(self.csr_indices))  # this rank's entries, for setValuesIJV
+        self._values = None                           # for a matrix of another layout (setValuesIJV)
+        self.ghost_values = slice(layout.n_diag + layout.n_off, layout.size)
 
     # -- callbacks ------------------------------------------------------------------------------
     def _arrays(self, U, Udot):
@@ -439,15 +450,22 @@ class CompiledAssembly:
         h = ts.getTimeStep() if ts is not None else 0.0
         u, ud = self._arrays(U, Udot)
         values = self.mesh.matrix_values(P)
-        own = values is not None                    # our sequential matrix: its own value array
-        if own and len(values) != len(self.values):
+        own = values is not None                    # our matrix: its own value arrays
+        if own and len(values) != self.layout.size:
             raise RuntimeError("compiled assembly: the matrix's pattern is not this assembly's")
-        jacobian_pass(u, ud, values if own else self.values, t, h, shift, self.cells, self.cell_f, self.vert_i,
+        if not own and self._values is None:
+            self._values = np.zeros(self.layout.size)
+        jacobian_pass(u, ud, values if own else self._values, t, h, shift, self.cells, self.cell_f, self.vert_i,
                       self.vert_f, self.params, self.climbers, self.jumps, self.cell_pos, self.node_pos)
-        if not own:
+        add = self._PETSc.InsertMode.ADD_VALUES
+        if own:
+            rows, indptr, indices = self.layout.ghost
+            if len(rows):                            # rows other ranks own: added at assembly
+                P.setValuesIJV(indptr, indices, values[self.ghost_values], addv=add, rowmap=rows)
+        else:
+            rows, indptr, indices = self.layout.ijv()
             P.zeroEntries()
-            P.setValuesIJV(self.csr_indptr, self.csr_indices, self.values,
-                           addv=self._PETSc.InsertMode.ADD_VALUES, rowmap=self.csr_rows)
+            P.setValuesIJV(indptr, indices, self._values, addv=add, rowmap=rows)
         P.assemble()
         if J != P:
             J.assemble()

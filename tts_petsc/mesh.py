@@ -13,6 +13,8 @@ PETSc.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from petsc4py import PETSc
 
@@ -60,7 +62,7 @@ class TetherMesh:
         partitioner.setFromOptions()
         migration = dm.distribute() if comm.size > 1 else None
         self.dm = dm
-        self._owned_pattern = None
+        self.matrix_layout = None          #: MatrixLayout, after use_jacobian_pattern
         self._build_section()
         self._build_maps(self._original_points(migration))
 
@@ -146,23 +148,28 @@ class TetherMesh:
         Its nonzero pattern is the DM's (every dof of a vertex coupled to every dof of itself and
         of its neighbours) unless :meth:`use_jacobian_pattern` gave the entries the assembly
         writes; then exactly those (their union over the ranks): ~105 entries per node instead of
-        243, which makes PETSc's LU 3x faster.  Such a matrix is, on one rank, a sequential AIJ
-        matrix over arrays this mesh made, whose value array :meth:`matrix_values` returns."""
-        if self._owned_pattern is None:
+        243, which makes PETSc's LU 3x faster.  Such a matrix is an AIJ matrix over value arrays
+        this mesh made (sequential, or MPI with split diagonal and off-diagonal arrays), which
+        :meth:`matrix_values` returns as one buffer in the order of :class:`MatrixLayout`."""
+        layout = self.matrix_layout
+        if layout is None:
             mat = self.dm.createMatrix()
         else:
-            indptr, indices = self._owned_pattern
-            n_local = len(indptr) - 1
+            values = np.zeros(layout.size)
+            diag = (layout.diag[0].copy(), layout.diag[1].copy(), values[:layout.n_diag])
+            n_local = len(layout.diag[0]) - 1
+            # Each matrix its own index arrays: PETSc rewrites them (MatZeroRows; the
+            # off-diagonal columns are renumbered at assembly).
             if self.comm.size == 1:
-                values = np.zeros(len(indices))
-                # Each matrix its own index arrays: MatZeroRows rewrites them (consistent_initial_rates).
-                mat = PETSc.Mat().createAIJWithArrays((n_local, n_local), (indptr.copy(), indices.copy(), values),
-                                                      comm=self.comm)
-                if mat.getAttr("__csr__")[2] is values:       # petsc4py kept our array: PETSc's values
-                    mat.setAttr(_VALUES_ATTR, (id(self), values))
+                mat = PETSc.Mat().createAIJWithArrays((n_local, n_local), diag, comm=self.comm)
+                given = [mat.getAttr("__csr__")[2]]
             else:
                 n = self.create_global_vector().getSize()
-                mat = PETSc.Mat().createAIJ(((n_local, n), (n_local, n)), csr=(indptr, indices), comm=self.comm)
+                off = (layout.off[0].copy(), layout.off[1].copy(), values[layout.n_diag:layout.n_diag + layout.n_off])
+                mat = PETSc.Mat().createAIJWithArrays(((n_local, n), (n_local, n)), (diag, off), comm=self.comm)
+                given = [a[2] for a in mat.getAttr("__csr__")]
+            if all(np.shares_memory(a, values) for a in given):     # petsc4py kept our arrays
+                mat.setAttr(_VALUES_ATTR, (id(self), values))
             mat.setBlockSize(DOFS_PER_NODE)              # as the DM's (petsc4py 3.18 drops bsize on creation)
         mat.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         return mat
@@ -171,18 +178,21 @@ class TetherMesh:
         """From now on, :meth:`create_matrix` preallocates exactly the entries this rank's
         assembly writes, given as a CSR over the rows it touches (global row indices ``row_ids``
         ascending, ghost rows included; row pointers; sorted distinct global columns), together
-        with those the other ranks write into this rank's rows (collective).  On one rank the
-        matrices' CSR is this one (every row must be there)."""
+        with those the other ranks write into this rank's rows (collective).
+
+        Returns the :class:`MatrixLayout` of the matrices' value buffer (:meth:`matrix_values`)
+        and the position in it of each of the entries given."""
         row_ids = np.asarray(row_ids, dtype=np.int64)
+        indices = np.asarray(indices, dtype=np.int64)
         rstart, rend = self.create_global_vector().getOwnershipRange()
         owned = (row_ids >= rstart) & (row_ids < rend)
         if not np.array_equal(row_ids[owned], np.arange(rstart, rend)):
             raise ValueError("use_jacobian_pattern: every owned row needs an entry (a diagonal)")
-        indptr = np.asarray(indptr, dtype=np.int64)
-        lengths = np.diff(indptr)
+        lengths = np.diff(np.asarray(indptr, dtype=np.int64))
         entry_row = np.repeat(np.arange(len(row_ids)), lengths)
         keep = owned[entry_row]
         own_len, own_idx = lengths[owned], indices[keep]
+        own_pos = np.arange(len(own_idx))              # of each kept entry in the owned pattern
         if self.comm.size > 1:
             # Rows another rank owns go to it as (row, column) pairs (a few: the ghost vertices').
             comm = self.comm.tompi4py()
@@ -192,16 +202,40 @@ class TetherMesh:
             owner = np.searchsorted(starts, r, side="right") - 1
             incoming = comm.alltoall([(r[owner == k], c[owner == k]) for k in range(comm.size)])
             in_r = np.concatenate([x[0] for x in incoming]).astype(np.int64) - rstart
-            in_c = np.concatenate([x[1] for x in incoming])
-            own_len, own_idx = _merge_rows(own_len, own_idx, in_r, in_c)
-        own_ptr = np.concatenate([[0], np.cumsum(own_len)])
-        self._owned_pattern = (own_ptr.astype(PETSc.IntType), np.asarray(own_idx, dtype=PETSc.IntType))
+            in_c = np.concatenate([x[1] for x in incoming]).astype(np.int64)
+            own_len, own_idx, own_pos = _merge_rows(own_len, own_idx, in_r, in_c)
+        # PETSc's MPIAIJ layout: the columns this rank owns (diagonal block, local numbers) and
+        # the others (off-diagonal block, global numbers); the buffer is [diag | off | ghost].
+        n_local = rend - rstart
+        pattern_row = np.repeat(np.arange(n_local), own_len)
+        diagonal = (own_idx >= rstart) & (own_idx < rend)
+        n_diag = int(diagonal.sum())
+        n_off = len(own_idx) - n_diag
+        split = np.empty(len(own_idx), dtype=np.int64)
+        split[diagonal] = np.arange(n_diag)
+        split[~diagonal] = n_diag + np.arange(n_off)
+
+        def pointers(mask):
+            return np.concatenate([[0], np.cumsum(np.bincount(pattern_row[mask], minlength=n_local))])
+
+        int_type = PETSc.IntType
+        diag = (pointers(diagonal).astype(int_type), (own_idx[diagonal] - rstart).astype(int_type))
+        off = (pointers(~diagonal).astype(int_type), own_idx[~diagonal].astype(int_type))
+        ghost_len = lengths[~owned]
+        ghost = (row_ids[~owned].astype(int_type), np.concatenate([[0], np.cumsum(ghost_len)]).astype(int_type),
+                 indices[~keep].astype(int_type))
+        position = np.empty(len(indices), dtype=np.int64)
+        position[keep] = split[own_pos]
+        position[~keep] = n_diag + n_off + np.arange(int((~keep).sum()))
+        self.matrix_layout = MatrixLayout(size=len(position) - int(keep.sum()) + len(own_idx), n_diag=n_diag,
+                                          n_off=n_off, rstart=rstart, diag=diag, off=off, ghost=ghost)
+        return self.matrix_layout, position
 
     def matrix_values(self, mat):
-        """The value array (in the CSR order given to :meth:`use_jacobian_pattern`) of a matrix
-        made by this mesh's :meth:`create_matrix` on one rank after :meth:`use_jacobian_pattern`:
-        writing it changes the matrix (then ``mat.assemble()``, so that solvers see the change).
-        None for any other matrix."""
+        """The value buffer (:class:`MatrixLayout`) of a matrix made by this mesh's
+        :meth:`create_matrix` after :meth:`use_jacobian_pattern`: writing its diagonal and
+        off-diagonal parts changes the matrix (then ``mat.assemble()``, so that solvers see the
+        change; the ghost part is to be added with ``layout.ghost``).  None for any other matrix."""
         attr = mat.getAttr(_VALUES_ATTR)
         if attr is None or attr[0] != id(self):
             return None
@@ -243,14 +277,55 @@ class TetherMesh:
 
 def _merge_rows(lengths, indices, rows, cols):
     """A CSR (row lengths, sorted columns) with the entries (rows[i], cols[i]) added to its rows
-    (a few rows: a Python loop over the rows touched)."""
+    (a few rows: a Python loop over the rows touched); returns the new lengths and columns and the
+    new position of each old entry."""
     starts = np.concatenate([[0], np.cumsum(lengths)])
-    segments, new_lengths = [], lengths.copy()
+    segments, new_lengths, merged_rows = [], lengths.copy(), {}
     done = 0
     for row in np.unique(rows):
         merged = np.union1d(indices[starts[row]:starts[row + 1]], cols[rows == row])
         segments += [indices[done:starts[row]], merged]
         done = starts[row + 1]
         new_lengths[row] = len(merged)
+        merged_rows[row] = merged
     segments.append(indices[done:])
-    return new_lengths, np.concatenate(segments)
+    new_starts = np.concatenate([[0], np.cumsum(new_lengths)])
+    entry_row = np.repeat(np.arange(len(lengths)), lengths)
+    position = np.arange(len(indices)) + (new_starts - starts)[entry_row]
+    for row, merged in merged_rows.items():
+        position[starts[row]:starts[row + 1]] = new_starts[row] + np.searchsorted(
+            merged, indices[starts[row]:starts[row + 1]])
+    return new_lengths, np.concatenate(segments), position
+
+
+@dataclass
+class MatrixLayout:
+    """Where the entries of one rank's assembly go (:meth:`TetherMesh.use_jacobian_pattern`).
+
+    The value buffer of a matrix of :meth:`TetherMesh.create_matrix` is [diag | off | ghost]:
+    the diagonal block of the rows this rank owns (``n_diag`` values, in the order of the CSR
+    ``diag``: row pointers, local column numbers), the off-diagonal block (``n_off``; ``off``:
+    global column numbers), and the entries of rows other ranks own (``ghost``: rows, row
+    pointers, global columns), added to their owners with ``Mat.setValuesIJV``.  :meth:`ijv`
+    adds the whole buffer to any matrix in one call."""
+    size: int
+    n_diag: int
+    n_off: int
+    rstart: int           #: first row (and column) this rank owns
+    diag: tuple
+    off: tuple
+    ghost: tuple
+
+    def ijv(self):
+        """(rows, row pointers, global columns) of the whole buffer, for one
+        ``Mat.setValuesIJV(pointers, columns, buffer, rowmap=rows)`` into any matrix (the
+        diagonal and off-diagonal parts of a row as two rows; built on first use)."""
+        if not hasattr(self, "_ijv"):
+            n_local = len(self.diag[0]) - 1
+            rows = np.arange(self.rstart, self.rstart + n_local)
+            int_type = PETSc.IntType
+            self._ijv = (np.concatenate([rows, rows, self.ghost[0]]).astype(int_type),
+                         np.concatenate([self.diag[0], self.off[0][1:] + self.n_diag,
+                                         self.ghost[1][1:] + self.n_diag + self.n_off]).astype(int_type),
+                         np.concatenate([self.diag[1] + self.rstart, self.off[1], self.ghost[2]]).astype(int_type))
+        return self._ijv
