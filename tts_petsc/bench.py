@@ -499,6 +499,9 @@ def run_scaling_point(elements: int, steps: int, ranks: int) -> dict:
         command = [mpiexec, "-n", str(ranks), *command]
     env = dict(os.environ)
     env.setdefault("OMPI_MCA_rmaps_base_oversubscribe", "1")
+    # One core a rank: Debian's PETSc calls OpenBLAS (pthreads) for its vector operations.
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    env.setdefault("OMP_NUM_THREADS", "1")
     if os.geteuid() == 0:
         env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
     try:
@@ -521,7 +524,8 @@ def scaling(scale: float | None = None, elements=SCALING_ELEMENTS, ranks=SCALING
     for line in machine_lines():
         _print(line)
     _print("scene: Case 2 tether (runs/paper/case2_up.toml) without its climber, pitched 5 deg, BDF2, "
-           "dt = 1 s, outputs at the start and the end; each point a fresh process (its own peak memory)")
+           "dt = 1 s, outputs at the start and the end; each point a fresh process (its own peak memory), "
+           "one thread a rank (OPENBLAS_NUM_THREADS=1 unless set)")
     _print("per step: mean wall time of the steps after the first (which also orders and factors the "
            "matrix symbolically), hooks included; set-up: building the simulation (initial state, mesh, "
            "consistent multipliers, solvers); memory: peak resident set (ru_maxrss) of the largest rank, "
