@@ -21,6 +21,12 @@ exactly on the path (no drift), and lambda is as accurate as the accelerations f
 integrator that handles index-1 DAEs.  lambda_i is the generalised force along +p that holds the
 node on its path: for a climber, the drive (grip) force; its power sum_j lambda_j w_j closes the
 energy balance.
+
+Two implementations of the callbacks, chosen by ``kernels``: the numpy one below (vectorised over
+elements; the readable reference) and the compiled one of :mod:`tts_petsc.compiled_assembly`
+(one numba pass over the local elements and vertices per callback, the Jacobian's values written
+in place into the matrices of :meth:`tts_petsc.mesh.TetherMesh.create_matrix`), which
+``tests/test_compiled_assembly.py`` holds to the numpy one to 1e-12.
 """
 from __future__ import annotations
 
@@ -51,9 +57,10 @@ class TetherProblem:
         dofs the velocity relative to the rotating frame.  Element differences are formed as
         (O_b - O_a) + (x_b - x_a): the strain of a 10 m element is then resolved to ~1e-16 rather
         than to ulp(5 km) / 10 m = 1e-13 (which would set a 1e-8 N floor on its tension).
-    kernels : ``"compiled"`` (the numba element pass of :mod:`tts_petsc.physics.compiled`, with
-        analytic Jacobians) or ``"numpy"`` (the readable reference kernels, complex-step
-        Jacobian of the inertia).  They agree to round-off (``tests/test_compiled_kernels.py``).
+    kernels : ``"compiled"`` (the numba assembly of :mod:`tts_petsc.compiled_assembly` over the
+        element pass of :mod:`tts_petsc.physics.compiled`, with analytic Jacobians) or ``"numpy"``
+        (the readable reference kernels, complex-step Jacobian of the inertia).  They agree to
+        round-off (``tests/test_compiled_kernels.py``, ``tests/test_compiled_assembly.py``).
     """
 
     def __init__(self, scene, mesh, field, node_mass, prescribed, frame, node_reference, kernels="numpy"):

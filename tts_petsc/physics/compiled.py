@@ -52,10 +52,15 @@ and frame Hessians; ``Jv`` is the complex-step part ``d[:, :, 8:]`` only), and t
 matrix ``M`` (8, 8), kg.  The caller still adds ``shift * M`` to ``Jv`` after zeroing ``M[:, :, 6:8]``
 (dw/dt is prescribed from the climber paths), and applies the prescribed-body row mask.
 
-Entries: :func:`fused_element_terms` (f, Jq, Jv, M) for the IJacobian, :func:`element_residual`
-(f only) for the IFunction, and their ``*_into`` forms that fill buffers the caller keeps.  The
-first call of a fresh checkout compiles (~10 s for both); later processes load the on-disk cache
-(``__pycache__``, ~0.1 s).
+Entries: :func:`fused_element_terms` (f, Jq, Jv, M) and :func:`element_residual` (f only) over
+stacked element arrays, and their ``*_into`` forms that fill buffers the caller keeps (the
+reference tests use them); :func:`element_terms`, one element from tuples, is the body of the
+element loop and what the compiled assembly (:mod:`tts_petsc.compiled_assembly`) calls inside its
+own loop over the mesh.  Also here, as the twin of :mod:`tts_petsc.physics.profiles`: the climber
+paths (Eq. 26 and the speed-jump impulse) of all climbers in one call (:func:`climber_paths_into`
+over the tables of :func:`climber_table` and :func:`jump_table`).  The first call of a fresh
+checkout compiles (~12 s for the assembly passes); later processes load the on-disk cache
+(``__pycache__``, ~0.3 s).
 
 Parameters are one flat float64 vector (see :func:`element_params`), because numba cannot take the
 gravity/scene dataclasses and because one array is the cheapest argument to pass on every call.
