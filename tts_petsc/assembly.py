@@ -96,9 +96,6 @@ class TetherProblem:
             from .physics import compiled
             self._compiled = compiled
             self._params = compiled.params_for(scene, frame)
-            nc = len(mesh.cell_local_dofs)
-            self._f = np.empty((nc, 8))
-            self._Jq, self._Jv, self._M = (np.empty((nc, 8, 8)) for _ in range(3))
             self._assembly = CompiledAssembly(self)
         elif kernels != "numpy":
             raise ValueError(f"kernels = {kernels!r}: 'compiled' or 'numpy'")
@@ -210,9 +207,7 @@ class TetherProblem:
     def element_jacobians(self, q, v, a):
         """d(element forces)/dq, d/dv (without the mass term) and the mass matrix, (nc, 8, 8) each."""
         if self.kernels == "compiled":
-            self._compiled.fused_element_terms_into(q, v, a, self._cell_Oa, self._params,
-                                                    self._f, self._Jq, self._Jv, self._M)
-            return self._Jq, self._Jv, self._M
+            return self._compiled.fused_element_terms(q, v, a, self._cell_Oa, self._params)[1:]
         x = np.concatenate([q, v], axis=1)
         d = el.complex_step_jacobian(self._velocity_dependent, x, a, self._cell_Oa)
         Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] \
@@ -247,11 +242,7 @@ class TetherProblem:
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
             a[:, el.PA:el.PB + 1] = Pdd[m.cell_vertices]
-            if self.kernels == "compiled":
-                self._compiled.element_residual_into(q, v, a, self._cell_Oa, self._params, self._f)
-                forces = self._f
-            else:
-                forces = self.element_forces(q, v, a)
+            forces = self.element_forces(q, v, a)
             np.add.at(f_loc, self.e_rows_local, forces * self.e_mask)
         un, udn = u[self.v_local], ud[self.v_local]
         fn = np.zeros(un.shape)
