@@ -21,6 +21,12 @@ exactly on the path (no drift), and lambda is as accurate as the accelerations f
 integrator that handles index-1 DAEs.  lambda_i is the generalised force along +p that holds the
 node on its path: for a climber, the drive (grip) force; its power sum_j lambda_j w_j closes the
 energy balance.
+
+Two implementations of the callbacks, chosen by ``kernels``: the numpy one below (vectorised over
+elements; the readable reference) and the compiled one of :mod:`tts_petsc.compiled_assembly`
+(one numba pass over the local elements and vertices per callback, the Jacobian's values written
+in place into the matrices of :meth:`tts_petsc.mesh.TetherMesh.create_matrix`), which
+``tests/test_compiled_assembly.py`` holds to the numpy one to 1e-12.
 """
 from __future__ import annotations
 
@@ -51,9 +57,10 @@ class TetherProblem:
         dofs the velocity relative to the rotating frame.  Element differences are formed as
         (O_b - O_a) + (x_b - x_a): the strain of a 10 m element is then resolved to ~1e-16 rather
         than to ulp(5 km) / 10 m = 1e-13 (which would set a 1e-8 N floor on its tension).
-    kernels : ``"compiled"`` (the numba element pass of :mod:`tts_petsc.physics.compiled`, with
-        analytic Jacobians) or ``"numpy"`` (the readable reference kernels, complex-step
-        Jacobian of the inertia).  They agree to round-off (``tests/test_compiled_kernels.py``).
+    kernels : ``"compiled"`` (the numba assembly of :mod:`tts_petsc.compiled_assembly` over the
+        element pass of :mod:`tts_petsc.physics.compiled`, with analytic Jacobians) or ``"numpy"``
+        (the readable reference kernels, complex-step Jacobian of the inertia).  They agree to
+        round-off (``tests/test_compiled_kernels.py``, ``tests/test_compiled_assembly.py``).
     """
 
     def __init__(self, scene, mesh, field, node_mass, prescribed, frame, node_reference, kernels="numpy"):
@@ -89,9 +96,6 @@ class TetherProblem:
             from .physics import compiled
             self._compiled = compiled
             self._params = compiled.params_for(scene, frame)
-            nc = len(mesh.cell_local_dofs)
-            self._f = np.empty((nc, 8))
-            self._Jq, self._Jv, self._M = (np.empty((nc, 8, 8)) for _ in range(3))
             self._assembly = CompiledAssembly(self)
         elif kernels != "numpy":
             raise ValueError(f"kernels = {kernels!r}: 'compiled' or 'numpy'")
@@ -203,9 +207,7 @@ class TetherProblem:
     def element_jacobians(self, q, v, a):
         """d(element forces)/dq, d/dv (without the mass term) and the mass matrix, (nc, 8, 8) each."""
         if self.kernels == "compiled":
-            self._compiled.fused_element_terms_into(q, v, a, self._cell_Oa, self._params,
-                                                    self._f, self._Jq, self._Jv, self._M)
-            return self._Jq, self._Jv, self._M
+            return self._compiled.fused_element_terms(q, v, a, self._cell_Oa, self._params)[1:]
         x = np.concatenate([q, v], axis=1)
         d = el.complex_step_jacobian(self._velocity_dependent, x, a, self._cell_Oa)
         Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] \
@@ -240,11 +242,7 @@ class TetherProblem:
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
             a[:, el.PA:el.PB + 1] = Pdd[m.cell_vertices]
-            if self.kernels == "compiled":
-                self._compiled.element_residual_into(q, v, a, self._cell_Oa, self._params, self._f)
-                forces = self._f
-            else:
-                forces = self.element_forces(q, v, a)
+            forces = self.element_forces(q, v, a)
             np.add.at(f_loc, self.e_rows_local, forces * self.e_mask)
         un, udn = u[self.v_local], ud[self.v_local]
         fn = np.zeros(un.shape)
