@@ -150,7 +150,7 @@ class SweepRun:
         self.queue, self.rows, self.fatal = [], {}, None
         self.stopping = False
         self.groups_running = self.groups - 1
-        self.to_run = self.ran = self.failed_now = 0
+        self.to_run = self.ran = 0
         self.started = wallclock.perf_counter()
 
     # -- on world rank 0, before the run ---------------------------------------------------------
@@ -176,8 +176,8 @@ class SweepRun:
                 self.rows[member.name] = row
                 failed += 1
                 continue
-            if row is not None and row["status"] == "interrupted":
-                self.rows[member.name] = row          # listed as interrupted until it runs again
+            if row is not None:
+                self.rows[member.name] = row          # listed as it was until it runs again
             try:
                 costs[member.index] = estimated_cost(member.load_scene()[0])
             except SceneError:
@@ -236,15 +236,14 @@ class SweepRun:
         self.ran += 1
         if row["status"] == "interrupted":
             self._stop_everything()
-        if row["status"] == "failed":
-            self.failed_now += 1
         if self.fatal is None:
             try:
                 self._write_summary()
             except OSError as error:
+                # No member starts after this; the running ones finish (they write their own files).
                 self.fatal = f"{self.directory}: cannot write the summary ({_one_line(error)}); " \
                              f"the member records in members/*/{RECORD} are kept"
-                self._stop_everything()
+                self.stopping = True
         if self.progress:
             done = sum(r["status"] in ("completed", "failed") for r in self.rows.values())
             failed = sum(r["status"] == "failed" for r in self.rows.values())
@@ -323,7 +322,8 @@ class SweepRun:
         wall = wallclock.perf_counter() - self.started
         if self.fatal:
             return 4, self.fatal
-        if len(completed) + len(failed) < total:
+        stopped = (self.stopping or self.stop_requested) and self.queue
+        if stopped or len(completed) + len(failed) < total:
             return 130, (f"sweep {sweep.name} interrupted: {len(completed)} of {total} members completed, "
                          f"{len(failed)} failed; {self.directory}/summary.csv holds them; run the same "
                          f"command again to run the others")
