@@ -384,7 +384,10 @@ def _sweep(world, args, extra, petsc_args):
     if args.list:
         text = _agree(world, lambda: listing(sweep, args.output) if world.rank == 0 else "")
         if world.rank == 0:
-            print(text, flush=True)
+            try:
+                print(text, flush=True)
+            except BrokenPipeError:          # --list | head
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return
 
     def check_arguments():

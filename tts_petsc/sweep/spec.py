@@ -330,6 +330,133 @@ def _safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._=+-]", "-", text)
 
 
+@dataclass
+class _Variant:
+    """One ``[[variants]]`` table: its own base scene (as written, resolved, content hash), its
+    labels and its overrides."""
+    scene: tuple[str, Path, str] | None = None
+    label: dict = field(default_factory=dict)
+    keys: dict = field(default_factory=dict)
+
+
+def _settings(f: _File, data: dict, path: Path) -> dict:
+    """The top-level keys that are not tables, checked."""
+    for key, value in data.items():
+        if key not in TOP_LEVEL:
+            close = difflib.get_close_matches(key, TOP_LEVEL, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise f.bad(key, value, f"unknown key; a sweep file has {', '.join(TOP_LEVEL)}{hint}")
+    if "scene" not in data:
+        raise f.error('scene: missing; name the base scene file (scene = "path/to/scene.toml", '
+                      'relative to the sweep file)')
+    base, base_hash = _scene_file(f, "scene", data["scene"], path.resolve().parent)
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name.strip():
+        raise f.bad("name", name, "must be a non-empty string (the sweep's name)")
+    group_size = data.get("group_size")
+    if group_size is not None and (not isinstance(group_size, int) or isinstance(group_size, bool) or group_size < 1):
+        raise f.bad("group_size", group_size, "must be an integer >= 1 (MPI ranks per member)")
+    limit = data.get("member_time_limit")
+    if limit is not None:
+        limit = _number(f, "member_time_limit", limit, 0.0, False, "s of wall time per member")
+    after = data.get("time_after_arrival")
+    if after is not None:
+        after = _number(f, "time_after_arrival", after, 0.0, True, "s after the last climber's arrival")
+    samples = data.get("samples", [])
+    if not isinstance(samples, list):
+        raise f.bad("samples", samples, "must be an array of output times (s), e.g. [100.0, 2000.0]")
+    samples = tuple(_number(f, "samples", s, 0.0, True, "output times, s") for s in samples)
+    return dict(base=base, base_hash=base_hash, name=name, group_size=group_size, limit=limit, after=after,
+                samples=samples)
+
+
+def _zip_groups(f: _File, data: dict) -> list[dict[str, list]]:
+    zips = data.get("zip", [])
+    if isinstance(zips, dict):
+        zips = [zips]
+    if not isinstance(zips, list) or not all(isinstance(z, dict) for z in zips):
+        raise f.bad("zip", zips, "must be a table ([zip]) or tables ([[zip]]) of equally long arrays")
+    groups = []
+    for i, table in enumerate(zips):
+        where = "zip" if len(zips) == 1 else f"zip[{i}]"
+        arrays = _arrays(f, table, where)
+        lengths = {key: len(values) for key, values in arrays.items()}
+        if len(set(lengths.values())) > 1:
+            shown = ", ".join(f"{k} has {n}" for k, n in lengths.items())
+            raise f.error(f"{where}: {shown} values; zipped keys vary together and need the same number of values")
+        if arrays:
+            groups.append(arrays)
+    return groups
+
+
+def _variants(f: _File, data: dict, folder: Path) -> list[_Variant]:
+    tables = data.get("variants", [])
+    if not isinstance(tables, list) or not all(isinstance(v, dict) for v in tables):
+        raise f.bad("variants", tables, "must be tables ([[variants]] with KEY = value lines)")
+    variants = []
+    for i, table in enumerate(tables):
+        where = f"variants[{i}]"
+        table = dict(table)
+        variant = _Variant()
+        if "scene" in table:
+            written = table.pop("scene")
+            variant.scene = (written,) + _scene_file(f, f"{where}.scene", written, folder)
+        variant.label = table.pop("label", {})
+        if not isinstance(variant.label, dict) or \
+                not all(isinstance(v, (bool, int, float, str)) for v in variant.label.values()):
+            raise f.bad(f"{where}.label", variant.label, "must be a table of numbers or strings, "
+                                                         "e.g. label = { climbers = 2 }")
+        variant.keys = _flatten(f, table, where)
+        variants.append(variant)
+    return variants or [_Variant()]
+
+
+def _check_places(f: _File, common, overrides, grid, zip_groups, variants, after) -> set[str]:
+    """Each key is set in one place only (a variant's keys may repeat across variants); returns
+    the keys every member sets."""
+    places: dict[str, str] = {}
+
+    def claim(key, place):
+        if key in places and places[key] != place:
+            raise f.error(f"{key} is set in both {places[key]} and {place}; set it in one place")
+        places[key] = place
+
+    for key in common:
+        claim(key, "[set]")
+    for text in overrides:
+        claim(text.partition("=")[0].strip(), "the command line")
+    for key in grid:
+        claim(key, "[grid]")
+    for i, group in enumerate(zip_groups):
+        for key in group:
+            claim(key, "[zip]" if len(zip_groups) == 1 else f"[[zip]] {i}")
+    for i, variant in enumerate(variants):
+        for key in variant.keys:
+            if key in places:
+                raise f.error(f"{key} is set in both {places[key]} and variants[{i}]; set it in one place")
+    if after is not None and "time.end" in set(places).union(*(v.keys for v in variants)):
+        raise f.error("time.end is set and time_after_arrival too; use one of them")
+    return set(places)
+
+
+def _drafts(variants, grid, zip_groups):
+    """(variant, varied overrides, parameters) of every member, in order: variants x grid x zip."""
+    grid_keys = list(grid)
+    grid_rows = list(itertools.product(*grid.values())) if grid else [()]
+    zip_rows = list(itertools.product(*[range(len(next(iter(g.values())))) for g in zip_groups]))
+    for variant in variants:
+        for grid_row in grid_rows:
+            for zip_row in zip_rows:
+                varied = dict(variant.keys)
+                varied.update(zip(grid_keys, grid_row))
+                for group, j in zip(zip_groups, zip_row):
+                    varied.update({k: v[j] for k, v in group.items()})
+                parameters = {"scene": variant.scene[0]} if variant.scene is not None else {}
+                parameters.update({f"label.{k}": v for k, v in variant.label.items()})
+                parameters.update({k: v for k, v in varied.items() if isinstance(v, (bool, int, float, str))})
+                yield variant, varied, parameters
+
+
 def load_sweep(path, overrides=()) -> Sweep:
     """Read and expand a sweep file.
 
@@ -348,142 +475,42 @@ def load_sweep(path, overrides=()) -> Sweep:
     path = Path(path)
     f = _File(path)
     data = _read(path)
-    for key, value in data.items():
-        if key not in TOP_LEVEL:
-            close = difflib.get_close_matches(key, TOP_LEVEL, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise f.bad(key, value, f"unknown key; a sweep file has {', '.join(TOP_LEVEL)}{hint}")
-    if "scene" not in data:
-        raise f.error('scene: missing; name the base scene file (scene = "path/to/scene.toml", '
-                      'relative to the sweep file)')
-    folder = path.resolve().parent
-    base, base_hash = _scene_file(f, "scene", data["scene"], folder)
-    name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name.strip():
-        raise f.bad("name", name, "must be a non-empty string (the sweep's name)")
-    group_size = data.get("group_size")
-    if group_size is not None and (not isinstance(group_size, int) or isinstance(group_size, bool) or group_size < 1):
-        raise f.bad("group_size", group_size, "must be an integer >= 1 (MPI ranks per member)")
-    limit = data.get("member_time_limit")
-    if limit is not None:
-        limit = _number(f, "member_time_limit", limit, 0.0, False, "s of wall time per member")
-    after = data.get("time_after_arrival")
-    if after is not None:
-        after = _number(f, "time_after_arrival", after, 0.0, True, "s after the last climber's arrival")
-    samples = data.get("samples", [])
-    if not isinstance(samples, list):
-        raise f.bad("samples", samples, "must be an array of output times (s), e.g. [100.0, 2000.0]")
-    samples = tuple(_number(f, "samples", s, 0.0, True, "output times, s") for s in samples)
-
-    common = _flatten(f, _table(f, data, "set"), "set")
+    settings = _settings(f, data, path)
     for text in overrides:
-        key, equals, raw = text.partition("=")
+        key, equals, _ = text.partition("=")
         if not equals or not key.strip():
             raise SweepError(f"{text!r}: an override must be written section.key=value (e.g. time.dt=0.5)")
+    common = _flatten(f, _table(f, data, "set"), "set")
     grid = _arrays(f, _table(f, data, "grid"), "grid")
-    zips = data.get("zip", [])
-    if isinstance(zips, dict):
-        zips = [zips]
-    if not isinstance(zips, list) or not all(isinstance(z, dict) for z in zips):
-        raise f.bad("zip", zips, "must be a table ([zip]) or tables ([[zip]]) of equally long arrays")
-    zip_groups = []
-    for i, table in enumerate(zips):
-        where = "zip" if len(zips) == 1 else f"zip[{i}]"
-        arrays = _arrays(f, table, where)
-        lengths = {key: len(values) for key, values in arrays.items()}
-        if len(set(lengths.values())) > 1:
-            shown = ", ".join(f"{k} has {n}" for k, n in lengths.items())
-            raise f.error(f"{where}: {shown} values; zipped keys vary together and need the same number of values")
-        if arrays:
-            zip_groups.append(arrays)
-    variants = data.get("variants", [])
-    if not isinstance(variants, list) or not all(isinstance(v, dict) for v in variants):
-        raise f.bad("variants", variants, "must be tables ([[variants]] with KEY = value lines)")
-
-    # Each key in one place only.
-    places: dict[str, str] = {}
-
-    def claim(key, place):
-        if key in places and places[key] != place:
-            raise f.error(f"{key} is set in both {places[key]} and {place}; set it in one place")
-        places[key] = place
-
-    for key in common:
-        claim(key, "[set]")
-    for text in overrides:
-        claim(text.partition("=")[0].strip(), "the command line")
-    for key in grid:
-        claim(key, "[grid]")
-    for i, group in enumerate(zip_groups):
-        for key in group:
-            claim(key, "[zip]" if len(zip_groups) == 1 else f"[[zip]] {i}")
-    expanded_variants = []
-    for i, variant in enumerate(variants):
-        where = f"variants[{i}]"
-        variant = dict(variant)
-        scene = None
-        if "scene" in variant:
-            scene = (variant["scene"],) + _scene_file(f, f"{where}.scene", variant.pop("scene"), folder)
-        label = variant.pop("label", {})
-        if not isinstance(label, dict) or not all(isinstance(v, (bool, int, float, str)) for v in label.values()):
-            raise f.bad(f"{where}.label", label, "must be a table of numbers or strings, "
-                                                 "e.g. label = { climbers = 2 }")
-        keys = _flatten(f, variant, where)
-        for key in keys:
-            if key in places:
-                raise f.error(f"{key} is set in both {places[key]} and {where}; set it in one place")
-        expanded_variants.append((scene, label, keys))
-    if after is not None:
-        for key in list(places) + [k for _, _, keys in expanded_variants for k in keys]:
-            if key == "time.end":
-                raise f.error("time.end is set and time_after_arrival too; use one of them")
-    if not expanded_variants:
-        expanded_variants = [(None, {}, {})]
-
-    count = len(expanded_variants) * math.prod(len(v) for v in grid.values()) * \
+    zip_groups = _zip_groups(f, data)
+    variants = _variants(f, data, path.resolve().parent)
+    everywhere = _check_places(f, common, overrides, grid, zip_groups, variants, settings["after"])
+    count = len(variants) * math.prod(len(v) for v in grid.values()) * \
         math.prod(len(next(iter(g.values()))) for g in zip_groups)
     if count > MAX_MEMBERS:
         raise f.error(f"{count:,} members (the product of [[variants]], [grid] and [[zip]]); at most "
                       f"{MAX_MEMBERS:,}: split the sweep")
 
-    grid_keys = list(grid)
-    grid_rows = list(itertools.product(*grid.values())) if grid else [()]
-    zip_rows = list(itertools.product(*[range(len(next(iter(g.values())))) for g in zip_groups]))
+    drafts = list(_drafts(variants, grid, zip_groups))
     common_text = tuple(f"{k}={toml_value(v)}" for k, v in common.items()) + tuple(overrides)
-
-    drafts = []
-    for scene, label, keys in expanded_variants:
-        for grid_row in grid_rows:
-            for zip_row in zip_rows:
-                varied = dict(keys)
-                varied.update(zip(grid_keys, grid_row))
-                for group, j in zip(zip_groups, zip_row):
-                    varied.update({k: v[j] for k, v in group.items()})
-                parameters = {}
-                if scene is not None:
-                    parameters["scene"] = scene[0]
-                parameters.update({f"label.{k}": v for k, v in label.items()})
-                parameters.update({k: v for k, v in varied.items() if isinstance(v, (bool, int, float, str))})
-                drafts.append((scene, varied, parameters))
-
     width = max(3, len(str(len(drafts) - 1)))
     short = _short_keys({k for _, _, p in drafts for k in p})
-    members = []
     fingerprint = hashlib.sha256()
-    fingerprint.update(json.dumps({"samples": samples, "time_after_arrival": after}).encode())
-    for index, (scene, varied, parameters) in enumerate(drafts):
-        words = []
-        for key, value in parameters.items():
-            value = Path(value).stem if key == "scene" else _name_part(value)
-            words.append(f"{short[key].removeprefix('label.')}={value}")
+    fingerprint.update(json.dumps({"samples": settings["samples"], "time_after_arrival": settings["after"]}).encode())
+    members = []
+    for index, (variant, varied, parameters) in enumerate(drafts):
+        words = [f"{short[key].removeprefix('label.')}="
+                 f"{Path(value).stem if key == 'scene' else _name_part(value)}" for key, value in parameters.items()]
         label = _safe("_".join(words))[:MAX_NAME]
         member_name = f"{index:0{width}d}" + (f"_{label}" if label else "")
         texts = common_text + tuple(f"{k}={toml_value(v)}" for k, v in varied.items())
-        if "name" not in places and "name" not in varied:
-            texts += (f"name={toml_value(f'{name}/{member_name}')}",)
-        scene_path, scene_hash = (scene[1], scene[2]) if scene is not None else (base, base_hash)
+        if "name" not in everywhere and "name" not in varied:
+            texts += (f"name={toml_value(settings['name'] + '/' + member_name)}",)
+        scene_path, scene_hash = variant.scene[1:] if variant.scene is not None else \
+            (settings["base"], settings["base_hash"])
         members.append(Member(index=index, name=member_name, scene_path=scene_path, overrides=texts,
-                              parameters=parameters, time_after_arrival=after))
+                              parameters=parameters, time_after_arrival=settings["after"]))
         fingerprint.update(json.dumps([scene_hash, texts]).encode())
-    return Sweep(name=name, path=path, scene=base, members=tuple(members), group_size=group_size, member_time_limit=limit,
-                 samples=samples, fingerprint=fingerprint.hexdigest(), common=common_text)
+    return Sweep(name=settings["name"], path=path, scene=settings["base"], members=tuple(members),
+                 group_size=settings["group_size"], member_time_limit=settings["limit"],
+                 samples=settings["samples"], fingerprint=fingerprint.hexdigest(), common=common_text)
