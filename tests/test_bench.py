@@ -48,7 +48,7 @@ def test_sweep_prints_wall_times_and_speedup_of_1_and_2_ranks(capsys):
         pytest.skip("mpiexec not found")
     walls = bench.sweep(scale=0.01)
     out = capsys.readouterr().out
-    assert set(walls) == {1, 2}
+    assert set(walls) == {1, 2}, out
     rows = [line.split() for line in out.splitlines() if re.match(r"\s+[12]\s+[\d.]+\s+8\s", line)]
     assert [r[0] for r in rows] == ["1", "2"] and rows[0][-1] == "1.00"
     assert "max relative difference 0.0e+00" in out and "bench sweep: speed-up on 2 ranks" in out
