@@ -88,7 +88,7 @@ def _gather(u, ud, oa, ob, dO, zdd_a, zdd_b):
 
 
 @_jit
-def _check(u, ud, out, cells, cell_f, vert_i, vert_f, climbers, paths):
+def _check(u, ud, cells, cell_f, vert_i, vert_f, climbers, paths):
     """numba does not check bounds: refuse arrays that do not fit each other."""
     nc, nv = cells.shape[0], vert_i.shape[0]
     if (cells.shape[1] != 2 or cell_f.shape[0] != nc or cell_f.shape[1] != 6 or vert_i.shape[1] != 4
@@ -122,9 +122,12 @@ def residual_pass(u, ud, f, t, h, cells, cell_f, vert_i, vert_f, params, climber
     u, ud: state and its rate (local or, on one rank, global arrays); t: time (s); h: step length
     (s; 0: no impulse of speed jumps); the per-mesh arrays of the module docstring."""
     paths = np.empty((climbers.shape[0], 3))
-    _check(u, ud, f, cells, cell_f, vert_i, vert_f, climbers, paths)
+    _check(u, ud, cells, cell_f, vert_i, vert_f, climbers, paths)
     if f.shape[0] != u.shape[0] or prescribed.shape[1] != 6:
         raise ValueError("residual pass: f must match u, prescribed must be (n, 6)")
+    for v in range(vert_i.shape[0]):
+        if vert_i[v, VI_PRESCRIBED] >= prescribed.shape[0]:
+            raise ValueError("residual pass: a prescribed-body slot beyond the prescribed array")
     ck.climber_paths_into(climbers, jumps, t, h, paths)
     W = ck.cross_matrix(params)
     fe = np.empty((1, 8))
@@ -189,7 +192,7 @@ def jacobian_pass(u, ud, vals, t, h, shift, cells, cell_f, vert_i, vert_f, param
     vertex's 9 x 9 block.  The positions are not checked here (numba does not check bounds
     either): :class:`CompiledAssembly` builds them once, within its value arrays."""
     paths = np.empty((climbers.shape[0], 3))
-    _check(u, ud, u, cells, cell_f, vert_i, vert_f, climbers, paths)
+    _check(u, ud, cells, cell_f, vert_i, vert_f, climbers, paths)
     nc, nv = cells.shape[0], vert_i.shape[0]
     if (cell_pos.shape[0] != nc or cell_pos.shape[1] != 8 or cell_pos.shape[2] != 16
             or node_pos.shape[0] != nv or node_pos.shape[1] != 9 or node_pos.shape[2] != 9):
