@@ -87,7 +87,8 @@ def test_kill_9_at_random_times_leaves_readable_files_and_restart_completes(tmp_
 
 def test_a_live_run_beats_and_a_killed_one_does_not(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.dt=0.25", "time.output=500"),
+    # 196,000 steps (~20 s with the compiled assembly, ~0.1 ms a step): still running at the kill.
+    proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.dt=0.05", "time.output=500"),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         time.sleep(2.0)
