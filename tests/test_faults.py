@@ -213,7 +213,13 @@ def test_sigterm_to_an_mpi_job_stops_both_ranks_after_the_same_step(tmp_path):
                             start_new_session=True)
     time.sleep(4.0)
     assert proc.poll() is None, proc.stderr.read()
-    os.killpg(proc.pid, signal.SIGTERM)
+    # SIGTERM to the ranks, as a batch system signals its tasks (signalling mpiexec too lets Open
+    # MPI SIGKILL ranks that are still finishing their step).
+    ranks = [int(pid) for pid in subprocess.run(["pgrep", "-f", "--", f"-o {out}"], capture_output=True,
+                                                text=True).stdout.split() if int(pid) != proc.pid]
+    assert len(ranks) == 2, ranks
+    for pid in ranks:
+        os.kill(pid, signal.SIGTERM)
     _, stderr = proc.communicate(timeout=60)
     # The ranks exit 130; Open MPI's mpiexec, signalled itself, reports 1 for the job.
     assert proc.returncode in (130, 1), stderr[-2000:]

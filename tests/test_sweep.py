@@ -400,7 +400,14 @@ time.end = [9800.0, 6000.0, 300.0, 300.1, 300.2, 300.3]
     assert "6 to run" in first, first + proc.stderr.read()
     line = proc.stdout.readline()                       # the first member done (6000 s, on rank 1)
     assert line.startswith("tts-petsc: [1/6]"), line + proc.stderr.read()
-    os.killpg(proc.pid, signal.SIGTERM)
+    # SIGTERM to the ranks themselves, as a batch system signals its tasks: signalling mpiexec
+    # too lets Open MPI SIGKILL ranks that are still finishing (no message, flaky on a busy machine).
+    ranks = subprocess.run(["pgrep", "-f", "--", f"tts_petsc sweep {sweep_file}"], capture_output=True,
+                           text=True).stdout.split()
+    ranks = [int(pid) for pid in ranks if int(pid) != proc.pid]
+    assert len(ranks) == 2, ranks
+    for pid in ranks:
+        os.kill(pid, signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode in (130, 1), stderr[-2000:]        # Open MPI reports 1 for a signalled job
     errors = our_errors(stderr, 2)
