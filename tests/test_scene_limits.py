@@ -110,7 +110,8 @@ def test_climber_path_ending_on_the_sub_satellite_is_refused():
 
 def test_climber_stopping_at_the_minimum_gap_is_accepted():
     gap = 1e-6 * L                              # scene.MIN_GAP_FRACTION * L
-    scene_from_dict(edited((("climbers",), climber(distance=9900.0 - 2 * gap))))
+    scene = scene_from_dict(edited((("climbers",), climber(distance=9900.0 - 2 * gap))))
+    assert scene.climbers[0].end == pytest.approx(2 * gap)     # accepted, ending 2 gaps from the main
 
 
 def test_climbers_a_nanometre_apart_are_refused():
