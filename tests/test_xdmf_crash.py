@@ -285,3 +285,32 @@ def test_failed_index_update_is_redone(tmp_path, monkeypatch):
     for k in (1, 2):
         writer.write(*crash.step(seed, k))
     assert check_files(tmp_path, seed, clean=True) == 3
+
+
+def test_batched_writes_give_the_files_of_one_write_per_output(tmp_path):
+    """A writer that commits in batches (as a run's does, every 3 outputs here) commits nothing
+    until a batch is full, then writes the same tether.h5 datasets and the same two indexes as
+    a writer that commits every output: the batch is only a different schedule."""
+    seed, n_outputs = 11, 8
+    with TetherXdmfWriter(tmp_path / "each", attributes=crash.ATTRIBUTES) as writer:
+        for k in range(n_outputs):
+            writer.write(*crash.step(seed, k))
+    batched = TetherXdmfWriter(tmp_path / "batched", attributes=crash.ATTRIBUTES, flush_every=3,
+                               flush_seconds=1e9)
+    committed = []
+    for k in range(n_outputs):
+        batched.write(*crash.step(seed, k))
+        committed.append(batched.n_steps)
+        for name in INDEX_NAMES:          # an index references exactly the committed outputs
+            assert len(grids(tmp_path / "batched" / name)) == batched.n_steps
+    batched.close()
+    # The first output at once (it creates the datasets), then every third.
+    assert committed == [1, 1, 1, 4, 4, 4, 7, 7]
+    assert batched.n_steps == n_outputs
+    with h5py.File(tmp_path / "each" / "tether.h5", "r") as a, h5py.File(tmp_path / "batched" / "tether.h5", "r") as b:
+        one, other = loaded(a), loaded(b)
+    assert one.keys() == other.keys()
+    for key in one:
+        np.testing.assert_array_equal(one[key], other[key], err_msg=key)
+    for name in INDEX_NAMES:
+        assert (tmp_path / "each" / name).read_text() == (tmp_path / "batched" / name).read_text()

@@ -404,6 +404,10 @@ def tradeoff(scale: float | None = None, dts=(0.5, 1.0, 2.0, 5.0, 10.0), integra
 
 #: ``time.end`` of the 8 members of ``bench sweep`` (s of Case 2): costs from 1 to 9.8.
 SWEEP_ENDS = (1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 6000.0, 8000.0, 9800.0)
+#: Time step of the members (s): a sweep resolved to ~1e-5 deg (``bench tradeoff``), whose members
+#: cost 0.5-6 s, so that the job's fixed start-up (~1 s: mpiexec, imports of petsc4py and numba)
+#: is not most of what is measured (README "Sweeps: tts-petsc bench sweep").
+SWEEP_DT = 0.1
 
 
 def _mpi_environment() -> dict:
@@ -443,7 +447,7 @@ def sweep(scale: float | None = None, ranks=(1, 2), ends=SWEEP_ENDS, scene_path=
     _print("tts-petsc bench sweep")
     for line in machine_lines():
         _print(line)
-    _print(f"sweep: {len(ends)} members of {Path(scene_path).name} (BDF2, dt = 1 s, outputs every 10 s "
+    _print(f"sweep: {len(ends)} members of {Path(scene_path).name} (BDF2, dt = {SWEEP_DT:g} s, outputs every 10 s "
            f"written), time.end = {', '.join(f'{e:g}' for e in ends)} s (costs 1 : {ends[-1] / ends[0]:.1f}), "
            f"groups of 1 rank")
     walls, summaries = {}, {}
@@ -451,7 +455,7 @@ def sweep(scale: float | None = None, ranks=(1, 2), ends=SWEEP_ENDS, scene_path=
         folder = Path(folder)
         sweep_file = folder / "bench.toml"
         sweep_file.write_text(f"scene = {toml_value(str(Path(scene_path).resolve()))}\nname = \"bench\"\n"
-                              f"[set]\ntime.output = 10.0\n[grid]\ntime.end = {toml_value(ends)}\n")
+                              f"[set]\ntime.dt = {SWEEP_DT!r}\ntime.output = 10.0\n[grid]\ntime.end = {toml_value(ends)}\n")
         for n in ranks:
             out = folder / f"ranks{n}"
             command = [mpiexec, "-n", str(n), sys.executable, "-m", "tts_petsc", "sweep", str(sweep_file),

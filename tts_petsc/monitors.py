@@ -361,15 +361,19 @@ class OutputFiles(Hook):
             recover_result(path)
             recover(self.directory)
             self.writer = ResultWriter(path, provenance, resume=(s.outputs, s.steps, len(s.remesh_events)))
-            self.xdmf = TetherXdmfWriter(self.directory, attributes=provenance, resume_steps=s.outputs)
+            resume_steps = s.outputs
         else:
             self.writer = ResultWriter(path, provenance)
-            self.xdmf = TetherXdmfWriter(self.directory, attributes=provenance)
+            resume_steps = None
+        # tether.h5 is committed in batches with result.h5 (and at least as often).
+        self.xdmf = TetherXdmfWriter(self.directory, attributes=provenance, resume_steps=resume_steps,
+                                     flush_every=self.writer.flush_every, flush_seconds=self.writer.flush_seconds)
 
     def flush(self, sim):
         """Commit everything queued (before a checkpoint records the output cursor); collective."""
         def commit():
             if self.writer is not None:
+                self.xdmf.flush()
                 self.writer.write_steps(self.statistics.take())
                 self.writer.flush()
         self._on_rank0(sim, commit)
@@ -378,6 +382,8 @@ class OutputFiles(Hook):
         # The heartbeat flush is rank 0's alone: a failure waits for the next collective point.
         if self.writer is not None and self._failure is None:
             try:
+                if self.writer.flush_due():
+                    self.xdmf.flush()
                 self.writer.heartbeat(sim.state.time)
             except OSError as error:
                 self._failure = str(error)
@@ -388,8 +394,8 @@ class OutputFiles(Hook):
 
     def output(self, sim, frame):
         def write():
-            # Room for this output in both files (the XDMF heavy data is written at once).
-            self.writer.reserve(16 * sum(np.size(value) for value in frame.values()))
+            # Each file checks the free space before it commits a batch; the last output commits
+            # both files here, where a failure is reported (finish only sets the status).
             self.writer.write_output(sim.state.time, frame)
             self.xdmf.write(sim.state.time, frame["tether/position_orbital"],
                             {"material_coordinate": frame["tether/material_coordinate"],
@@ -397,6 +403,9 @@ class OutputFiles(Hook):
                              "node_kind": sim.state.nodes.kind.astype(np.int32)},
                             {"tension": frame["tether/element_tension"], "strain": frame["tether/element_strain"]})
             self.writer.write_steps(self.statistics.take())
+            if sim.at_end():
+                self.xdmf.flush()
+                self.writer.flush()
         self._on_rank0(sim, write)
 
     def finish(self, sim, result):
@@ -408,6 +417,7 @@ class OutputFiles(Hook):
             attributes = dict(status=result.status, wall_time=result.wall_time, steps=state.steps,
                               remesh_events=len(state.remesh_events), reason=result.reason)
             if self._failure is None:
+                self.xdmf.flush()
                 writer.write_steps(self.statistics.take())
                 writer.write_remesh(state.remesh_events)
                 writer.set(**attributes, warnings=json.dumps(result.warnings))
@@ -422,7 +432,10 @@ class OutputFiles(Hook):
                 writer.file.close()
             except Exception:
                 pass
-            self.xdmf.close()
+            try:
+                self.xdmf.close(commit=self._failure is None)     # nothing new after a failed write
+            except OSError:
+                pass
 
 
 class Checkpoints(Hook):

@@ -82,6 +82,22 @@ class OutputError(OSError):
     """An output file cannot be written (full disk, I/O error); the message says what is kept."""
 
 
+def check_free_space(path, nbytes, kept: str) -> None:
+    """Raise :class:`OutputError` when the disk of ``path`` has less than ``nbytes`` plus
+    :data:`SPACE_MARGIN` free: HDF5 that hits a full disk mid-write leaves dirty metadata that it
+    cannot flush (and may crash on close), so a write must not start without room. ``kept``
+    says what stays intact."""
+    need = nbytes + SPACE_MARGIN
+    try:
+        stat = os.statvfs(os.path.dirname(os.path.abspath(path)))
+    except OSError:
+        return
+    free = stat.f_bavail * stat.f_frsize
+    if free < need:
+        raise OutputError(f"{path}: disk full ({free / 2**20:.1f} MiB free, {need / 2**20:.1f} MiB "
+                          f"needed); {kept}")
+
+
 def _attribute(value):
     return value if isinstance(value, (str, int, float)) else json.dumps(value)
 
@@ -219,18 +235,9 @@ class ResultWriter:
         return self._buffer_bytes + 8 * (len(self._steps["time"]) * len(STEP_FIELDS) + 8 * len(self._events))
 
     def _check_space(self, extra=0):
-        """Refuse (OutputError) to write when the disk cannot hold twice what is about to be
-        written plus a margin: HDF5 that hits a full disk mid-write leaves dirty metadata that it
-        cannot flush (and may crash on close), so a write must not start without room."""
-        need = 2 * (self._batch_bytes() + extra) + SPACE_MARGIN
-        try:
-            stat = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
-        except OSError:
-            return
-        free = stat.f_bavail * stat.f_frsize
-        if free < need:
-            raise OutputError(f"{self.path}: disk full ({free / 2**20:.1f} MiB free, {need / 2**20:.1f} MiB "
-                              f"needed); the {self.outputs} outputs written so far are intact")
+        """Refuse (OutputError) to write without room for twice the batch (:func:`check_free_space`)."""
+        check_free_space(self.path, 2 * (self._batch_bytes() + extra),
+                         f"the {self.outputs} outputs written so far are intact")
 
     def reserve(self, nbytes):
         """Check that the disk can take ``nbytes`` more (another file's write) besides the queue."""

@@ -83,6 +83,7 @@ from __future__ import annotations
 
 import os
 import re
+import time as wallclock
 from collections.abc import Mapping
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -449,6 +450,14 @@ class TetherXdmfWriter:
         after their first ``resume_steps`` outputs; later outputs are removed from ``tether.h5``
         and the indexes, and the next :meth:`write` is output ``resume_steps``. ``tether.h5``
         must hold at least that many complete outputs; the indexes are rebuilt from it.
+    flush_every, flush_seconds, flush_bytes : int, float, int
+        Outputs are committed in batches: :meth:`write` queues one and commits the queue once it
+        holds ``flush_every`` outputs or ``flush_bytes`` bytes, or ``flush_seconds`` of wall time
+        have passed since the last commit (and always at the first output, and on
+        :meth:`flush` and :meth:`close`). The default commits every output at once; a run
+        batches like ``result.h5`` (one open, one resize per dataset and two HDF5 flushes per
+        output cost ~2.7 ms: more than a Case 2 step). What is queued is lost if the process
+        dies; what is committed survives (module doc).
 
     Examples
     --------
@@ -457,7 +466,8 @@ class TetherXdmfWriter:
     """
 
     def __init__(self, directory, basename: str = "tether",
-                 attributes: Mapping[str, str] | None = None, resume_steps: int | None = None):
+                 attributes: Mapping[str, str] | None = None, resume_steps: int | None = None,
+                 flush_every: int = 1, flush_seconds: float = 0.0, flush_bytes: int = 1 << 20):
         if not _NAME.match(basename):
             raise ValueError(f"basename {basename!r} is not allowed: use letters, digits and '_'")
         self.directory = Path(directory)
@@ -466,6 +476,10 @@ class TetherXdmfWriter:
         self.xdmf_path = self._index_paths["xdmf3"]
         self.xdmf2_path = self._index_paths["xdmf2"]
         self._closed = False
+        self.flush_every, self.flush_seconds, self.flush_bytes = int(flush_every), float(flush_seconds), int(flush_bytes)
+        self._queue = []                 # outputs accepted by write() and not yet committed
+        self._queued_bytes = 0
+        self._last_flush = wallclock.perf_counter()
         if resume_steps is None:
             self.directory.mkdir(parents=True, exist_ok=True)
             # Indexes first: an old index must not outlive the old tether.h5.
@@ -481,6 +495,7 @@ class TetherXdmfWriter:
         with h5py.File(self.h5_path, "r") as h5:
             self._n_steps = h5["time"].shape[0] if "time" in h5 else 0
             self._last_time = float(h5["time"][-1]) if self._n_steps else -np.inf
+            self._committed_time = self._last_time
             self._node_rows = int(h5["node_offset"][-1]) if "time" in h5 else 0
             self._cell_rows = int(h5["cell_offset"][-1]) if "time" in h5 else 0
             self._point_sets = _datasets(h5, "point") if "time" in h5 else None
@@ -525,33 +540,74 @@ class TetherXdmfWriter:
         point_arrays = _conform(point_arrays, self._point_sets, "point_data")
         cell_arrays = _conform(cell_arrays, self._cell_sets, "cell_data")
 
+        self._queue.append((time, points, segments, point_arrays, cell_arrays))
+        self._queued_bytes += points.nbytes + segments.nbytes + sum(
+            a.nbytes for arrays in (point_arrays, cell_arrays) for a in arrays.values())
+        self._last_time = time
+        if self._n_steps == 0 or len(self._queue) >= self.flush_every or self._queued_bytes >= self.flush_bytes \
+                or wallclock.perf_counter() - self._last_flush >= self.flush_seconds:
+            self.flush()
+
+    @property
+    def queued(self) -> int:
+        """Number of outputs accepted by :meth:`write` and not yet committed."""
+        return len(self._queue)
+
+    def flush(self) -> None:
+        """Commit the queued outputs: their rows and offsets, an HDF5 flush, then ``/time``, a
+        flush, then their grids appended to each index in one ``pwrite`` (module doc). Refuses
+        (:class:`~tts_petsc.io.results.OutputError`, nothing written) when the disk cannot
+        hold twice the batch and a margin: HDF5 that hits a full disk mid-write may crash."""
+        if not self._queue:
+            self._last_flush = wallclock.perf_counter()
+            return
+        from .results import check_free_space
+        queue = self._queue
+        try:
+            check_free_space(self.h5_path, 2 * self._queued_bytes,
+                             f"the {self._n_steps} outputs committed before are intact")
+            self._commit(queue)
+        except BaseException:
+            # Nothing of the queue is committed (or it is uncommitted by the next write): drop
+            # it, so that the writer goes on as if these writes had not been made.
+            self._queue, self._queued_bytes = [], 0
+            self._last_time = self._committed_time
+            raise
+        self._committed_time = queue[-1][0]
+        self._queue, self._queued_bytes = [], 0
+        self._last_flush = wallclock.perf_counter()
+
+    def _commit(self, queue) -> None:
         k, n0, c0 = self._n_steps, self._node_rows, self._cell_rows
-        n1, c1 = n0 + len(points), c0 + len(segments)
+        node_ends = n0 + np.cumsum([len(entry[1]) for entry in queue])
+        cell_ends = c0 + np.cumsum([len(entry[2]) for entry in queue])
         with _open_swmr_writer(self.h5_path) as h5:
             if h5["time"].shape[0] > k:
                 # Committed by a write whose index update failed (never in the index): uncommit
                 # it before its rows are overwritten.
                 h5["time"].resize(k, axis=0)
                 h5.flush()
-            _put(h5["geometry"], n0, points)
-            _put(h5["topology"], c0, segments)
-            for name, array in point_arrays.items():
-                _put(h5["point"][name], n0, array)
-            for name, array in cell_arrays.items():
-                _put(h5["cell"][name], c0, array)
-            _put(h5["node_offset"], k + 1, np.array([n1]))
-            _put(h5["cell_offset"], k + 1, np.array([c1]))
+            _put(h5["geometry"], n0, np.concatenate([entry[1] for entry in queue]))
+            _put(h5["topology"], c0, np.concatenate([entry[2] for entry in queue]))
+            for name in self._point_sets:
+                _put(h5["point"][name], n0, np.concatenate([entry[3][name] for entry in queue]))
+            for name in self._cell_sets:
+                _put(h5["cell"][name], c0, np.concatenate([entry[4][name] for entry in queue]))
+            _put(h5["node_offset"], k + 1, node_ends)
+            _put(h5["cell_offset"], k + 1, cell_ends)
             h5.flush()
-            _put(h5["time"], k, np.array([time]))
+            _put(h5["time"], k, np.array([entry[0] for entry in queue]))
             h5.flush()
 
+        starts_n, starts_c = np.concatenate([[n0], node_ends[:-1]]), np.concatenate([[c0], cell_ends[:-1]])
         for form, path in self._index_paths.items():
-            grid = _grid_xml(form, self.h5_path.name, k, time, (n0, n1), (c0, c1),
-                             self._point_sets, self._cell_sets).encode("utf-8")
-            _append_grid(path, self._tail_offsets[form], grid)
-            self._tail_offsets[form] += len(grid)
-        self._n_steps, self._node_rows, self._cell_rows = k + 1, n1, c1
-        self._last_time = time
+            grids = "".join(
+                _grid_xml(form, self.h5_path.name, k + j, entry[0], (int(starts_n[j]), int(node_ends[j])),
+                          (int(starts_c[j]), int(cell_ends[j])), self._point_sets, self._cell_sets)
+                for j, entry in enumerate(queue)).encode("utf-8")
+            _append_grid(path, self._tail_offsets[form], grids)
+            self._tail_offsets[form] += len(grids)
+        self._n_steps, self._node_rows, self._cell_rows = k + len(queue), int(node_ends[-1]), int(cell_ends[-1])
 
     def _create_datasets(self, point_arrays, cell_arrays) -> None:
         """Every dataset, empty, shaped after the first output's arrays, in a new file that
@@ -565,9 +621,14 @@ class TetherXdmfWriter:
         _replace(tmp, self.h5_path)
         self._point_sets, self._cell_sets = point_sets, cell_sets
 
-    def close(self) -> None:
-        """Stop accepting writes (the files are complete after every write already)."""
-        self._closed = True
+    def close(self, commit: bool = True) -> None:
+        """Commit what is queued (unless ``commit`` is false: then it is dropped) and stop
+        accepting writes."""
+        if not self._closed:
+            self._closed = True
+            if commit:
+                self.flush()
+            self._queue, self._queued_bytes = [], 0
 
     def __enter__(self) -> TetherXdmfWriter:
         return self
