@@ -24,6 +24,11 @@ TOL = 1e-10
 #: tolerance from a different last iterate: results move by ~1e-9 relative (measured 2e-9 in a
 #: drive force), far below the time-step error (~1e-4 relative in alpha at dt = 1 s).
 TOL_COMPILED = 1e-7
+#: The files were made with PETSc's default LU ordering (nested dissection); the numpy check uses
+#: it, so that it compares the physics alone: the default is now the natural (tether) order,
+#: which has no fill, and its round-off moves results at the Newton tolerance as the compiled
+#: kernels do (measured 2e-9 relative in a drive force): the compiled check runs with it.
+ORDERING = {"numpy": {"pc_factor_mat_ordering_type": "nd"}, "compiled": {}}
 #: Solver statistics are not results: Newton may take one iteration more where the residual
 #: lands on -snes_atol after a round-off change.
 SKIP = {"solver/newton_iterations", "solver/linear_iterations", "solver/converged_reason"}
@@ -39,13 +44,14 @@ def datasets(h5):
 @pytest.mark.parametrize("path", make_regression.scenes(), ids=lambda p: p.stem)
 def test_paper_scene_matches_regression_file(path, kernels):
     """The numpy reference kernels reproduce the stored numbers to 1e-10 (the files were made with
-    them); the compiled kernels to :data:`TOL_COMPILED`."""
+    them, and the LU ordering of then); the compiled kernels, with the default options, to
+    :data:`TOL_COMPILED`."""
     tol = TOL if kernels == "numpy" else TOL_COMPILED
     stored_path = HERE / "regression" / f"{path.stem}.h5"
     end = load_scene(path).time.end
     scene = load_scene(path, make_regression.overrides(path.stem, end))
     with tempfile.TemporaryDirectory() as tmp:
-        simulate(scene, output_dir=tmp, options={"tts_kernels": kernels})
+        simulate(scene, output_dir=tmp, options={"tts_kernels": kernels, **ORDERING[kernels]})
         with h5py.File(Path(tmp) / "result.h5", "r") as h5:
             fresh = datasets(h5)
     with h5py.File(stored_path, "r") as h5:

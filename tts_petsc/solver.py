@@ -4,8 +4,9 @@ Precedence (lowest first): the defaults below, the scene's ``[petsc]`` table, th
 ``setFromOptions()`` is called last, so the command line always wins.
 
 Defaults follow the paper (Sec. III): backward Euler, full Newton steps, at most 10 iterations,
-relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (PETSc's LU; in
-parallel the same LU on every rank through PCREDUNDANT).  The absolute residual tolerance 1e-10 sits a decade above the residual's round-off floor
+relative tolerances 1e-11 (residual and step), analytic Jacobian, direct solve (PETSc's LU in the
+natural (tether) order, which has no fill; in parallel the same LU on every rank through
+PCREDUNDANT).  The absolute residual tolerance 1e-10 sits a decade above the residual's round-off floor
 (~1e-11: positions are node displacements from reference positions in the rotating frame).
 
 Every option is checked before a run starts, and a refusal raises `OptionsError` (a
@@ -55,7 +56,13 @@ DEFAULTS = {
 #: (PCREDUNDANT), the same factorisation as on one rank, so 1 and 2 ranks agree to round-off in
 #: the assembly (~1e-16).  MUMPS would give 7e-10 differences in the drive force and cost 250 us
 #: per step on Case 2; large meshes will want it (or an iterative solver) through the options.
-PARALLEL_DEFAULTS = {"pc_type": "redundant", "redundant_pc_type": "lu"}
+PARALLEL_DEFAULTS = {"pc_type": "redundant", "redundant_pc_type": "lu",
+                     "redundant_pc_factor_mat_ordering_type": "natural"}
+#: With the default LU: the matrix is banded in the DM's node order (tether order), so the natural
+#: ordering has no fill, where PETSc's default (nested dissection) fills it by 1.5x: a step at
+#: 1e5 elements costs 0.33 s instead of 0.46 s (the factorisation 98 ms instead of 170 ms, the
+#: triangular solves 32 ms instead of 70 ms; README "Benchmarks").
+SERIAL_DEFAULTS = {"pc_factor_mat_ordering_type": "natural"}
 
 #: Option that switches the unused-options check off (``--allow-unused-options``).
 ALLOW_UNUSED = "tts_allow_unused_options"
@@ -83,10 +90,10 @@ def effective_options(scene_options: dict, comm, run_options: dict | None = None
     opts = PETSc.Options()
     layered = dict(DEFAULTS)
     layered.update(scene_options)
-    if comm.size > 1 and "pc_type" not in scene_options and not opts.hasName("pc_type"):
-        # Only when the redundant PC is the one in use: its sub-solver's default is read at
-        # set-up, and it would count as an unused option under any other PC.
-        layered.update(PARALLEL_DEFAULTS)
+    if "pc_type" not in scene_options and not opts.hasName("pc_type"):
+        # Only when the default PC is the one in use: under another PC these options would
+        # count as unused (the redundant PC's sub-solver reads its own at set-up).
+        layered.update(PARALLEL_DEFAULTS if comm.size > 1 else SERIAL_DEFAULTS)
     undo = []
     for key, value in layered.items():
         if not opts.hasName(key):
