@@ -126,3 +126,38 @@ def test_convergence_index_10_vs_20_elements_below_half_a_percent():
         R = 100 * np.linalg.norm(b - a) / np.linalg.norm(a)
         assert R < 0.5, (t, R)
         assert R > 0.0          # the meshes really differ
+
+
+def test_the_plan_reads_only_the_climbers_neighbourhoods():
+    """A run gathers only the rows of ``remesh.plan_rows`` for the plan (not the whole tether):
+    on random states near every threshold (divide, merge, forced merge, none), with climbers
+    going both ways, next to satellites and next to each other, the plan from those rows is the
+    plan from the whole state (a read outside them would raise KeyError)."""
+    from types import SimpleNamespace
+    from tts_petsc.layout import CLIMBER, MAIN, NORMAL, SUB, NodeList
+    rng = np.random.default_rng(7)
+    settings = SimpleNamespace(max_length=1650.0, min_length=490.0, standard_length=1000.0, tolerance=1e-3)
+    kinds_seen = set()
+    for _ in range(300):
+        n = int(rng.integers(3, 12))
+        kind = np.full(n, NORMAL)
+        kind[0], kind[-1] = MAIN, SUB
+        interior = rng.permutation(np.arange(1, n - 1))[: int(rng.integers(1, min(3, n - 2) + 1))]
+        kind[interior] = CLIMBER
+        climber = np.full(n, -1)
+        climber[np.sort(interior)] = np.arange(len(interior))
+        lengths = rng.choice([100.0, 300.0, 480.0, 500.0, 1000.0, 1700.0], size=n - 1)
+        p = np.concatenate([[0.0], np.cumsum(lengths)])
+        nodes = NodeList(material=p.copy(), kind=kind, climber=climber)
+        state = np.zeros((n, 9))
+        state[:, 6] = p
+        state[:, 0] = p
+        state[:, 1] = rng.choice([0.0, 1e-4, 1.0], size=n)            # kinks below and above delta_e
+        state[interior, 7] = rng.choice([0.0, 1.0, -1.0], size=len(interior))
+        climbers = [SimpleNamespace(sign=float(rng.choice([-1.0, 1.0]))) for _ in interior]
+        rows = remesh.plan_rows(nodes)
+        whole = remesh.plan(nodes, state, settings, climbers)
+        part = remesh.plan(nodes, remesh.NodeRows(rows, state[rows]), settings, climbers)
+        assert part == whole
+        kinds_seen.add(None if whole is None else whole.kind)
+    assert kinds_seen == {None, "divide", "merge", "forced-merge"}

@@ -131,6 +131,7 @@ class TetherMesh:
         rstart = self.create_global_vector().getOwnershipRange()[0]
         order = np.argsort(self.vertex_global_dofs[self.owned, 0])
         self.owned_nodes = self.vertex_node[self.owned][order]           # node ids in vector order
+        self._owned_order = self._owned_sorted = None     # gather_rows: owned node ids, sorted
         self.owned_offset = self.vertex_global_dofs[self.owned][order, 0] - rstart
         # Node kinds of local vertices, looked up from the global list.
         self.vertex_kind = self.nodes.kind[self.vertex_node]
@@ -268,6 +269,22 @@ class TetherMesh:
         for ids, rows in parts:
             full[ids] = rows
         return full
+
+    def gather_rows(self, vec, nodes):
+        """Rows ``nodes`` (global node indices) of a global vector as a (len(nodes), 9) array on
+        every rank (collective: one allreduce of these rows only)."""
+        if self._owned_order is None:
+            self._owned_order = np.argsort(self.owned_nodes)
+            self._owned_sorted = self.owned_nodes[self._owned_order]
+        arr = vec.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
+        k = np.minimum(np.searchsorted(self._owned_sorted, nodes), max(len(self._owned_sorted) - 1, 0))
+        mine = self._owned_sorted[k] == nodes if len(self._owned_sorted) else np.zeros(len(nodes), bool)
+        out = np.zeros((len(nodes), DOFS_PER_NODE))
+        out[mine] = arr[self._owned_order[k[mine]]]
+        if self.comm.size > 1:                        # each row is owned by exactly one rank
+            from mpi4py import MPI
+            self.comm.tompi4py().Allreduce(MPI.IN_PLACE, out, op=MPI.SUM)
+        return out
 
     def scatter(self, full, vec):
         """Set a global vector from a node-ordered (n_nodes, 9) array known on every rank."""

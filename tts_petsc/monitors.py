@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .layout import X_DOFS
 from .result import SERIES
 
 
@@ -164,12 +165,21 @@ class RemeshPlanner(Hook):
     """After each step, asks :func:`tts_petsc.remesh.plan` whether the mesh must be divided or
     merged next to a climber; the loop applies the action before the next step."""
 
+    def __init__(self):
+        self._rows_for = self._rows = None      # the node list, and the rows the plan reads
+
     def step(self, sim):
         from . import remesh
         if sim.at_end():
             return
-        # Lengths, w and kink distances are rotation-invariant: rotating-frame positions do.
-        sim.pending_remesh = remesh.plan(sim.state.nodes, sim.rotating_state(), sim.scene.remesh,
+        # Lengths, w and kink distances are rotation-invariant: rotating-frame positions do; and
+        # the plan reads the climbers' neighbourhoods only: those rows are gathered, not the tether.
+        nodes = sim.state.nodes
+        if self._rows_for is not nodes:
+            self._rows_for, self._rows = nodes, remesh.plan_rows(nodes)
+        rows = sim.mesh.gather_rows(sim.U, self._rows)
+        rows[:, X_DOFS] += sim.reference[self._rows]
+        sim.pending_remesh = remesh.plan(nodes, remesh.NodeRows(self._rows, rows), sim.scene.remesh,
                                          sim.scene.climbers)
 
 

@@ -38,26 +38,58 @@ class Action:
     material: float           #: material coordinate of the inserted or removed node, m
 
 
+#: Nodes on either side of a climber that :func:`plan` reads.
+PLAN_REACH = 2
+
+
+def plan_rows(nodes: NodeList) -> np.ndarray:
+    """Sorted indices of the nodes :func:`plan` reads: each climber's node and :data:`PLAN_REACH`
+    nodes on either side (so that a run gathers these rows only, not the whole tether)."""
+    climbers = np.flatnonzero(nodes.kind == CLIMBER)
+    near = (climbers[:, None] + np.arange(-PLAN_REACH, PLAN_REACH + 1)).ravel()
+    return np.unique(near[(near >= 0) & (near < nodes.count)])
+
+
+class NodeRows:
+    """Some rows of a node-ordered state: ``rows[k]`` is node ``index[k]``'s (``index`` sorted);
+    ``self[i, dofs]`` reads node i's dofs as the whole (n, 9) array would, and a node that is
+    not held raises KeyError."""
+
+    def __init__(self, index, rows):
+        self.index = np.asarray(index)
+        self.rows = rows
+
+    def __getitem__(self, key):
+        node, dofs = key
+        k = int(np.searchsorted(self.index, node))
+        if k >= len(self.index) or self.index[k] != node:
+            raise KeyError(f"node {node} is not among the rows held ({self.index.tolist()})")
+        return self.rows[k, dofs]
+
+
 def plan(nodes: NodeList, state, remesh, climbers):
-    """The first divide or merge the current state calls for, or None."""
-    p = state[:, P_DOF]
+    """The first divide or merge the current state calls for, or None.
+
+    ``state``: the node-ordered (n, 9) state, or a :class:`NodeRows` holding at least the rows
+    of :func:`plan_rows` (positions in any frame: lengths, w and kink distances are invariant)."""
     for i in np.flatnonzero(nodes.kind == CLIMBER):
         sign = climbers[nodes.climber[i]].sign
         moving = state[i, W_DOF] != 0.0
         behind, ahead = (i + 1, i - 1) if sign < 0 else (i - 1, i + 1)
+        p_i = state[i, P_DOF]
         # Divide the growing element behind the climber.
-        length_behind = abs(p[behind] - p[i])
+        length_behind = abs(state[behind, P_DOF] - p_i)
         if moving and length_behind > remesh.max_length:
-            p_new = p[behind] + sign * remesh.standard_length
+            p_new = state[behind, P_DOF] + sign * remesh.standard_length
             return Action("divide", min(i, behind), float(p_new))
         # Merge the shrinking element ahead into the next one.
-        length_ahead = abs(p[ahead] - p[i])
+        length_ahead = abs(state[ahead, P_DOF] - p_i)
         far = ahead + (ahead - i)
         if moving and nodes.kind[ahead] == NORMAL and 0 <= far < nodes.count and length_ahead < remesh.min_length:
             if kink_distance(state[far, X_DOFS], state[ahead, X_DOFS], state[i, X_DOFS]) <= remesh.tolerance:
-                return Action("merge", int(ahead), float(p[ahead]))
+                return Action("merge", int(ahead), float(state[ahead, P_DOF]))
             if length_ahead < 0.25 * remesh.min_length:
-                return Action("forced-merge", int(ahead), float(p[ahead]))
+                return Action("forced-merge", int(ahead), float(state[ahead, P_DOF]))
     return None
 
 
