@@ -583,3 +583,53 @@ def test_sweep_files_figures_and_summaries_need_no_petsc():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "schedule needs petsc"
+
+
+# A sweep whose member's figures hook raises on world rank 0 only (a bug that one rank of a
+# group meets): rank 1 then waits for rank 0 inside the member.
+ONE_RANK_BUG = """
+import sys
+from mpi4py import MPI
+import tts_petsc.sweep.schedule as schedule
+from tts_petsc.sweep.figures import SweepFigures
+schedule.GROUP_ERROR_WAIT_SECONDS = float(sys.argv[1])
+original = SweepFigures.output
+def output(self, sim, frame):
+    if MPI.COMM_WORLD.rank == 0 and sim.state.time > 20.0 and sys.argv[2] in ("rank0", "both") \\
+            or MPI.COMM_WORLD.rank == 1 and sim.state.time > 20.0 and sys.argv[2] == "both":
+        raise RuntimeError("injected bug")
+    return original(self, sim, frame)
+SweepFigures.output = output
+from tts_petsc.cli import main
+main(sys.argv[3:])
+"""
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
+@pytest.mark.parametrize("where", ["rank0", "both"])
+def test_an_internal_error_on_one_rank_of_a_group_ends_the_job_instead_of_hanging(tmp_path, where):
+    """Groups of 2 ranks: a member whose run raises on rank 0 only leaves rank 1 waiting in a
+    collective, so the job ends (exit 3, one line naming the member) instead of hanging; when
+    both ranks raise, the member is recorded as failed and the sweep goes on (exit 3 too, a
+    member failed; the other member completes)."""
+    sweep_file = write(tmp_path / "bug.toml", f"""
+scene = {q(LIBRATION)}
+group_size = 2
+[set]
+time.end = 60.0
+[grid]
+initial.pitch_deg = [2.0, 4.0]
+""")
+    command = ["mpiexec", "-n", "2", sys.executable, "-c", ONE_RANK_BUG, "3", where,
+               "sweep", str(sweep_file), "-o", str(tmp_path / "out"), "--quiet"]
+    started = time.perf_counter()
+    done = run(command, timeout=120)
+    assert done.returncode == 3 or (where == "rank0" and done.returncode != 0), done.stderr[-2000:]
+    assert time.perf_counter() - started < 100
+    if where == "rank0":
+        assert "on rank 0 only" in done.stderr and "run the same command again" in done.stderr, done.stderr[-2000:]
+    else:
+        rows = summary_rows(tmp_path / "out")
+        assert sorted(r["status"] for r in rows.values()) == ["failed", "failed"]
+        assert all("injected bug" in r["reason"] for r in rows.values())

@@ -72,6 +72,11 @@ def _wait(request):
         wallclock.sleep(POLL_SECONDS)
 
 
+#: After an unexpected error in a member on a group of several ranks: how long to wait for the
+#: group's other ranks to reach the same point (they do if they failed too), s.
+GROUP_ERROR_WAIT_SECONDS = 30.0
+
+
 class MemberTimeLimit(SolverError):
     """A member ran longer than its ``member_time_limit``: it fails like a solver failure (its
     result.h5 says "failed" with this reason), and the sweep goes on."""
@@ -383,6 +388,7 @@ class SweepRun:
         except Exception as error:                      # a bug: this member fails, the others go on
             traceback.print_exc()
             row["reason"] = f"internal error: {type(error).__name__}: {_one_line(error)}"
+            self._group_agrees_or_abort(member, row["reason"])
         if sim is not None:
             self._run(sim, member, folder, started, row, hooks)
         row["wall_time_s"] = wallclock.perf_counter() - started
@@ -395,6 +401,25 @@ class SweepRun:
                       file=sys.stderr, flush=True)
         gc.collect()                 # the member's PETSc objects, at the same point on every rank
         return row if leader else None
+
+    def _group_agrees_or_abort(self, member, reason):
+        """After an unexpected error of ``member`` on this rank: on a group of several ranks,
+        wait up to :data:`GROUP_ERROR_WAIT_SECONDS` for the group's other ranks to reach this
+        point too (they do when they failed the same way: the member fails and the sweep goes
+        on). A rank that does not arrive is waiting for this one in a collective of the member,
+        and nothing can free it: the whole job ends (MPI_Abort, exit 3) with one line, and the
+        same command resumes the sweep (the members recorded so far are kept)."""
+        if self.group.size == 1:
+            return
+        request = self.group.Ibarrier()
+        deadline = wallclock.perf_counter() + GROUP_ERROR_WAIT_SECONDS
+        while not request.Test():
+            if wallclock.perf_counter() > deadline:
+                print(f"tts-petsc: error: member {member.name}: {reason} on rank {self.world.rank} only: the "
+                      f"other ranks of its group cannot go on without it, so the sweep ends here; run the "
+                      f"same command again to resume it", file=sys.stderr, flush=True)
+                self.world.Abort(3)
+            wallclock.sleep(POLL_SECONDS)
 
     def _run(self, sim, member, folder, started, row, hooks):
         figures = SweepFigures(self.sweep.samples)
@@ -415,10 +440,12 @@ class SweepRun:
             failure = f"internal error: {type(error).__name__}: {_one_line(error)}"
         finally:
             self.current = None
-            try:
-                sim.ts.destroy()
-            except Exception:
-                pass
+        if failure is not None:
+            self._group_agrees_or_abort(member, failure)
+        try:
+            sim.ts.destroy()
+        except Exception:
+            pass
         state = sim.state
         row.update(end_time_s=float(state.time), steps=int(state.steps), newton_iterations=int(state.newton_iterations),
                    step_retries=int(state.step_retries), remesh_events=len(state.remesh_events),
