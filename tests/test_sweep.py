@@ -25,7 +25,7 @@ from tts_petsc.physics.profiles import climber_path
 from tts_petsc.scene import parse_override, scene_from_dict
 from tts_petsc.sweep import SweepError, load_sweep
 from tts_petsc.sweep.spec import toml_value
-from test_faults import mpi_env, our_errors
+from test_faults import mpi_env, our_errors, small_disk  # noqa: F401 (a fixture)
 
 REPO = Path(__file__).resolve().parents[1]
 CASE2 = REPO / "runs" / "paper" / "case2_up.toml"
@@ -633,3 +633,35 @@ initial.pitch_deg = [2.0, 4.0]
         rows = summary_rows(tmp_path / "out")
         assert sorted(r["status"] for r in rows.values()) == ["failed", "failed"]
         assert all("injected bug" in r["reason"] for r in rows.values())
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
+def test_a_full_disk_fails_each_member_with_its_reason_and_keeps_a_summary(small_disk):
+    """4 members of 400 elements with an output every step on an 8 MiB disk, 2 ranks: each member
+    that meets the full disk is recorded as failed with "disk full", the committed outputs of
+    its result.h5 stay readable, the summary is written, and the job exits 3 with one line."""
+    sweep_file = write(small_disk.parent / "full.toml", f"""
+scene = {q(LIBRATION)}
+[set]
+time.output = 1.0
+tether.elements = 400
+[grid]
+initial.pitch_deg = [1.0, 2.0, 3.0, 4.0]
+""")
+    out = small_disk / "out"
+    done = run(sweep_command(sweep_file, "-o", out, "--quiet", ranks=2))
+    assert done.returncode == 3, done.stderr[-2000:]
+    errors = our_errors(done.stderr, 2)
+    assert len(errors) == 1 and "failed" in errors[0], done.stderr[-2000:]
+    rows = summary_rows(out)
+    assert len(rows) == 4
+    failed = [name for name, r in rows.items() if r["status"] == "failed"]
+    assert failed and all("disk full" in rows[name]["reason"] for name in failed), rows
+    for name in rows:
+        path = out / "members" / name / "result.h5"
+        if path.exists() and path.stat().st_size:
+            with open_result(path) as f:
+                if "time" in f:
+                    t = f["time"][()]
+                    assert np.all(np.diff(t) > 0) and np.all(np.isfinite(f["libration/alpha"][: len(t)]))
