@@ -3,6 +3,7 @@
 time.dt."""
 import copy
 import math
+from pathlib import Path
 
 import pytest
 
@@ -143,7 +144,7 @@ def test_tau_in_range_with_a_constant_profile_is_accepted():
 def test_element_counts_beyond_memory_are_refused():
     no_climber = edited((("climbers",), []))
     assert_refused(edited((("climbers",), []), (("tether", "elements"), 10 ** 7)), "tether.elements",
-            "500,000", "24 GiB")
+            "2,000,000", "kB an element")
     assert_refused(edited((("climbers",), []), (("tether", "elements"), 10 ** 30)), "tether.elements")
     # The static-equilibrium start is linear in memory: no lower limit for it.
     data = copy.deepcopy(no_climber)
@@ -186,3 +187,31 @@ def test_end_time_not_a_multiple_of_the_step_shortens_the_last_steps():
     assert result.times[-1] == pytest.approx(10.5, abs=1e-12)
     assert list(result.times[:-1]) == [float(k) for k in range(11)]
     assert result.steps == 11
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_a_run_that_will_not_fit_in_memory_is_refused_before_it_allocates(tmp_path, ranks):
+    """1e6 elements need ~12.8 GiB a rank (tts_petsc/memory.py); with 4 GiB available the run is
+    refused at once, exit 2, one line saying how many elements fit; nothing is written. The
+    estimate is checked against a measurement where it matters: 1e5 elements, measured peak
+    1.33 GiB (README "Benchmarks"), must be estimated within 15 % of it."""
+    import os
+    import subprocess
+    import sys
+    from tts_petsc import memory
+    assert memory.needed_bytes(100_000, "compiled", 1) == pytest.approx(1.33 * 2 ** 30, rel=0.15)
+    assert memory.refusal(100_000, "compiled", 1, 1, available=4 * 2 ** 30) is None
+    out = tmp_path / "run"
+    command = [sys.executable, "-m", "tts_petsc", "run", "runs/paper/case2_up.toml", "-o", str(out),
+               "tether.elements=1000000"]
+    if ranks > 1:
+        command = ["mpiexec", "-n", str(ranks), *command]
+    env = dict(os.environ, TTS_MEMORY_AVAILABLE_GIB="4", OMPI_ALLOW_RUN_AS_ROOT="1",
+               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1")
+    done = subprocess.run(command, capture_output=True, text=True, timeout=120, env=env,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert done.returncode == 2, done.stderr[-2000:]
+    lines = [line for line in done.stderr.splitlines() if line.startswith("tts-petsc: error")]
+    assert len(lines) == 1 and "GiB" in lines[0] and "elements fit" in lines[0], done.stderr[-2000:]
+    assert "Traceback" not in done.stderr
+    assert not out.exists()

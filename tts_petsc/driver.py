@@ -37,6 +37,7 @@ from .physics.frame import RotatingFrame
 from .physics.gravity import field_for, model_for
 from .result import Result
 from .run_state import RunState, output_due
+from .scene import SceneError
 from .solver import create_ts, effective_options, remove_options
 
 
@@ -102,6 +103,8 @@ class Simulation:
         self.run_options = dict(options or {})
         self.gravity = model_for(scene.gravity.model)
         self.field = field_for(scene.gravity, scene.orbit)
+        self.kernels = element_kernels(self.run_options.pop("tts_kernels", None))
+        self._check_memory(scene.tether.elements if run_state is None else run_state.nodes.count - 1)
         if run_state is None:
             nodes = build_nodes(scene)
             full, _, prescribed, omega, _ = initial_state(scene, nodes)
@@ -115,8 +118,26 @@ class Simulation:
         self.in_step = False            #: a step is being computed (the state is not consistent)
         self.stop_requested = False     #: set (e.g. by a signal handler) to stop after this step
         self.ts = None
-        self.kernels = element_kernels(self.run_options.pop("tts_kernels", None))
         self._build(run_state.nodes, run_state.state, run_state.time)
+
+    def _check_memory(self, elements):
+        """Refuse (SceneError, on every rank) a run that will not fit in this machine's memory,
+        before anything is allocated (:mod:`tts_petsc.memory`)."""
+        from . import memory
+        mpi = self.comm.tompi4py()
+        on_node = memory.ranks_on_this_node(mpi)
+        reason = None
+        if self.comm.rank == 0:
+            try:
+                available = memory.environment_override()
+            except ValueError as error:
+                reason = str(error)
+            else:
+                reason = memory.refusal(elements, self.kernels, self.comm.size, on_node, available)
+        if self.comm.size > 1:
+            reason = mpi.bcast(reason, root=0)
+        if reason is not None:
+            raise SceneError(reason)
 
     # -- the discretisation --------------------------------------------------------------------
     def _prescribed(self, nodes):

@@ -473,12 +473,10 @@ _PETSC_NAME = re.compile(r"[A-Za-z0-9_]+")
 #: strained 1e-5 to 1e-2); at 1 nm on a 10 km tether (1e-13 L) it is 2e-3, the strain itself.
 MIN_GAP_FRACTION = 1e-6
 
-#: Largest ``tether.elements`` (per MPI rank: every rank builds the whole initial state).  Measured
-#: peak memory of this code (PETSc 3.18, one rank, numpy kernels): ~48 kB per element (4.8 GB at
-#: 1e5 elements: matrix, LU factors, vectors, numpy arrays; the static equilibrium is linear in
-#: memory since it is solved by cyclic reduction).  The bound keeps the peak under ~20 GB, so that
-#: a run fits in 24 GiB.
-MAX_ELEMENTS = 500_000
+#: Largest ``tether.elements``: a bound on the scene, whatever the machine (2e6 elements take
+#: ~25 GiB a rank and ~80 s of set-up). Whether a run fits in the memory of the machine it starts
+#: on is checked when it starts, against the measured peak per element (`tts_petsc.memory`).
+MAX_ELEMENTS = 2_000_000
 
 #: Most time steps a run may take (``time.end / time.dt``): the TS step limit set in
 #: `tts_petsc.solver.create_ts`; a longer run would stop there short of ``time.end``.
@@ -703,8 +701,8 @@ def _check_elements(elements: int) -> None:
     """Refuse a mesh that cannot fit in memory (see `MAX_ELEMENTS`)."""
     if elements > MAX_ELEMENTS:
         raise _bad("tether.elements", elements,
-                   f"at most {MAX_ELEMENTS:,} (~48 kB per element: {48e-6 * elements:.3g} GB "
-                   f"here; the limit keeps a run in 24 GiB)")
+                   f"at most {MAX_ELEMENTS:,} (~12.6 kB an element with the compiled kernels: "
+                   f"{12.6e-6 * elements:.3g} GB here)")
 
 
 def _build_scene(data: Any, source: str) -> Scene:
