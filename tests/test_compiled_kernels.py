@@ -235,3 +235,13 @@ def test_into_variants_overwrite_buffers_and_shapes_are_checked():
         compiled.element_residual(q, v, a, Oa[:4], params)
     with pytest.raises(ValueError, match="params"):
         compiled.element_residual(q, v, a, Oa, params[:-1])
+
+
+def test_cross_is_numpys_cross():
+    """physics.vectors.cross (the output paths' fast cross product) equals np.cross exactly, for
+    (3,), (n, 3) and broadcast shapes."""
+    from tts_petsc.physics.vectors import cross
+    rng = np.random.default_rng(3)
+    for a, b in [(rng.normal(size=3), rng.normal(size=3)), (rng.normal(size=(7, 3)), rng.normal(size=(7, 3))),
+                 (rng.normal(size=3), rng.normal(size=(5, 3))), (rng.normal(size=(4, 1, 3)), rng.normal(size=(6, 3)))]:
+        np.testing.assert_array_equal(cross(a, b), np.cross(a, b))

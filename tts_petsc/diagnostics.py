@@ -10,6 +10,7 @@ from .layout import LAMBDA_DOF, P_DOF, V_DOFS, X_DOFS, element_arrays, precise_e
 from .physics import element as el
 from .physics.gravity import model_for
 from .physics.orbital import libration_angles
+from .physics.vectors import cross
 
 
 class Diagnostics:
@@ -40,7 +41,7 @@ class Diagnostics:
     def angular_momentum(self, state):
         q, v = element_arrays(state)
         X, V = state[:, X_DOFS], state[:, V_DOFS]
-        return el.angular_momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * np.cross(X, V)).sum(0)
+        return el.angular_momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * cross(X, V)).sum(0)
 
     def centre_of_mass(self, state):
         """CM position and velocity; with a fixed (dominant) main satellite, the main satellite's."""

@@ -29,6 +29,7 @@ import numpy as np
 
 from .layout import CLIMBER, NORMAL, P_DOF, V_DOFS, W_DOF, X_DOFS, NodeList, element_arrays
 from .physics import element as el
+from .physics.vectors import cross
 
 
 @dataclass(frozen=True)
@@ -97,7 +98,7 @@ def kink_distance(X_prev, X_node, X_next):
     """Distance of X_node from the straight line through X_prev and X_next, m."""
     d = X_next - X_prev
     r = X_node - X_prev
-    return float(np.linalg.norm(np.cross(d, r)) / np.linalg.norm(d))
+    return float(np.linalg.norm(cross(d, r)) / np.linalg.norm(d))
 
 
 def divide(nodes: NodeList, state, element: int, p_new: float):

@@ -42,6 +42,8 @@ import functools
 
 import numpy as np
 
+from .vectors import cross
+
 #: Local dof order of the 8 element coordinates: X_a (0:3), X_b (3:6), p_a (6), p_b (7).
 XA, XB, PA, PB = slice(0, 3), slice(3, 6), 6, 7
 
@@ -148,7 +150,8 @@ def angular_momentum(mu_l, q, v):
     """
     l, Xa, Xb, Ua, Ub = _nodal_material_velocities(q, v)
     c = (mu_l * l / 6.0)[:, None]
-    return c * (2 * np.cross(Xa, Ua) + np.cross(Xa, Ub) + np.cross(Xb, Ua) + 2 * np.cross(Xb, Ub))
+    # 2 Xa x Ua + Xa x Ub + Xb x Ua + 2 Xb x Ub, in two products
+    return c * (cross(Xa, 2 * Ua + Ub) + cross(Xb, Ua + 2 * Ub))
 
 
 def strain(q):

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..layout import V_DOFS, X_DOFS
 from .element import PA, PB, XA, XB
+from .vectors import cross
 
 
 class RotatingFrame:
@@ -55,7 +56,7 @@ class RotatingFrame:
         Rt = self.rotation(t)
         X = self.origin + state[:, X_DOFS]
         out[:, X_DOFS] = X @ Rt.T
-        out[:, V_DOFS] = (state[:, V_DOFS] + np.cross(self.omega_vec, X)) @ Rt.T
+        out[:, V_DOFS] = (state[:, V_DOFS] + cross(self.omega_vec, X)) @ Rt.T
         return out
 
     def from_inertial(self, t, state):
@@ -63,7 +64,7 @@ class RotatingFrame:
         Rt = self.rotation(t)
         X = state[:, X_DOFS] @ Rt
         out[:, X_DOFS] = X - self.origin
-        out[:, V_DOFS] = state[:, V_DOFS] @ Rt - np.cross(self.omega_vec, X)
+        out[:, V_DOFS] = state[:, V_DOFS] @ Rt - cross(self.omega_vec, X)
         return out
 
     def cross_matrix(self):

@@ -12,14 +12,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from .vectors import cross
+
 
 def orbital_axes(r_cm, v_cm):
     """Rows are X_o, Y_o, Z_o in inertial components (3x3); a vector's orbital components are
     ``axes @ vector``."""
     z = -r_cm / np.linalg.norm(r_cm)
-    h = np.cross(r_cm, v_cm)
+    h = cross(r_cm, v_cm)
     y = -h / np.linalg.norm(h)
-    x = np.cross(y, z)
+    x = cross(y, z)
     return np.array([x, y, z])
 
 
