@@ -51,9 +51,13 @@ CASES = {
 
 
 class Step:
-    \"\"\"A TS stand-in for the callbacks: the step length (a speed jump inside it is an impulse).\"\"\"
-    def __init__(self, h):
-        self.h = h
+    \"\"\"A TS stand-in for the callbacks: the step's start and length (a speed jump inside it is an
+    impulse).\"\"\"
+    def __init__(self, t0, h):
+        self.t0, self.h = t0, h
+
+    def getTime(self):
+        return self.t0
 
     def getTimeStep(self):
         return self.h
@@ -108,7 +112,7 @@ for name, (changes, t, h) in CASES.items():
     U, Ud = fast.U.duplicate(), fast.U.duplicate()
     mesh.scatter(state, U)
     mesh.scatter(rate, Ud)
-    ts = Step(h)
+    ts = Step(t - h, h)
     F = {}
     for kernels, sim in sims.items():
         Fk = U.duplicate()
@@ -213,10 +217,15 @@ def test_compiled_climber_paths_equal_profiles():
             for j, c in enumerate(climbers):
                 p, pd, pdd = profiles.climber_path(c, t)
                 if h:
-                    pdd += profiles.impulse_acceleration(profiles.velocity_jumps(c), t, h)
+                    pdd += profiles.impulse_acceleration(profiles.velocity_jumps(c), t - h, h)
                 np.testing.assert_allclose(got[j], [p, pd, pdd], rtol=1e-15, atol=1e-12, err_msg=f"{j} {t} {h}")
-    # The impulses are there: the delayed start of climber 2 inside (t - h, t], its arrival too.
+    # The impulses are there: the delayed start of climber 2 inside the step (t - h, t], its arrival
+    # too; and a step given by its start: a jump at its start is the previous step's (a start).
     arrival = profiles.arrival_time(climbers[2])
     assert compiled.climber_paths(climbers, 10.5, 1.0)[2, 2] == pytest.approx(2.0)
     assert compiled.climber_paths(climbers, arrival + 0.25, 0.5)[2, 2] == pytest.approx(-4.0)
     assert compiled.climber_paths(climbers, 10.5, None)[2, 2] == 0.0
+    assert compiled.climber_paths(climbers, 11.0, 1.0, t0=10.0)[2, 2] == 0.0          # start at 10: (9, 10]
+    assert compiled.climber_paths(climbers, 10.0, 1.0, t0=9.0)[2, 2] == pytest.approx(2.0)
+    assert compiled.climber_paths(climbers, arrival + 1.0, 1.0, t0=arrival)[2, 2] == pytest.approx(-2.0)
+    assert compiled.climber_paths(climbers, arrival, 1.0, t0=arrival - 1.0)[2, 2] == 0.0

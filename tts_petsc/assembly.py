@@ -140,12 +140,12 @@ class TetherProblem:
             self._frame_hessian = fr.frame_hessian(self.mu_l, self._cdot)
 
     # -- helpers -----------------------------------------------------------------------------------
-    def material_targets(self, t, h=None):
+    def material_targets(self, t, h=None, t0=None):
         """Prescribed material coordinate P(t), rate and acceleration of every local vertex.
 
-        With the step length h, a jump of the climber's speed inside the step (a constant-speed
-        profile starting or arriving) enters the acceleration as an impulse spread over the step,
-        so that momentum is conserved through it."""
+        With the step length h (from t0, default t - h), a jump of the climber's speed inside the
+        step (a constant-speed profile starting or arriving) enters the acceleration as an impulse
+        spread over the step, so that momentum is conserved through it."""
         m = self.mesh
         P = m.nodes.material[m.vertex_node].copy()
         Pd = np.zeros_like(P)
@@ -155,12 +155,20 @@ class TetherProblem:
             c = self.climbers[climber[i]]
             P[i], Pd[i], Pdd[i] = climber_path(c, t)
             if h:
-                Pdd[i] += impulse_acceleration(self._jumps[climber[i]], t, h)
+                Pdd[i] += impulse_acceleration(self._jumps[climber[i]], t - h if t0 is None else t0, h)
         return P, Pd, Pdd
 
     @staticmethod
-    def _step(ts):
-        return ts.getTimeStep() if ts is not None else None
+    def step_of(ts):
+        """(start, length) of the step the TS is taking, s; (0, 0) without a TS (no impulse).
+
+        The start is the TS's time, which it advances only when the step is accepted, so every
+        stage of a step (BDF2's half step at a restart, a theta method's midpoint) assigns a speed
+        jump to the same step, and consecutive steps partition the time line exactly as the
+        integrator's own times do (t - h can differ from the step's start by round-off)."""
+        if ts is None:
+            return 0.0, 0.0
+        return ts.getTime(), ts.getTimeStep()
 
     def _local_arrays(self, U, Udot):
         """Local (ghosted) copies of U and dU/dt."""
@@ -237,7 +245,8 @@ class TetherProblem:
             return self._assembly.ifunction(ts, t, U, Udot, F)
         m = self.mesh
         u, ud = self._local_arrays(U, Udot)
-        P, Pd, Pdd = self.material_targets(t, self._step(ts))
+        t0, h = self.step_of(ts)
+        P, Pd, Pdd = self.material_targets(t, h, t0)
         f_loc = np.zeros(u.shape)
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
@@ -274,7 +283,8 @@ class TetherProblem:
         P.zeroEntries()
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
-            a[:, el.PA:el.PB + 1] = self.material_targets(t, self._step(ts))[2][m.cell_vertices]
+            t0, h = self.step_of(ts)
+            a[:, el.PA:el.PB + 1] = self.material_targets(t, h, t0)[2][m.cell_vertices]
             Jq, Jv, mass = self.element_jacobians(q, v, a)
             mass[:, :, el.PA:el.PB + 1] = 0.0          # dw/dt comes from the path, not from dU/dt
             Jv += shift * mass

@@ -112,6 +112,9 @@ class Simulation:
         self.frame = RotatingFrame(self.gravity.frame_origin(scene.orbit), run_state.omega)
         self.pending_remesh = None
         self.last_dt = 0.0
+        #: the accepted sub-steps of the last step: (start s, end s, :meth:`climber_drive` at the
+        #: end), one unless a failed Newton solve made the step retry shorter
+        self.substeps = []
         self.in_step = False            #: a step is being computed (the state is not consistent)
         self.stop_requested = False     #: set (e.g. by a signal handler) to stop after this step
         self.ts = None
@@ -233,6 +236,10 @@ class Simulation:
         target = min(t0 + dt, self.scene.time.end)          # the last step ends on time.end
         self.U.copy(self._last_good)
         t, halvings = t0, 0
+        self.substeps = []
+        one_step = self._multistep_across_jump(t0, target)
+        if one_step:
+            ts.setType("beuler")
         self.in_step = True
         while t < target - 1e-9 * dt:
             h = min(dt / 2 ** halvings, target - t)
@@ -258,9 +265,12 @@ class Simulation:
                 halvings += 1
                 self.state.step_retries += 1
                 continue
+            self.substeps.append((t, ts.getTime(), self.climber_drive() if self.scene.climbers else None))
             t = ts.getTime()
             self.U.copy(self._last_good)
         self.in_step = False
+        if one_step:
+            ts.setType(one_step)            # a fresh history: the next step restarts after the jump
         ts.setTimeStep(dt)
         norm = self.U.norm()
         if not np.isfinite(norm):
@@ -272,6 +282,20 @@ class Simulation:
         self.state.time = ts.getTime()
         self.last_dt = self.state.time - t0
         ts.monitor(ts.getStepNumber(), self.state.time, self.U)
+
+    def _multistep_across_jump(self, t0, t1):
+        """The TS type to return to ("bdf") if the step from t0 to t1 holds a climber's speed jump
+        and the integrator is BDF2, else None.  BDF2 differentiates across the jump (its history
+        holds the state before it): the energy right after the jump is off by a fixed fraction of
+        the impulse's work, decaying by ~3x a step, at any dt.  That step is taken by backward
+        Euler (one step: the impulse's work closes to O(h)) and BDF2 restarts after it."""
+        if self.ts.getType() != "bdf" or str(self.options.get("ts_bdf_order", "2")) == "1":
+            return None
+        from .physics.profiles import jump_in_step, velocity_jumps
+        for climber in self.scene.climbers:
+            if any(jump_in_step(tj, side, t0, t1) for tj, _, side in velocity_jumps(climber)):
+                return "bdf"
+        return None
 
     def _stop_agreed(self):
         """Did any rank get a stop request?  (Signals reach the ranks at different steps: every

@@ -105,38 +105,78 @@ class SolverStatistics(Hook):
 
 
 class DriveWork(Hook):
-    """Integrates the climbers' drive power sum_j lambda_j w_j over each step into
+    """Integrates the climbers' drive power sum_j lambda_j w_j over each (sub-)step into
     ``sim.state.drive_work``: the right-hand side of the energy balance dE/dt = sum_j lambda_j w_j.
 
-    Trapezoid, except for a climber whose speed jumps inside the step (a constant-speed profile
-    starting after a delay, or arriving): the step's drive force is then dominated by the
-    impulse spread over the step (:func:`tts_petsc.physics.profiles.impulse_acceleration`), whose
-    work is the impulse times the mean of the rates before and after the jump, so that step
-    counts h lambda_{n+1} (w_n + w_{n+1}) / 2.  (The trapezoid would weight the impulse by the
-    rate after the jump alone: zero at an arrival, and the balance would miss the energy the stop
-    takes out, without converging as dt -> 0.)"""
+    Trapezoid, except around a speed jump of a climber (a constant-speed profile starting after a
+    delay, or arriving).  The step from t0 to t1 = t0 + h that holds a jump at tj carries its
+    impulse J, spread over the step (:func:`tts_petsc.physics.profiles.impulse_acceleration`), so
+    its end force is lambda_{n+1} = J / h + F^+ (the regular drive force after the jump).  An
+    impulsive constraint does the work J (w^- + w^+) / 2 (the jump of the kinetic energy
+    (1/2) (v^+ - v^-) . M (v^+ + v^-), with M (v^+ - v^-) the impulse), and the regular force
+    F^- (p(tj) - p(t0)) + F^+ (p(t1) - p(tj)) over the step.  With F^- ~ lambda_n and
+    F^+ ~ lambda_{n+2} (the next step's end force, the first regular value after the jump):
+
+        W = h (lambda_{n+1} - lambda_{n+2}) (w^- + w^+) / 2 + lambda_n (p(tj) - p(t0))
+            + lambda_{n+2} (p(t1) - p(tj)),
+
+    counted in two parts: what is known when the step is taken, and the lambda_{n+2} terms with
+    the next step, which counts its own work as lambda_{n+2} times the path's displacement (its
+    left end lambda_{n+1} is no point value of the force: the trapezoid there would count
+    h lambda_{n+1} w^+ / 2 = J w^+ / 2 once more, which is zero at an arrival but the whole
+    impulse's work at a delayed start, 450 J of 12 kJ at 10 m/s at every dt).  Each step's error
+    is O(h) in the force, so the balance closes at first order in dt whatever the jump's place in
+    the step.  A step retried in shorter sub-steps is integrated sub-step by sub-step."""
 
     def __init__(self):
-        self._jumps = None
+        self._jumps = self._climbers = None
 
     def start(self, sim):
         from .physics.profiles import velocity_jumps
-        self._jumps = [velocity_jumps(c) for c in sim.scene.climbers]
+        self._climbers = sim.scene.climbers
+        self._jumps = [velocity_jumps(c) for c in self._climbers]
 
     def step(self, sim):
-        from .physics.profiles import jump_in_step
         state = sim.state
-        right = sim.climber_drive()
-        left = state.drive_left if state.drive_left is not None else right
-        h, t = sim.last_dt, state.time
-        left_power, right_power = left[:, 0] * left[:, 1], right[:, 0] * right[:, 1]
-        work = 0.5 * h * (left_power.sum() + right_power.sum())
-        for j, jumps in enumerate(self._jumps):
-            if any(jump_in_step(tj, side, t, h) for tj, _, side in jumps):
-                work += 0.5 * h * right[j, 0] * (left[j, 1] + right[j, 1]) \
-                    - 0.5 * h * (left_power[j] + right_power[j])
-        state.drive_work += work
-        state.drive_left = right
+        if not self._jumps:
+            return
+        for t0, t1, right in sim.substeps:
+            state.drive_work += self._work(state, t0, t1, right)
+
+    def _work(self, state, t0, t1, right):
+        """The work (J) of the sub-step from t0 to t1 (s) whose end drive is ``right`` (q, 2: N,
+        m/s); sets ``state.drive_left`` to what the next sub-step starts from (a NaN force after a
+        jump) and ``state.drive_pending`` to the displacements (m) whose work waits for it."""
+        from .physics.profiles import climber_path, jump_in_step
+        h = t1 - t0
+        stored = state.drive_left
+        left = right if stored is None else stored
+        pending = np.zeros(len(self._climbers)) if state.drive_pending is None else state.drive_pending.copy()
+        ended = right.copy()
+        work = 0.0
+        for j, (climber, jumps) in enumerate(zip(self._climbers, self._jumps)):
+            force = right[j, 0]
+            inside = [tj for tj, _, side in jumps if jump_in_step(tj, side, t0, t1)]
+            if inside:
+                (p0, w0, _), (p1, w1, _) = climber_path(climber, t0), climber_path(climber, t1)
+                pj = climber_path(climber, min(inside))[0]
+                work += 0.5 * h * force * (w0 + w1)
+                pending[j] += (p1 - pj) - 0.5 * h * (w0 + w1)
+                if stored is None or np.isnan(left[j, 0]):
+                    pending[j] += pj - p0                # no force before the jump known: F^+
+                else:
+                    work += left[j, 0] * (pj - p0)
+                ended[j, 0] = np.nan
+                continue
+            if np.isnan(left[j, 0]):                       # the step after a jump
+                work += force * (climber_path(climber, t1)[0] - climber_path(climber, t0)[0])
+            else:
+                work += 0.5 * h * (left[j, 0] * left[j, 1] + force * right[j, 1])
+            work += force * pending[j]
+            pending[j] = 0.0
+        state.drive_left = ended
+        state.drive_pending = pending if np.any(pending) else None
+        return work
 
 
 class Progress(Hook):

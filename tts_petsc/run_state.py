@@ -51,7 +51,13 @@ class RunState:
         Work of the climbers' drive forces since t = 0, sum_j int lambda_j w_j dt, J.
     drive_left : (q, 2) array or None
         Drive force (N) and material rate (m/s) of each climber at the end of the last step (the
-        left end of the next step's work), None right after the start or a rebuild of the mesh.
+        left end of the next step's work), None right after the start or a rebuild of the mesh; a
+        NaN force after a step that held that climber's speed jump (its end value was the
+        impulse, not a force: :class:`tts_petsc.monitors.DriveWork`).
+    drive_pending : (q,) array or None
+        Per climber, the displacement (m) whose work by the regular drive force waits for the
+        force of the step after a speed jump (:class:`tts_petsc.monitors.DriveWork`); None when
+        nothing waits.
     steps, newton_iterations, linear_iterations : int
         Counters since t = 0.
     step_retries : int
@@ -71,6 +77,7 @@ class RunState:
     prescribed_start: dict = field(default_factory=dict)
     drive_work: float = 0.0
     drive_left: np.ndarray | None = None
+    drive_pending: np.ndarray | None = None
     steps: int = 0
     newton_iterations: int = 0
     linear_iterations: int = 0
@@ -89,6 +96,8 @@ class RunState:
         out = {name: getattr(self, name) for name in self._SCALARS}
         if self.drive_left is not None:
             out["drive_left"] = np.asarray(self.drive_left, float)
+        if self.drive_pending is not None:
+            out["drive_pending"] = np.asarray(self.drive_pending, float)
         out["energy_initial"] = np.nan if self.energy_initial is None else self.energy_initial
         out.update({f"nodes/{k}": v for k, v in self.nodes.to_arrays().items()})
         if self.state is not None:
@@ -122,6 +131,7 @@ class RunState:
                               if k.startswith("prescribed_start/")},
             drive_work=float(arrays["drive_work"]),
             drive_left=None if "drive_left" not in arrays else np.asarray(arrays["drive_left"], float),
+            drive_pending=None if "drive_pending" not in arrays else np.asarray(arrays["drive_pending"], float),
             steps=int(arrays["steps"]), newton_iterations=int(arrays["newton_iterations"]),
             linear_iterations=int(arrays["linear_iterations"]),
             step_retries=int(arrays.get("step_retries", 0)), next_output=float(arrays["next_output"]),

@@ -735,13 +735,12 @@ def _climber_path(c, t):
     V, L, sign = c[CL_SPEED], c[CL_DISTANCE], c[CL_SIGN]
     tp = t - c[CL_DELAY]
     if c[CL_PROFILE] == CONSTANT:
-        T = L / V
-        if tp < 0.0:
+        if t < c[CL_DELAY]:
             s, sd = 0.0, 0.0
-        elif tp > T:
+        elif t > c[CL_DELAY] + L / V:                  # profiles.arrival_time, the same operations
             s, sd = L, 0.0
         else:
-            s, sd = V * tp, V
+            s, sd = min(V * tp, L), V
         sdd = 0.0
     else:
         tau = c[CL_TAU]
@@ -766,27 +765,32 @@ def _climber_path(c, t):
 
 
 @_jit
-def climber_paths_into(table, jumps, t, h, out):
+def climber_paths_into(table, jumps, t, t0, h, out):
     """Material coordinate, rate and acceleration of every climber at time t into out (n, 3);
-    with a step length h > 0 the speed jumps inside the step (t - h, t] enter the acceleration as
-    an impulse spread over the step (:func:`tts_petsc.physics.profiles.impulse_acceleration`)."""
+    with a step length h > 0 the speed jumps inside the step from t0 to t0 + h enter the
+    acceleration as an impulse spread over the step
+    (:func:`tts_petsc.physics.profiles.impulse_acceleration`)."""
     n = table.shape[0]
     if out.shape[0] != n or out.shape[1] != 3 or table.shape[1] != 7 or jumps.shape[1] != 4:
         raise ValueError("climber paths: table (n, 7), jumps (m, 4), out (n, 3)")
     for j in range(n):
         out[j, 0], out[j, 1], out[j, 2] = _climber_path(table[j], t)
     if h > 0.0:
+        t1 = t0 + h
         for i in range(jumps.shape[0]):
             tj = jumps[i, JUMP_TIME]
-            inside = (t - h < tj <= t) if jumps[i, JUMP_SIDE] == 1.0 else (t - h <= tj < t)
+            inside = (t0 < tj <= t1) if jumps[i, JUMP_SIDE] == 1.0 else (t0 <= tj < t1)
             if inside:
                 j = int(jumps[i, JUMP_CLIMBER])
                 out[j, 2] += jumps[i, JUMP_DV] / h
 
 
-def climber_paths(climbers, t, h=None):
+def climber_paths(climbers, t, h=None, t0=None):
     """(n_climbers, 3) array of (p, dp/dt, d^2p/dt^2) of the scene's climbers at time t (the
-    impulse of a speed jump with a step length h, as :meth:`TetherProblem.material_targets`)."""
+    impulse of a speed jump in the step of length h from t0, default t - h, as
+    :meth:`TetherProblem.material_targets`)."""
     out = np.empty((len(climbers), 3))
-    climber_paths_into(climber_table(climbers), jump_table(climbers), float(t), float(h or 0.0), out)
+    h = float(h or 0.0)
+    climber_paths_into(climber_table(climbers), jump_table(climbers), float(t),
+                       float(t - h if t0 is None else t0), h, out)
     return out

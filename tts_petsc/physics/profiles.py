@@ -1,7 +1,10 @@
 r"""Prescribed climber paths p_j(t) along the tether (paper Eqs. 20, 26).
 
-``constant``: p = p0 + sign V clip(t - t_d, 0, D/V); speed V from the start (t = t_d) to the
-arrival, then at rest at the end of its path.
+``constant``: p = p0 + sign V clip(t - t_d, 0, D/V); speed V from the start (t = t_d, included)
+to the arrival (t_d + D/V, included), then at rest at the end of its path.  The two speed jumps
+enter the acceleration as impulses spread over the step that holds them (:func:`velocity_jumps`,
+:func:`impulse_acceleration`); the comparisons with t are made against the jump times themselves,
+so that the path's rate and the step a jump is assigned to never disagree by round-off.
 
 ``start-stop`` (Eq. 26, corrected): with t' = t - t_d, t_a = tau L_eq/V, t_b = L_eq/V,
 t_c = (1 + tau) L_eq/V, distance travelled
@@ -24,13 +27,12 @@ def climber_path(climber, t):
     V, L, sign = climber.speed, climber.distance, climber.sign
     tp = t - climber.delay
     if climber.profile == "constant":
-        T = L / V
-        if tp < 0.0:
+        if t < climber.delay:
             s, sd = 0.0, 0.0
-        elif tp > T:
+        elif t > arrival_time(climber):
             s, sd = L, 0.0
         else:
-            s, sd = V * tp, V
+            s, sd = min(V * tp, L), V
         sdd = 0.0
     else:
         tau = climber.tau
@@ -67,19 +69,23 @@ def velocity_jumps(climber):
     return jumps
 
 
-def jump_in_step(tj, side, t, h):
-    """Does the jump at tj (``side`` as in :func:`velocity_jumps`) fall in the step of length h
-    ending at t?  (A delayed start at a step's end belongs to that step; an arrival at a step's
-    start to the step after it, since the path keeps its old speed at the arrival time.)"""
-    return (t - h < tj <= t) if side == "right" else (t - h <= tj < t)
+def jump_in_step(tj, side, t0, t1):
+    """Does the jump at tj (``side`` as in :func:`velocity_jumps`) fall in the step from t0 to t1
+    (s)?  The steps partition the time line exactly when t0 is the previous step's t1 (as the
+    integrator's own times are): a delayed start at a step's end belongs to that step, an arrival
+    at a step's start to the step after it (the path keeps its old speed at the arrival time)."""
+    return (t0 < tj <= t1) if side == "right" else (t0 <= tj < t1)
 
 
-def impulse_acceleration(jumps, t, h):
-    """Acceleration (m/s^2) that spreads the velocity jumps inside the step ending at t, of
-    length h, over that step (what backward Euler does with a jump; first order at that step)."""
+def impulse_acceleration(jumps, t0, h):
+    """Acceleration (m/s^2) that spreads the velocity jumps inside the step from t0 of length h
+    (s) over that step (what backward Euler does with a jump; first order at that step).  Every
+    stage of the step (BDF2's half step at a restart, a theta method's midpoint) sees the same
+    impulse: the momentum it gives is the jump's whatever stages the integrator takes."""
     a = 0.0
+    t1 = t0 + h
     for tj, dv, side in jumps:
-        if jump_in_step(tj, side, t, h):
+        if jump_in_step(tj, side, t0, t1):
             a += dv / h
     return a
 
