@@ -110,3 +110,59 @@ def test_ten_climbers_keep_their_order_and_the_balance():
     assert np.all(np.diff(p, axis=1) > 0)                      # never touch, never pass
     np.testing.assert_allclose(p[-1], [c.end for c in scene.climbers], atol=1e-9)
     assert balance(result) < 0.01 * abs(result.drive_work).max()
+
+
+def test_ten_orbits_of_a_free_librating_tether_keep_period_amplitude_and_momentum():
+    """A long run: the Case 2 tether without a climber, pitched 5 deg, for 10 orbits (53,360 s;
+    BDF2, dt = 20 s, 2,668 steps).  Any straight body in a circular orbit librates in pitch at
+    sqrt(3) omega (omega = sqrt(mu / R^3)); the system is free and conservative, so the amplitude
+    may only decay by BDF2's dissipation (~3 J an orbit at dt = 26.7 s, README), the angular
+    momentum about the Earth's centre is conserved and the tether stays taut."""
+    R, mu = 6.6e6, 3.986004418e14
+    omega = np.sqrt(mu / R ** 3)
+    orbits = 10
+    end = orbits * 2 * np.pi / omega
+    result = simulate(case2(climbers=[], tether={"elements": 4}, initial={"pitch_deg": 5.0},
+                            time={"end": end, "dt": 20.0, "output": 20.0}), keep_frames=True)
+    assert result.status == "completed" and not any("libration" in w for w in result.warnings)
+    alpha = np.degrees(result.alpha[:, 0])
+    t = result.times
+    up = np.flatnonzero((alpha[:-1] < 0) & (alpha[1:] >= 0))          # upward zero crossings
+    crossing = t[up] - alpha[up] * (t[up + 1] - t[up]) / (alpha[up + 1] - alpha[up])
+    period = np.diff(crossing)
+    np.testing.assert_allclose(period, 2 * np.pi / (np.sqrt(3) * omega), rtol=0.01)
+    first, last = np.abs(alpha[t < end / orbits]).max(), np.abs(alpha[t > end * (1 - 1 / orbits)]).max()
+    assert 4.9 < first < 5.1 and 0.98 * first < last <= first * (1 + 1e-3), (first, last)
+    H = np.linalg.norm(result.series["angular_momentum"], axis=1)
+    assert np.abs(H / H[0] - 1).max() < 1e-9
+    assert min(f["tether/element_tension"].min() for f in result.frames) > 0.0
+
+
+def test_steps_far_below_the_axial_wave_period_follow_a_mass_on_a_spring():
+    """dt = 1e-4 s, far below the axial wave transit of an element (5 m / 7,071 m/s = 0.7 ms): a
+    10 kg mass released at the end of a 10 m unstretched vertical tether under uniform gravity
+    bounces on it as a mass on a spring, with period 2 pi sqrt((m + m_t / 3) L / (E A)) (Rayleigh's
+    share of the tether mass m_t) and amplitude the static stretch m g L / (E A), between zero and
+    twice the static strain; energy is conserved to BDF2's error."""
+    tether = {"length": 10.0, "elements": 2}
+    scene = scene_from_dict({"name": "spring", "gravity": {"model": "uniform"}, "main": {"fixed": True},
+                             "sub": {"mass": 10.0}, "tether": tether, "initial": {"state": "unstretched"},
+                             "time": {"end": 0.4, "dt": 1e-4, "output": 1e-3},
+                             "petsc": {"ts_type": "bdf", "ts_bdf_order": 2}})
+    EA, m_t, m, g = scene.tether.axial_stiffness, scene.tether.linear_density * 10.0, 10.0, 9.81
+    result = simulate(scene, keep_frames=True)
+    assert result.status == "completed"
+    z = np.array([f["satellites/position_orbital"][1, 2] - f["satellites/position_orbital"][0, 2]
+                  for f in result.frames])                          # depth of the mass below the main, m
+    stretch = z - 10.0
+    static = m * g * 10.0 / EA
+    np.testing.assert_allclose(stretch.max(), 2 * static, rtol=0.01)
+    assert stretch.min() > -1e-3 * static
+    s = stretch - static
+    t = result.times
+    up = np.flatnonzero((s[:-1] < 0) & (s[1:] >= 0))
+    crossing = t[up] - s[up] * (t[up + 1] - t[up]) / (s[up + 1] - s[up])
+    np.testing.assert_allclose(np.diff(crossing), 2 * np.pi * np.sqrt((m + m_t / 3) * 10.0 / EA), rtol=0.005)
+    assert len(crossing) >= 3
+    assert min(f["tether/element_tension"].min() for f in result.frames) >= 0.0
+    assert balance(result) < 1e-4 * m * g * static
