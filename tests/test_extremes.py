@@ -46,11 +46,16 @@ def test_steps_too_long_for_the_libration_are_warned_about():
 
 
 def test_a_dissipating_integrator_is_warned_about():
-    """Backward Euler on the swinging tether loses a large part of the energy it releases."""
-    scene = scene_from_dict(dict(SWING, tether={"length": 1000.0, "elements": 20},
-                                 time={"end": 10.0, "dt": 0.05, "output": 0.5}))
-    result = simulate(scene)
-    assert any("energy balance is off" in w for w in result.warnings), result.warnings
+    """The swinging tether, 30 s at dt = 0.1 s, exchanges ~112 kJ between gravity and kinetic
+    energy: backward Euler loses 8 % of it (warned), BDF2 at the same step 0.4 % (not warned:
+    the rule is 1 % of the energy exchanged)."""
+    warned = {}
+    for petsc in ({"ts_type": "beuler"}, {"ts_type": "bdf", "ts_bdf_order": 2}):
+        scene = scene_from_dict(dict(SWING, tether={"length": 1000.0, "elements": 20}, petsc=petsc,
+                                     time={"end": 30.0, "dt": 0.1, "output": 0.5}))
+        result = simulate(scene)
+        warned[petsc["ts_type"]] = any("energy balance is off" in w for w in result.warnings)
+    assert warned == {"beuler": True, "bdf": False}
 
 
 def case2(**changes):
@@ -124,7 +129,10 @@ def test_ten_orbits_of_a_free_librating_tether_keep_period_amplitude_and_momentu
     end = orbits * 2 * np.pi / omega
     result = simulate(case2(climbers=[], tether={"elements": 4}, initial={"pitch_deg": 5.0},
                             time={"end": end, "dt": 20.0, "output": 20.0}), keep_frames=True)
-    assert result.status == "completed" and not any("libration" in w for w in result.warnings)
+    # No warning: BDF2 at dt = 20 s resolves the libration, and its 5.7 J of dissipation over the
+    # run is 1e-4 of the 57.6 kJ that kinetic and gravity energy exchange (the first step alone
+    # damps 0.44 J of the initial state: no reason to warn either).
+    assert result.status == "completed" and result.warnings == []
     alpha = np.degrees(result.alpha[:, 0])
     t = result.times
     up = np.flatnonzero((alpha[:-1] < 0) & (alpha[1:] >= 0))          # upward zero crossings

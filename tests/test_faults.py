@@ -208,15 +208,16 @@ def test_solver_failure_under_mpi_ends_both_ranks_with_one_line(tmp_path):
 
 def test_sigterm_to_an_mpi_job_stops_both_ranks_after_the_same_step(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(CASE2, "-o", out, "--quiet", "time.output=1")],
+    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(CASE2, "-o", out, "--quiet", "time.output=1",
+                                                             "time.dt=0.25")],          # ~39,000 steps: still running at 4 s
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=mpi_env(),
                             start_new_session=True)
     time.sleep(4.0)
     assert proc.poll() is None, proc.stderr.read()
     # SIGTERM to the ranks, as a batch system signals its tasks (signalling mpiexec too lets Open
     # MPI SIGKILL ranks that are still finishing their step).
-    ranks = [int(pid) for pid in subprocess.run(["pgrep", "-f", "--", f"-o {out}"], capture_output=True,
-                                                text=True).stdout.split() if int(pid) != proc.pid]
+    ranks = [int(pid) for pid in subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "--", f"-o {out}"],
+                                                capture_output=True, text=True).stdout.split()]
     assert len(ranks) == 2, ranks
     for pid in ranks:
         os.kill(pid, signal.SIGTERM)
@@ -237,7 +238,8 @@ def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
     readable by plain h5py."""
     from tts_petsc.io.xdmf import recover
     out = tmp_path / "run"
-    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(CASE2, "-o", out, "--quiet", "time.output=1")],
+    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(CASE2, "-o", out, "--quiet", "time.output=1",
+                                                             "time.dt=0.25")],          # ~39,000 steps: still running at 4 s
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=mpi_env(),
                             start_new_session=True)
     time.sleep(3.5)

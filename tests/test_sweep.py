@@ -212,6 +212,7 @@ time.output = 10.0
 
 [[variants]]                      # 0: arrives at 150 s
 time.end = 300.0
+time.dt = 0.25
 climbers.0.distance = 150.0
 [[variants]]                      # 1: its own PETSc option
 time.end = 200.0
@@ -365,9 +366,10 @@ def test_sweep_on_two_ranks_matches_every_members_result_and_isolates_failures(t
     assert checked > 100
     remeshed, fallen, short = rows[names[6].name], rows[names[7].name], rows[names[3].name]
     assert int(remeshed["remesh_events"]) >= 1 and float(fallen["slack_time_s"]) == pytest.approx(10.0)
-    # The constant profile's abrupt stop at 150 s slackens the 250 m segment below the climber
-    # for an output (at 170 s); the smooth start-stop profile does not.
-    assert float(rows[names[0].name]["slack_time_s"]) == 10.0 and float(rows[names[2].name]["slack_time_s"]) == 0.0
+    # The constant profile's abrupt stop at 150 s slackens the segment below the climber for
+    # ~50 s (from 151.35 s at dt = 0.05 s; dt = 0.25 s resolves it, dt = 1 s leaves it at 0.05 N):
+    # several 10 s outputs; the smooth start-stop profile does not slacken it.
+    assert float(rows[names[0].name]["slack_time_s"]) >= 20.0 and float(rows[names[2].name]["slack_time_s"]) == 0.0
     assert short["residual_alpha_deg"] == "nan" and float(rows[names[0].name]["residual_alpha_deg"]) > 0
 
     # The same command again runs nothing and leaves every file as it was.
@@ -390,8 +392,9 @@ def test_interrupted_sweep_leaves_a_consistent_summary_and_resumes_only_the_miss
 scene = {q(CASE2)}
 [set]
 time.output = 10.0
+time.dt = 0.25                    # slow enough that the 9,800 s member still runs when the signal comes
 [grid]
-time.end = [9800.0, 6000.0, 300.0, 300.1, 300.2, 300.3]
+time.end = [9800.0, 6000.0, 300.0, 300.25, 300.5, 300.75]
 """)
     out = tmp_path / "out"
     proc = subprocess.Popen(sweep_command(sweep_file, "-o", out, ranks=2), stdout=subprocess.PIPE,
@@ -402,9 +405,10 @@ time.end = [9800.0, 6000.0, 300.0, 300.1, 300.2, 300.3]
     assert line.startswith("tts-petsc: [1/6]"), line + proc.stderr.read()
     # SIGTERM to the ranks themselves, as a batch system signals its tasks: signalling mpiexec
     # too lets Open MPI SIGKILL ranks that are still finishing (no message, flaky on a busy machine).
-    ranks = subprocess.run(["pgrep", "-f", "--", f"tts_petsc sweep {sweep_file}"], capture_output=True,
-                           text=True).stdout.split()
-    ranks = [int(pid) for pid in ranks if int(pid) != proc.pid]
+    # (the ranks are mpiexec's children; a process a rank forks would match the pattern too)
+    ranks = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "--", f"tts_petsc sweep {sweep_file}"],
+                           capture_output=True, text=True).stdout.split()
+    ranks = [int(pid) for pid in ranks]
     assert len(ranks) == 2, ranks
     for pid in ranks:
         os.kill(pid, signal.SIGTERM)

@@ -262,10 +262,15 @@ class AccuracyWatch(Hook):
     * ``time.dt`` above half the transverse period 2 l / c of the shortest taut segment
       (c = sqrt(T / rho A), the wave speed of NOTES): its oscillation is not resolved, and the
       implicit step damps it;
-    * the energy balance residual |E - E0 - W| above :attr:`ENERGY_FRACTION` of the energy
-      scale (the largest |W| and |E - E0| so far), once it is above the round-off of the total
-      energy (1e-12 of it); not with a prescribed body that moves (in orbit), whose constraint
-      does work."""
+    * at the end of the run, the largest energy balance residual |E - E0 - W| above
+      :attr:`ENERGY_FRACTION` of the energy exchanged (the largest |W| and change of the
+      kinetic, strain and gravity energies: not |E - E0|, which is the residual itself when
+      nothing drives the tether), and above the round-off of the total energy (1e-12 of it); not
+      with a prescribed body that moves (in orbit), whose constraint does work.  Judged on the
+      whole run: a start-up transient (BDF2's first steps damp what the initial state excites)
+      is small against what a long run exchanges, a dissipating integrator's residual grows with
+      it.  A restarted run measures the changes from its first output and counts the residual it
+      starts with as exchanged (it was judged before)."""
 
     LIBRATION_STEPS = 50
     ENERGY_FRACTION = 0.01
@@ -274,6 +279,8 @@ class AccuracyWatch(Hook):
         self.warnings = []
         self._said = set()
         self._scale = 0.0
+        self._forms_initial = None      # kinetic, strain and gravity energies at the first output, J
+        self._residual = (0.0, 0.0, 0.0)  # largest balance residual, J: (residual, time s, round-off floor J)
 
     def warn(self, sim, kind, text):
         if kind in self._said:
@@ -312,18 +319,24 @@ class AccuracyWatch(Hook):
                           f"steps damp that oscillation instead of following it")
         if sim.prescribed_body_moves() or sim.state.energy_initial is None:
             return
-        change = abs(frame["energy/total"] - sim.state.energy_initial)
-        work = abs(frame["energy/drive_work"])
-        self._scale = max(self._scale, change, work)
+        forms = np.array([frame["energy/kinetic"], frame["energy/strain"], frame["energy/gravity"]], dtype=float)
         residual = abs(frame["energy/total"] - sim.state.energy_initial - frame["energy/drive_work"])
-        floor = 1e-12 * abs(frame["energy/total"])
-        if residual > max(self.ENERGY_FRACTION * self._scale, floor):
-            self.warn(sim, "energy", f"at t = {sim.state.time:g} s the energy balance is off by "
-                      f"{residual:.3g} J, over {100 * self.ENERGY_FRACTION:g} % of the energy exchanged "
-                      f"({self._scale:.3g} J): the integrator dissipates or the steps are too long; "
-                      f"a smaller time.dt or -ts_type bdf -ts_bdf_order 2 reduces it")
+        if self._forms_initial is None:
+            self._forms_initial = forms
+            if sim.state.outputs > 0:                    # a restart: judged before it
+                self._scale = residual / self.ENERGY_FRACTION
+        change = float(np.abs(forms - self._forms_initial).max())
+        self._scale = max(self._scale, change, abs(frame["energy/drive_work"]))
+        if residual > self._residual[0]:
+            self._residual = (residual, sim.state.time, 1e-12 * abs(frame["energy/total"]))
 
     def finish(self, sim, result):
+        residual, time, floor = self._residual
+        if residual > max(self.ENERGY_FRACTION * self._scale, floor):
+            self.warn(sim, "energy", f"the energy balance is off by up to {residual:.3g} J (at t = {time:g} s), "
+                      f"over {100 * self.ENERGY_FRACTION:g} % of the energy exchanged ({self._scale:.3g} J): "
+                      f"the integrator dissipates or the steps are too long; a smaller time.dt or "
+                      f"-ts_type bdf -ts_bdf_order 2 reduces it")
         result.warnings = list(self.warnings)
 
 
