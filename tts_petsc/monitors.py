@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .layout import X_DOFS
+from .layout import CLIMBER, X_DOFS
+from .physics.vectors import cross
 from .result import SERIES
 
 
@@ -262,6 +263,12 @@ class AccuracyWatch(Hook):
     * ``time.dt`` above half the transverse period 2 l / c of the shortest taut segment
       (c = sqrt(T / rho A), the wave speed of NOTES): its oscillation is not resolved, and the
       implicit step damps it;
+    * a climber whirling about the satellite its path ends next to (:meth:`_whirl`): the
+      segment between them is reeled in while the centripetal force of the climber's motion
+      about the satellite carries most of its tension, so their relative angular momentum h is
+      kept (a central force) and reeling to the path's end r_e spins the climber up to h / r_e,
+      with tension m h^2 / r_e^3 and a revolution in 2 pi r_e^2 / h; warned when that period is
+      under 2 ``time.dt`` (no step the run could take follows it);
     * at the end of the run, the largest energy balance residual |E - E0 - W| above
       :attr:`ENERGY_FRACTION` of the energy exchanged (the largest |W| and change of the
       kinetic, strain and gravity energies: not |E - E0|, which is the residual itself when
@@ -305,6 +312,7 @@ class AccuracyWatch(Hook):
     def output(self, sim, frame):
         if frame is None:
             return
+        self._whirl(sim, frame)
         tension = frame["tether/element_tension"]
         lengths = np.diff(frame["tether/material_coordinate"])
         taut = tension > 0.0
@@ -330,13 +338,53 @@ class AccuracyWatch(Hook):
         if residual > self._residual[0]:
             self._residual = (residual, sim.state.time, 1e-12 * abs(frame["energy/total"]))
 
+    def _whirl(self, sim, frame):
+        """The whirl warning (class doc), for each moving climber whose node ahead is a satellite.
+        h = |d x v| with d, v the climber's inertial position and velocity relative to the
+        satellite; m the reduced mass (the climber's own with a ``fixed`` satellite)."""
+        from .physics.profiles import climber_path
+        if "whirl" in self._said:
+            return
+        nodes, scene, t = sim.state.nodes, sim.scene, sim.state.time
+        X, V = frame["tether/position_inertial"], frame["tether/velocity_inertial"]
+        tension = frame["tether/element_tension"]
+        mass = sim.problem.node_mass
+        last = nodes.count - 1
+        for i in np.flatnonzero(nodes.kind == CLIMBER):
+            climber = scene.climbers[nodes.climber[i]]
+            s = i - 1 if climber.sign < 0 else i + 1
+            if s not in (0, last) or climber_path(climber, t)[1] == 0.0:
+                continue
+            body = scene.main if s == 0 else scene.sub
+            m = mass[i] if body.fixed else mass[i] * mass[s] / (mass[i] + mass[s])
+            d, v = X[i] - X[s], V[i] - V[s]
+            r = float(np.linalg.norm(d))
+            h = float(np.linalg.norm(cross(d, v)))
+            T = float(tension[min(i, s)])
+            centripetal = m * (h / r) ** 2 / r
+            r_end = abs(climber.end - nodes.material[s])
+            period = 2.0 * np.pi * r_end ** 2 / max(h, 1e-300)
+            if T > 0.0 and centripetal > 0.5 * T and period < 2.0 * scene.time.dt:
+                which = "main" if s == 0 else "sub"
+                self.warn(sim, "whirl", f"at t = {t:g} s climber {nodes.climber[i]} whirls about the {which} "
+                          f"satellite, {r:.4g} m from it at {h / r:.3g} m/s across the line (centripetal force "
+                          f"{centripetal:.3g} N of the {T:.3g} N tension): reeled in to its path's end "
+                          f"{r_end:.3g} m from it with its angular momentum about it (h = {h:.4g} m^2/s, kept by a "
+                          f"central force) it would turn at {h / r_end:.3g} m/s under {m * h ** 2 / r_end ** 3:.3g} N, "
+                          f"a revolution in {period:.3g} s, which no time.dt follows; end the path farther from "
+                          f"the satellite or move the climber slower")
+                return
+
     def finish(self, sim, result):
         residual, time, floor = self._residual
         if residual > max(self.ENERGY_FRACTION * self._scale, floor):
+            hint = ("the unresolved whirl warned about above; a smaller time.dt makes the drive work larger, "
+                    "not the balance better") if "whirl" in self._said else (
+                    "the integrator dissipates or the steps are too long; a smaller time.dt or "
+                    "-ts_type bdf -ts_bdf_order 2 reduces it")
             self.warn(sim, "energy", f"the energy balance is off by up to {residual:.3g} J (at t = {time:g} s), "
                       f"over {100 * self.ENERGY_FRACTION:g} % of the energy exchanged ({self._scale:.3g} J): "
-                      f"the integrator dissipates or the steps are too long; a smaller time.dt or "
-                      f"-ts_type bdf -ts_bdf_order 2 reduces it")
+                      f"{hint}")
         result.warnings = list(self.warnings)
 
 
