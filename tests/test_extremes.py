@@ -84,11 +84,11 @@ def test_very_soft_and_very_stiff_tethers(factor):
 
 def test_fast_climber_to_a_metre_from_the_satellite_with_remeshing():
     """100 m/s over 9,899 m to 1 m from the main satellite, remeshed every 1 km: the run completes
-    past the arrival with the climber at rest where its path ends, and either the energy balance
-    closes or the run says it does not.  (It does not: as the element between the satellite and
-    the climber shrinks below ~10 m its axial and transverse periods fall far below dt, and the
-    drive force swings to tens of kN; README "Model notes", open.  The fixed-mesh run of the
-    same climber closes to 0.1 J.)"""
+    past the arrival with the climber at rest where its path ends, and it says why its energy
+    balance cannot close.  The Coriolis force bends the tether, the climber comes in from the
+    side (~100 m/s across the line ~1 km out) and reeling that whirl in keeps its angular momentum
+    about the satellite (test below): at 1 m it would turn in well under a millisecond, which no
+    dt follows (README "Model notes"; the fixed 2-element mesh does the same)."""
     climber = {"mass": 100.0, "start": 9900.0, "direction": "up", "speed": 100.0, "distance": 9899.0,
                "profile": "start-stop", "tau": 0.3}
     scene = case2(tether={"elements": 10}, climbers=[climber], time={"end": 160.0, "dt": 0.1, "output": 1.0},
@@ -97,8 +97,44 @@ def test_fast_climber_to_a_metre_from_the_satellite_with_remeshing():
     assert result.status == "completed" and len(result.remesh_events) > 5
     np.testing.assert_allclose(result.climber_material_coordinate[-10:, 0], 1.0, atol=1e-9)
     assert np.all(np.isfinite(result.alpha))
-    closes = balance(result) < 0.02 * abs(result.drive_work).max()
-    assert closes or any("energy balance is off" in w for w in result.warnings), result.warnings
+    assert balance(result) > 0.5 * abs(result.drive_work).max()          # it does not close
+    whirl = [w for w in result.warnings if "whirls about the main satellite" in w]
+    energy = [w for w in result.warnings if "energy balance is off" in w]
+    assert len(whirl) == 1 and len(energy) == 1, result.warnings
+    assert "smaller time.dt makes the drive work larger" in energy[0]      # no advice that fails
+
+
+def test_a_climber_reeled_in_to_a_satellite_keeps_its_angular_momentum_about_it():
+    """The cause of the test above, where dt resolves it: Case 2's 20 m/s climber (start-stop,
+    tau 0.3) to 1 m from the main satellite on the fixed 2-element mesh, BDF2 at dt = 0.025 s.
+    From 175 m to 70 m out the segment's tension is the centripetal force of the climber's motion
+    about the satellite (a central force): their relative angular momentum h = |d x v| is kept,
+    the tension is m h^2 / r^3 (m the reduced mass, r their distance) and grows ~16x, and the
+    drive does the spin-up work m h^2 (1/r_2^2 - 1/r_1^2) / 2 with the energy balance closed;
+    the run warns that the whirl at 1 m cannot be followed."""
+    rows = []
+
+    def record(sim, frame):
+        X, V = frame["tether/position_inertial"], frame["tether/velocity_inertial"]
+        d, v = X[1] - X[0], V[1] - V[0]
+        rows.append((np.linalg.norm(d), np.linalg.norm(np.cross(d, v)), frame["tether/element_tension"][0],
+                     frame["energy/drive_work"], frame["energy/total"]))
+
+    climber = {"mass": 100.0, "start": 9900.0, "direction": "up", "speed": 20.0, "distance": 9899.0,
+               "profile": "start-stop", "tau": 0.3}
+    result = simulate(case2(climbers=[climber], time={"end": 600.0, "dt": 0.025, "output": 1.0}), hooks=[record])
+    r, h, T, W, E = np.array(rows).T
+    m = 100.0 * 1000.0 / 1100.0
+    a, b = np.flatnonzero(r <= 175.0)[0], np.flatnonzero(r <= 70.0)[0]
+    assert r[a] / r[b] > 2.4
+    np.testing.assert_allclose(h[b], h[a], rtol=0.01)
+    centripetal = m * h ** 2 / r ** 3
+    np.testing.assert_allclose(T[[a, b]], centripetal[[a, b]], rtol=0.15)
+    assert T[b] > 10.0 * T[a]
+    spin_up = 0.5 * m * h[a] ** 2 * (1.0 / r[b] ** 2 - 1.0 / r[a] ** 2)
+    np.testing.assert_allclose(W[b] - W[a], spin_up, rtol=0.1)
+    assert abs(E[b] - E[0] - W[b]) < 1e-3 * (W[b] - W[a])
+    assert any("whirls about the main satellite" in w for w in result.warnings), result.warnings
 
 
 def test_ten_climbers_keep_their_order_and_the_balance():
