@@ -394,14 +394,14 @@ scene = {q(CASE2)}
 time.output = 10.0
 time.dt = 0.25                    # slow enough that the 9,800 s member still runs when the signal comes
 [grid]
-time.end = [9800.0, 6000.0, 300.0, 300.25, 300.5, 300.75]
+time.end = [9800.0, 3000.0, 300.0, 300.25, 300.5, 300.75]
 """)
     out = tmp_path / "out"
     proc = subprocess.Popen(sweep_command(sweep_file, "-o", out, ranks=2), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=mpi_env(), cwd=REPO, start_new_session=True)
     first = proc.stdout.readline()
     assert "6 to run" in first, first + proc.stderr.read()
-    line = proc.stdout.readline()                       # the first member done (6000 s, on rank 1)
+    line = proc.stdout.readline()                       # the first member done (3000 s, on rank 1, at under a third of the 9,800 s one)
     assert line.startswith("tts-petsc: [1/6]"), line + proc.stderr.read()
     # SIGTERM to the ranks themselves, as a batch system signals its tasks: signalling mpiexec
     # too lets Open MPI SIGKILL ranks that are still finishing (no message, flaky on a busy machine).
@@ -419,7 +419,7 @@ time.end = [9800.0, 6000.0, 300.0, 300.25, 300.5, 300.75]
     rows = summary_rows(out)
     completed = {name for name, row in rows.items() if row["status"] == "completed"}
     interrupted = {name for name, row in rows.items() if row["status"] == "interrupted"}
-    assert "001_end=6000" in completed and "000_end=9800" in interrupted
+    assert "001_end=3000" in completed and "000_end=9800" in interrupted
     assert completed | interrupted == set(rows)
     for name in rows:
         with open_result(out / "members" / name / "result.h5") as f:
