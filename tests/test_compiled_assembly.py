@@ -51,12 +51,16 @@ CASES = {
 
 
 class Step:
-    \"\"\"A TS stand-in for the callbacks: the step length (a speed jump inside it is an impulse).\"\"\"
-    def __init__(self, h):
-        self.h = h
+    \"\"\"A TS stand-in for the callbacks: the step's length and start (a speed jump inside the
+    step is an impulse).\"\"\"
+    def __init__(self, h, start):
+        self.h, self.start = h, start
 
     def getTimeStep(self):
         return self.h
+
+    def getTime(self):
+        return self.start
 
 
 def node_order_dofs(mesh):
@@ -108,7 +112,7 @@ for name, (changes, t, h) in CASES.items():
     U, Ud = fast.U.duplicate(), fast.U.duplicate()
     mesh.scatter(state, U)
     mesh.scatter(rate, Ud)
-    ts = Step(h)
+    ts = Step(h, t - h)                             # t is the end of the step
     F = {}
     for kernels, sim in sims.items():
         Fk = U.duplicate()
@@ -220,3 +224,7 @@ def test_compiled_climber_paths_equal_profiles():
     assert compiled.climber_paths(climbers, 10.5, 1.0)[2, 2] == pytest.approx(2.0)
     assert compiled.climber_paths(climbers, arrival + 0.25, 0.5)[2, 2] == pytest.approx(-4.0)
     assert compiled.climber_paths(climbers, 10.5, None)[2, 2] == 0.0
+    # A stage inside a step (a restart's half step, a theta stage) takes the impulse of the whole
+    # step it belongs to: none in (10, 11] for the start at 10 s, which was the step before's.
+    assert compiled.climber_paths(climbers, 10.5, 1.0, step_end=11.0)[2, 2] == 0.0
+    assert compiled.climber_paths(climbers, 9.75, 1.0, step_end=10.0)[2, 2] == pytest.approx(2.0)

@@ -140,12 +140,13 @@ class TetherProblem:
             self._frame_hessian = fr.frame_hessian(self.mu_l, self._cdot)
 
     # -- helpers -----------------------------------------------------------------------------------
-    def material_targets(self, t, h=None):
+    def material_targets(self, t, h=None, step_end=None):
         """Prescribed material coordinate P(t), rate and acceleration of every local vertex.
 
-        With the step length h, a jump of the climber's speed inside the step (a constant-speed
-        profile starting or arriving) enters the acceleration as an impulse spread over the step,
-        so that momentum is conserved through it."""
+        With the step length h, a jump of the climber's speed inside the step (step_end - h,
+        step_end] (default step_end: t) of which t is a stage (a constant-speed profile starting
+        or arriving) enters the acceleration as an impulse spread over the whole step, so that
+        momentum is conserved through it."""
         m = self.mesh
         P = m.nodes.material[m.vertex_node].copy()
         Pd = np.zeros_like(P)
@@ -155,12 +156,19 @@ class TetherProblem:
             c = self.climbers[climber[i]]
             P[i], Pd[i], Pdd[i] = climber_path(c, t)
             if h:
-                Pdd[i] += impulse_acceleration(self._jumps[climber[i]], t, h)
+                Pdd[i] += impulse_acceleration(self._jumps[climber[i]], t if step_end is None else step_end, h)
         return P, Pd, Pdd
 
     @staticmethod
-    def _step(ts):
-        return ts.getTimeStep() if ts is not None else None
+    def step_of(ts, t):
+        """(h, step_end) of the step whose stage time t is: the TS's step length and its start
+        (the TS's time while it solves the stages) plus h, s; (0, t) without a TS.  A stage is not
+        always at the step's end (the half step that restarts BDF2, the theta method's stage), and
+        a speed jump's impulse belongs to the whole step that contains the jump."""
+        if ts is None:
+            return 0.0, t
+        h = ts.getTimeStep()
+        return h, ts.getTime() + h
 
     def _local_arrays(self, U, Udot):
         """Local (ghosted) copies of U and dU/dt."""
@@ -237,7 +245,7 @@ class TetherProblem:
             return self._assembly.ifunction(ts, t, U, Udot, F)
         m = self.mesh
         u, ud = self._local_arrays(U, Udot)
-        P, Pd, Pdd = self.material_targets(t, self._step(ts))
+        P, Pd, Pdd = self.material_targets(t, *self.step_of(ts, t))
         f_loc = np.zeros(u.shape)
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
@@ -274,7 +282,7 @@ class TetherProblem:
         P.zeroEntries()
         if len(m.cell_local_dofs):
             q, v, a = self.element_arrays(u[m.cell_local_dofs], ud[m.cell_local_dofs])
-            a[:, el.PA:el.PB + 1] = self.material_targets(t, self._step(ts))[2][m.cell_vertices]
+            a[:, el.PA:el.PB + 1] = self.material_targets(t, *self.step_of(ts, t))[2][m.cell_vertices]
             Jq, Jv, mass = self.element_jacobians(q, v, a)
             mass[:, :, el.PA:el.PB + 1] = 0.0          # dw/dt comes from the path, not from dU/dt
             Jv += shift * mass

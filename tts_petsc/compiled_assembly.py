@@ -116,11 +116,12 @@ def _gravity_gradient(params, X0, X1, X2):
 
 
 @_jit
-def residual_pass(u, ud, f, t, h, cells, cell_f, vert_i, vert_f, params, climbers, jumps, prescribed):
+def residual_pass(u, ud, f, t, h, step_end, cells, cell_f, vert_i, vert_f, params, climbers, jumps, prescribed):
     """The whole local residual F(t, U, dU/dt) into f (zeroed first; same layout as u).
 
     u, ud: state and its rate (local or, on one rank, global arrays); t: time (s); h: step length
-    (s; 0: no impulse of speed jumps); the per-mesh arrays of the module docstring."""
+    (s; 0: no impulse of speed jumps) and step_end the end of the step t is a stage of (s); the
+    per-mesh arrays of the module docstring."""
     paths = np.empty((climbers.shape[0], 3))
     _check(u, ud, cells, cell_f, vert_i, vert_f, climbers, paths)
     if f.shape[0] != u.shape[0] or prescribed.shape[1] != 6:
@@ -128,7 +129,7 @@ def residual_pass(u, ud, f, t, h, cells, cell_f, vert_i, vert_f, params, climber
     for v in range(vert_i.shape[0]):
         if vert_i[v, VI_PRESCRIBED] >= prescribed.shape[0]:
             raise ValueError("residual pass: a prescribed-body slot beyond the prescribed array")
-    ck.climber_paths_into(climbers, jumps, t, h, paths)
+    ck.climber_paths_into(climbers, jumps, t, h, step_end, paths)
     W = ck.cross_matrix(params)
     fe = np.empty((1, 8))
     dummy = np.zeros((1, 8, 8))
@@ -182,7 +183,7 @@ def residual_pass(u, ud, f, t, h, cells, cell_f, vert_i, vert_f, params, climber
 
 
 @_jit
-def jacobian_pass(u, ud, vals, t, h, shift, cells, cell_f, vert_i, vert_f, params, climbers, jumps,
+def jacobian_pass(u, ud, vals, t, h, step_end, shift, cells, cell_f, vert_i, vert_f, params, climbers, jumps,
                   cell_pos, node_pos):
     """The values of dF/dU + shift dF/d(dU/dt) into vals (zeroed first) at per-mesh positions.
 
@@ -197,7 +198,7 @@ def jacobian_pass(u, ud, vals, t, h, shift, cells, cell_f, vert_i, vert_f, param
     if (cell_pos.shape[0] != nc or cell_pos.shape[1] != 8 or cell_pos.shape[2] != 16
             or node_pos.shape[0] != nv or node_pos.shape[1] != 9 or node_pos.shape[2] != 9):
         raise ValueError("jacobian pass: cell_pos must be (nc, 8, 16) and node_pos (nv, 9, 9)")
-    ck.climber_paths_into(climbers, jumps, t, h, paths)
+    ck.climber_paths_into(climbers, jumps, t, h, step_end, paths)
     W = ck.cross_matrix(params)
     fe = np.empty((1, 8))
     Jq = np.empty((1, 8, 8))
@@ -440,17 +441,17 @@ class CompiledAssembly:
         return self.prescribed
 
     def ifunction(self, ts, t, U, Udot, F):
-        h = ts.getTimeStep() if ts is not None else 0.0
+        h, step_end = self.problem.step_of(ts, t)
         u, ud = self._arrays(U, Udot)
         f = F.getArray() if self.serial else self._local_f.getArray()
-        residual_pass(u, ud, f, t, h, self.cells, self.cell_f, self.vert_i, self.vert_f, self.params,
+        residual_pass(u, ud, f, t, h, step_end, self.cells, self.cell_f, self.vert_i, self.vert_f, self.params,
                       self.climbers, self.jumps, self._prescribed_values(t) if self.fixed_nodes else self.prescribed)
         if not self.serial:
             F.zeroEntries()
             self.mesh.dm.localToGlobal(self._local_f, F, addv=self._PETSc.InsertMode.ADD_VALUES)
 
     def ijacobian(self, ts, t, U, Udot, shift, J, P):
-        h = ts.getTimeStep() if ts is not None else 0.0
+        h, step_end = self.problem.step_of(ts, t)
         u, ud = self._arrays(U, Udot)
         values = self.mesh.matrix_values(P)
         own = values is not None                    # our matrix: its own value arrays
@@ -458,7 +459,7 @@ class CompiledAssembly:
             raise RuntimeError("compiled assembly: the matrix's pattern is not this assembly's")
         if not own and self._values is None:
             self._values = np.zeros(self.layout.size)
-        jacobian_pass(u, ud, values if own else self._values, t, h, shift, self.cells, self.cell_f, self.vert_i,
+        jacobian_pass(u, ud, values if own else self._values, t, h, step_end, shift, self.cells, self.cell_f, self.vert_i,
                       self.vert_f, self.params, self.climbers, self.jumps, self.cell_pos, self.node_pos)
         add = self._PETSc.InsertMode.ADD_VALUES
         if own:

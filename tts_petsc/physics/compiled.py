@@ -766,27 +766,31 @@ def _climber_path(c, t):
 
 
 @_jit
-def climber_paths_into(table, jumps, t, h, out):
+def climber_paths_into(table, jumps, t, h, step_end, out):
     """Material coordinate, rate and acceleration of every climber at time t into out (n, 3);
-    with a step length h > 0 the speed jumps inside the step (t - h, t] enter the acceleration as
-    an impulse spread over the step (:func:`tts_petsc.physics.profiles.impulse_acceleration`)."""
+    with a step length h > 0 the speed jumps inside the step (step_end - h, step_end] enter the
+    acceleration as an impulse spread over the whole step, at every stage time t of it
+    (:func:`tts_petsc.physics.profiles.impulse_acceleration`)."""
     n = table.shape[0]
     if out.shape[0] != n or out.shape[1] != 3 or table.shape[1] != 7 or jumps.shape[1] != 4:
         raise ValueError("climber paths: table (n, 7), jumps (m, 4), out (n, 3)")
     for j in range(n):
         out[j, 0], out[j, 1], out[j, 2] = _climber_path(table[j], t)
     if h > 0.0:
+        e = step_end
         for i in range(jumps.shape[0]):
             tj = jumps[i, JUMP_TIME]
-            inside = (t - h < tj <= t) if jumps[i, JUMP_SIDE] == 1.0 else (t - h <= tj < t)
+            inside = (e - h < tj <= e) if jumps[i, JUMP_SIDE] == 1.0 else (e - h <= tj < e)
             if inside:
                 j = int(jumps[i, JUMP_CLIMBER])
                 out[j, 2] += jumps[i, JUMP_DV] / h
 
 
-def climber_paths(climbers, t, h=None):
+def climber_paths(climbers, t, h=None, step_end=None):
     """(n_climbers, 3) array of (p, dp/dt, d^2p/dt^2) of the scene's climbers at time t (the
-    impulse of a speed jump with a step length h, as :meth:`TetherProblem.material_targets`)."""
+    impulse of a speed jump with a step length h ending at step_end, default t, as
+    :meth:`TetherProblem.material_targets`)."""
     out = np.empty((len(climbers), 3))
-    climber_paths_into(climber_table(climbers), jump_table(climbers), float(t), float(h or 0.0), out)
+    end = float(t if step_end is None else step_end)
+    climber_paths_into(climber_table(climbers), jump_table(climbers), float(t), float(h or 0.0), end, out)
     return out
