@@ -4,8 +4,8 @@ in use": run every energy test past arrival and shrink dt).
 
 The constant profile starts (after a delay) and stops abruptly: an impulse, spread over the step
 that contains it, whose work is the impulse times the mean of the rates on both sides of the jump
-(monitors.DriveWork); the step that contains it is first order, so the residual shrinks at first
-order.  The start-stop profile (Eq. 26) is smooth: BDF2's second order."""
+(monitors.DriveWork), and the next step does not start from the impulse's force; the step that
+contains it is first order, so the residual shrinks at first order.  The start-stop profile (Eq. 26) is smooth: BDF2's second order."""
 import numpy as np
 import pytest
 
@@ -26,9 +26,11 @@ def residual(profile, dt, speed, distance, delay):
 
 @pytest.mark.parametrize("profile, speed, distance, delay, dts, order, fraction", [
     # Moving from t = 0 at 10 m/s into an abrupt stop: the trapezoid alone leaves ~420 J of
-    # 520 J of drive work at every dt here.  (A delayed abrupt start is not covered: at 10 m/s it
-    # leaves ~450 J that does not shrink with dt; README "Model notes".)
+    # 520 J of drive work at every dt here.
     ("constant", 10.0, 500.0, 0.0, (0.1, 0.025, 0.01), 1, 0.05),
+    # A delayed abrupt start at 10 m/s, then the stop: ~450 J of 11 kJ stayed at every dt while
+    # the step after the start took the start's impulsive force as its left end (monitors.DriveWork).
+    ("constant", 10.0, 500.0, 5.0, (0.1, 0.025, 0.01), 1, 0.005),
     ("start-stop", 1.0, 50.0, 5.0, (0.5, 0.1, 0.02), 2, 1e-4),
 ])
 def test_energy_balance_past_arrival_shrinks_with_dt(profile, speed, distance, delay, dts, order, fraction):

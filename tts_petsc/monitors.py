@@ -114,7 +114,13 @@ class DriveWork(Hook):
     work is the impulse times the mean of the rates before and after the jump, so that step
     counts h lambda_{n+1} (w_n + w_{n+1}) / 2.  (The trapezoid would weight the impulse by the
     rate after the jump alone: zero at an arrival, and the balance would miss the energy the stop
-    takes out, without converging as dt -> 0.)"""
+    takes out, without converging as dt -> 0.)
+
+    The drive force at the end of a jump's step is that impulse's, not the force the next step
+    starts with: the next step takes its own end's force at both ends for that climber (its
+    left force is carried as NaN).  (Taking the impulse's force there added h lambda_{n+1} w / 2,
+    about m |jump| w / 2 whatever h, after a start with w != 0: the ~450 J of a delayed start at
+    10 m/s that did not shrink with dt.)"""
 
     def __init__(self):
         self._jumps = None
@@ -127,16 +133,20 @@ class DriveWork(Hook):
         from .physics.profiles import jump_in_step
         state = sim.state
         right = sim.climber_drive()
-        left = state.drive_left if state.drive_left is not None else right
+        left = state.drive_left.copy() if state.drive_left is not None else right.copy()
+        unknown = np.isnan(left[:, 0])                 # after a jump: this step's own end force
+        left[unknown, 0] = right[unknown, 0]
         h, t = sim.last_dt, state.time
         left_power, right_power = left[:, 0] * left[:, 1], right[:, 0] * right[:, 1]
         work = 0.5 * h * (left_power.sum() + right_power.sum())
+        carried = right.copy()
         for j, jumps in enumerate(self._jumps):
             if any(jump_in_step(tj, side, t, h) for tj, _, side in jumps):
                 work += 0.5 * h * right[j, 0] * (left[j, 1] + right[j, 1]) \
                     - 0.5 * h * (left_power[j] + right_power[j])
+                carried[j, 0] = np.nan
         state.drive_work += work
-        state.drive_left = right
+        state.drive_left = carried
 
 
 class Progress(Hook):
