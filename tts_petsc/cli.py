@@ -358,7 +358,7 @@ def _main(world, argv):
         _agree(world, lambda: _create_output(output) if world.rank == 0 else None)
     start = f"t = {sim.state.time:g} (restart)" if restart else "t = 0"
     PETSc.Sys.Print(f"tts-petsc: {scene.name}: {sim.state.nodes.count - 1} elements, {len(scene.climbers)} "
-                    f"climber(s), {start} .. {scene.time.end:g} s, dt = {scene.time.dt:g} s, "
+                    f"climber(s), {start} .. {scene.time.end:g} s, {_steps_text(scene.time, sim)}, "
                     f"{PETSc.COMM_WORLD.size} rank(s), TS {sim.ts.getType()}")
     _stop_on_signals(sim)
     try:
@@ -445,6 +445,14 @@ def _check_run_arguments(args, extra):
     for text in args.overrides + extra:
         if not text.startswith("time.end="):
             raise _Refusal(f"--restart: {text!r}: only time.end=T may be overridden when a run continues")
+
+
+def _steps_text(time, sim):
+    """The time steps of a run, for its opening line."""
+    if time.tolerance is None:
+        return f"dt = {time.dt:g} s"
+    return (f"error-controlled steps (time.tolerance = {time.tolerance:g} m; first {time.dt:g} s, "
+            f"at most {sim.planner.dt_max:g} s)")
 
 
 def _end_time(overrides):

@@ -28,6 +28,7 @@ from petsc4py import PETSc
 from . import __version__
 from . import monitors
 from .assembly import TetherProblem
+from .adaptive import StepPlanner, dt_max_of, local_tolerance
 from .diagnostics import Diagnostics
 from .io.results import OutputError
 from .initial import CircularMotion, build_nodes, initial_state, node_masses
@@ -37,7 +38,8 @@ from .physics.frame import RotatingFrame
 from .physics.gravity import field_for, model_for
 from .result import Result
 from .run_state import RunState, output_due
-from .solver import create_ts, effective_options, remove_options
+from .solver import (adaptive_defaults, bdf_order, create_ts, effective_options, remove_options,
+                     set_always_accept, set_bdf_order, error_tolerance_vector)
 
 
 #: Halvings of a time step whose Newton solve fails before the run gives up (dt / 1024).
@@ -117,6 +119,10 @@ class Simulation:
         self.ts = None
         self.kernels = element_kernels(self.run_options.pop("tts_kernels", None))
         self._build(run_state.nodes, run_state.state, run_state.time)
+        self.adaptive = scene.time.tolerance is not None     #: error-controlled steps
+        self.planner = None
+        if self.adaptive:
+            self.planner = StepPlanner(scene, dt_max_of(self.options, scene))
 
     # -- the discretisation --------------------------------------------------------------------
     def _prescribed(self, nodes):
@@ -147,12 +153,16 @@ class Simulation:
         self.mesh.scatter(rotating, self.U)
         # Consistent multipliers in U (one linear solve); the TS computes its own rates.
         self.problem.consistent_initial_rates(t, self.U).destroy()
-        self.options, inserted = effective_options(scene.petsc_options(), comm, self.run_options)
+        self.options, inserted = effective_options(scene.petsc_options(), comm, self.run_options,
+                                                   adaptive_defaults(scene.time))
         self.options["tts_kernels"] = self.kernels          # provenance: which kernels ran
         try:
             self.ts = create_ts(self.problem, self.mesh, scene, comm)
         finally:
             remove_options(inserted)
+        if scene.time.tolerance is not None:
+            self._atol = error_tolerance_vector(self.ts, self.mesh, prescribed)
+            self._atol_unit = self._atol.getArray(readonly=True).copy()
         self.ts.setTime(t)
         self.ts.setSolution(self.U)
         self.ts.setErrorIfStepFails(False)
@@ -217,9 +227,19 @@ class Simulation:
         return self.state.time >= self.scene.time.end - 1e-9 * self.scene.time.dt
 
     def output_due(self) -> bool:
-        return output_due(self.state.time, self.state.next_output, self.scene.time.dt) or self.at_end()
+        # Adaptive steps end on the output times to the last bit, and may be far shorter than dt.
+        slack = 1e-7 * self.scene.time.dt if self.adaptive else self.scene.time.dt
+        return output_due(self.state.time, self.state.next_output, slack) or self.at_end()
 
     def step(self):
+        """One time step: of ``time.dt`` (:meth:`fixed_step`), or error-controlled with
+        ``time.tolerance`` (:meth:`adaptive_step`); raises :class:`SolverError` if it fails."""
+        if self.adaptive:
+            self.adaptive_step()
+        else:
+            self.fixed_step()
+
+    def fixed_step(self):
         """One time step of ``time.dt`` (shorter only before ``time.end``); raises
         :class:`SolverError` if it fails.
 
@@ -272,6 +292,83 @@ class Simulation:
         self.state.time = ts.getTime()
         self.last_dt = self.state.time - t0
         ts.monitor(ts.getStepNumber(), self.state.time, self.U)
+
+    def local_tolerance(self, h):
+        """The local error a step of length h (s) may make in a node position, m
+        (:func:`tts_petsc.adaptive.local_tolerance`)."""
+        return local_tolerance(self.scene.time, h)
+
+    def adaptive_step(self):
+        """One error-controlled step (``time.tolerance``): PETSc's TSAdapt chooses its length
+        from TSBDF's local error estimate of the node positions, accepting or rejecting it inside
+        ``TSStep`` (a failed Newton solve is a rejection too); the :class:`~tts_petsc.adaptive.
+        StepPlanner` cuts it to end on the next output time, climber breakpoint or ``time.end``,
+        and makes a speed jump's step backward Euler, accepted whatever its estimate, with the BDF
+        history restarted after it.  A step that PETSc rejects -ts_max_reject times is retried
+        from its start at half the length, up to :data:`MAX_HALVINGS` times; raises
+        :class:`SolverError` then."""
+        ts, state = self.ts, self.state
+        t0 = ts.getTime()
+        proposal = state.next_dt or self.scene.time.dt
+        h, stop = self.planner.length(t0, proposal, state.next_output)
+        self.U.copy(self._last_good)
+        rejections = ts.getStepRejections()
+        self.in_step = True
+        for halvings in range(MAX_HALVINGS + 1):
+            jump = self.planner.jump_inside(t0, h)
+            order = bdf_order(ts)
+            if jump:
+                set_bdf_order(ts, 1)
+                set_always_accept(ts, True)
+            ts.setTimeStep(h)
+            self._atol.setArray(self._atol_unit * self.local_tolerance(h))
+            try:
+                ts.step()
+            except PETSc.Error as error:
+                raise SolverError(f"PETSc error at t = {t0:.6g} s: {error}") from error
+            finally:
+                if jump:
+                    set_bdf_order(ts, order)
+                    set_always_accept(ts, False)
+            if ts.getConvergedReason() >= 0:
+                break
+            if halvings == MAX_HALVINGS:
+                snes = ts.getSNES()
+                raise SolverError(
+                    f"time step from t = {t0:.6g} s failed: TS {_reason_name(PETSc.TS.ConvergedReason, ts.getConvergedReason())}, "
+                    f"SNES {_reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())}, also from "
+                    f"dt = {h:.3g} s ({MAX_HALVINGS} halvings); try a larger time.tolerance, -ts_max_reject 50, "
+                    f"or -ts_adapt_monitor -snes_monitor to see the steps and residuals")
+            ts.setConvergedReason(PETSc.TS.ConvergedReason.ITERATING)
+            self._last_good.copy(self.U)               # reject: back to the step's start
+            ts.setTime(t0)
+            ts.restartStep()
+            h, stop = 0.5 * h, None
+            state.step_retries += 1
+        self.in_step = False
+        t = ts.getTime()
+        norm = self.U.norm()
+        if not np.isfinite(norm):
+            raise SolverError(f"time step from t = {t0:.6g} s gave a state that is not finite (norm {norm}); "
+                              f"the step diverged without the solver noticing: use Newton "
+                              f"(-snes_type newtonls, the default) or a smaller time.tolerance")
+        rejected = ts.getStepRejections() - rejections
+        state.step_rejections += rejected
+        taken = t - t0
+        following = ts.getTimeStep()                   # the adaptor's proposal for the next step
+        wanted = min(proposal, self.planner.dt_max)
+        if jump:
+            ts.restartStep()                           # the next estimate must not span the jump
+            following = wanted
+        elif taken < wanted and not rejected:
+            # A step cut to end on a stop has a smaller estimate, and the adaptor grows a step by
+            # at most its clip factor: go on from the proposal before the cut (PETSc's own rule
+            # at its span times).
+            following = max(following, wanted)
+        state.next_dt = min(following, self.planner.dt_max)
+        state.time = t
+        self.last_dt = taken
+        ts.monitor(ts.getStepNumber(), t, self.U)
 
     def _stop_agreed(self):
         """Did any rank get a stop request?  (Signals reach the ranks at different steps: every
@@ -381,6 +478,8 @@ class Simulation:
         result.figures.update(wall_time=result.wall_time, steps=state.steps,
                               newton_iterations=state.newton_iterations,
                               remesh_events=len(state.remesh_events), step_retries=state.step_retries)
+        if self.adaptive:
+            result.figures["step_rejections"] = state.step_rejections
         for hook in hooks:
             hook.finish(self, result)
 

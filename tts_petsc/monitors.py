@@ -165,7 +165,8 @@ class Progress(Hook):
             return
         self._last = now
         s, end = sim.state, sim.scene.time.end
-        sim.print(f"  t = {s.time:10.2f} s / {end:g} s ({100 * s.time / end:5.1f} %), step {s.steps}, "
+        step = f" (dt {sim.last_dt:.3g} s, {s.step_rejections} rejected)" if sim.adaptive else ""
+        sim.print(f"  t = {s.time:10.2f} s / {end:g} s ({100 * s.time / end:5.1f} %), step {s.steps}{step}, "
                   f"{s.nodes.count - 1} elements, {len(s.remesh_events)} remesh events, "
                   f"{now - self._start:7.1f} s wall")
 
@@ -215,17 +216,21 @@ class AccuracyWatch(Hook):
     """Warns (one line each, printed once and kept in ``result.warnings`` and ``result.h5``'s
     ``warnings`` attribute) when the run's own figures say its answer is poor:
 
-    * ``time.dt`` above 1/50 of the libration period (in orbit 2 pi / (sqrt(3) omega), the
-      in-plane pitch of a gravity-gradient-stabilised tether; under uniform gravity the pendulum
+    * a step above 1/50 of the libration period (in orbit 2 pi / (sqrt(3) omega), the in-plane
+      pitch of a gravity-gradient-stabilised tether; under uniform gravity the pendulum
       2 pi sqrt(L / g)): implicit steps damp and slow the libration (Case 2 at dt = 100 s keeps
       half its amplitude);
-    * ``time.dt`` above half the transverse period 2 l / c of the shortest taut segment
+    * a step above half the transverse period 2 l / c of the shortest taut segment
       (c = sqrt(T / rho A), the wave speed of NOTES): its oscillation is not resolved, and the
       implicit step damps it;
     * the energy balance residual |E - E0 - W| above :attr:`ENERGY_FRACTION` of the energy
       scale (the largest |W| and |E - E0| so far), once it is above the round-off of the total
       energy (1e-12 of it); not with a prescribed body that moves (in orbit), whose constraint
-      does work."""
+      does work.
+
+    The step is ``time.dt`` with fixed steps (checked at the start), and with error-controlled
+    steps (``time.tolerance``) the steps taken: each one for the libration, the longest since the
+    last output for the transverse period."""
 
     LIBRATION_STEPS = 50
     ENERGY_FRACTION = 0.01
@@ -234,6 +239,8 @@ class AccuracyWatch(Hook):
         self.warnings = []
         self._said = set()
         self._scale = 0.0
+        self._period = self._what = None
+        self._longest = 0.0            # the longest step since the last output, s (adaptive)
 
     def warn(self, sim, kind, text):
         if kind in self._said:
@@ -245,17 +252,32 @@ class AccuracyWatch(Hook):
     def start(self, sim):
         scene = sim.scene
         if sim.gravity.orbiting:
-            period = 2.0 * np.pi / (np.sqrt(3.0) * sim.state.omega)
-            what = "the in-plane libration period 2 pi / (sqrt(3) omega)"
+            self._period = 2.0 * np.pi / (np.sqrt(3.0) * sim.state.omega)
+            self._what = "the in-plane libration period 2 pi / (sqrt(3) omega)"
         else:
-            period = 2.0 * np.pi * np.sqrt(scene.tether.length / max(scene.gravity.g, 1e-30))
-            what = "the pendulum period 2 pi sqrt(L / g)"
-        if scene.time.dt > period / self.LIBRATION_STEPS:
+            self._period = 2.0 * np.pi * np.sqrt(scene.tether.length / max(scene.gravity.g, 1e-30))
+            self._what = "the pendulum period 2 pi sqrt(L / g)"
+        limit = self._period / self.LIBRATION_STEPS
+        if not sim.adaptive and scene.time.dt > limit:
             self.warn(sim, "libration", f"time.dt = {scene.time.dt:g} s is above 1/{self.LIBRATION_STEPS} of "
-                      f"{what} = {period:.4g} s: the implicit steps damp and slow the libration; "
-                      f"time.dt <= {period / self.LIBRATION_STEPS:.3g} s resolves it")
+                      f"{self._what} = {self._period:.4g} s: the implicit steps damp and slow the libration; "
+                      f"time.dt <= {limit:.3g} s resolves it")
+
+    def step(self, sim):
+        if not sim.adaptive:
+            return
+        self._longest = max(self._longest, sim.last_dt)
+        limit = self._period / self.LIBRATION_STEPS
+        if sim.last_dt > limit:
+            self.warn(sim, "libration", f"at t = {sim.state.time:g} s a step of {sim.last_dt:.4g} s is above "
+                      f"1/{self.LIBRATION_STEPS} of {self._what} = {self._period:.4g} s: the implicit steps "
+                      f"damp and slow the libration; time.dt_max <= {limit:.3g} s resolves it")
 
     def output(self, sim, frame):
+        if sim.adaptive:
+            step, self._longest = self._longest, 0.0
+        else:
+            step = sim.scene.time.dt
         if frame is None:
             return
         tension = frame["tether/element_tension"]
@@ -265,10 +287,12 @@ class AccuracyWatch(Hook):
             mu_l = sim.scene.tether.linear_density
             periods = 2.0 * lengths[taut] * np.sqrt(mu_l / tension[taut])
             k = int(np.argmin(periods))
-            if sim.scene.time.dt > 0.5 * periods[k]:
+            if step > 0.5 * periods[k]:
+                what = f"2 time.dt = {2 * step:g} s" if not sim.adaptive else \
+                    f"twice the longest step since the last output, {2 * step:.3g} s"
                 self.warn(sim, "transverse", f"at t = {sim.state.time:g} s the shortest taut segment "
                           f"({lengths[taut][k]:.4g} m at {tension[taut][k]:.4g} N) oscillates with a period of "
-                          f"{periods[k]:.3g} s, under 2 time.dt = {2 * sim.scene.time.dt:g} s: the implicit "
+                          f"{periods[k]:.3g} s, under {what}: the implicit "
                           f"steps damp that oscillation instead of following it")
         if sim.prescribed_body_moves() or sim.state.energy_initial is None:
             return
@@ -278,10 +302,12 @@ class AccuracyWatch(Hook):
         residual = abs(frame["energy/total"] - sim.state.energy_initial - frame["energy/drive_work"])
         floor = 1e-12 * abs(frame["energy/total"])
         if residual > max(self.ENERGY_FRACTION * self._scale, floor):
+            fix = "a smaller time.tolerance reduces it" if sim.adaptive else \
+                "a smaller time.dt or -ts_type bdf -ts_bdf_order 2 reduces it"
             self.warn(sim, "energy", f"at t = {sim.state.time:g} s the energy balance is off by "
                       f"{residual:.3g} J, over {100 * self.ENERGY_FRACTION:g} % of the energy exchanged "
                       f"({self._scale:.3g} J): the integrator dissipates or the steps are too long; "
-                      f"a smaller time.dt or -ts_type bdf -ts_bdf_order 2 reduces it")
+                      f"{fix}")
 
     def finish(self, sim, result):
         result.warnings = list(self.warnings)

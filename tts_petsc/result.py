@@ -101,7 +101,9 @@ class Result:
         events = self.remesh_events
         divides = sum(e["kind"] == "divide" for e in events)
         retries = self.figures.get("step_retries", 0)
+        rejections = self.figures.get("step_rejections")
         text = (f"{self.status}: {self.steps} steps"
+                + (f" (error-controlled, {rejections} rejected by the adaptor)" if rejections is not None else "")
                 + (f" ({retries} sub-steps rejected and retried shorter)" if retries else "")
                 + f", {self.newton_iterations} Newton iterations, "
                 f"{len(events)} remesh events ({divides} divides), {self.wall_time:.2f} s wall")

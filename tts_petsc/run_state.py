@@ -56,6 +56,11 @@ class RunState:
         Counters since t = 0.
     step_retries : int
         Sub-steps rejected (a failed Newton solve) and retried at half the length.
+    step_rejections : int
+        Adaptive steps (``time.tolerance``) that PETSc rejected and retried shorter: an error
+        estimate above the tolerance or a failed Newton solve.
+    next_dt : float
+        Adaptive steps: the length proposed for the next step, s (0: ``time.dt``).
     next_output : float
         Time of the next output, s (the output cursor); ``outputs`` written so far.
     energy_initial : float or None
@@ -75,13 +80,15 @@ class RunState:
     newton_iterations: int = 0
     linear_iterations: int = 0
     step_retries: int = 0
+    step_rejections: int = 0
+    next_dt: float = 0.0
     next_output: float = 0.0
     outputs: int = 0
     energy_initial: float | None = None
     remesh_events: list = field(default_factory=list)
 
     _SCALARS = ("time", "omega", "drive_work", "steps", "newton_iterations", "linear_iterations",
-                "step_retries", "next_output", "outputs")
+                "step_retries", "step_rejections", "next_dt", "next_output", "outputs")
 
     def to_arrays(self) -> dict:
         """A flat dict of numpy arrays and numbers (an HDF5 group holds it as datasets);
@@ -124,6 +131,8 @@ class RunState:
             drive_left=None if "drive_left" not in arrays else np.asarray(arrays["drive_left"], float),
             steps=int(arrays["steps"]), newton_iterations=int(arrays["newton_iterations"]),
             linear_iterations=int(arrays["linear_iterations"]),
-            step_retries=int(arrays.get("step_retries", 0)), next_output=float(arrays["next_output"]),
+            step_retries=int(arrays.get("step_retries", 0)),
+            step_rejections=int(arrays.get("step_rejections", 0)), next_dt=float(arrays.get("next_dt", 0.0)),
+            next_output=float(arrays["next_output"]),
             outputs=int(arrays["outputs"]), energy_initial=optional(arrays["energy_initial"]),
             remesh_events=events)

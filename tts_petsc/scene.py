@@ -253,14 +253,22 @@ class Time:
     end : float
         End time, s.
     dt : float
-        Time step, s.
+        Time step, s (with `tolerance`: the first step, and the largest unless `dt_max` is set).
     output : float
         Output interval, s. ``None`` at construction means `dt`; the stored value is never None.
+    tolerance : float or None
+        Error-controlled (adaptive) steps: the error allowed in every node's position by the end
+        of the run, m (README "Scene files"; :func:`tts_petsc.adaptive.local_tolerance`); None:
+        fixed steps of `dt`.
+    dt_max : float or None
+        Largest adaptive step, s (None: `dt`); only with `tolerance`.
     """
 
     end: float
     dt: float
     output: float | None = None
+    tolerance: float | None = None
+    dt_max: float | None = None
 
     def __post_init__(self):
         if self.output is None:
@@ -306,7 +314,7 @@ class Scene:
             "tether": dataclasses.asdict(self.tether),
             "climbers": [dataclasses.asdict(c) for c in self.climbers],
             "initial": dataclasses.asdict(self.initial),
-            "time": dataclasses.asdict(self.time),
+            "time": {k: v for k, v in dataclasses.asdict(self.time).items() if v is not None},
             "petsc": self.petsc_options(),
             **({"remesh": dataclasses.asdict(self.remesh)} if self.remesh else {}),
         }
@@ -455,6 +463,8 @@ _SECTIONS: dict[str, tuple[type, dict[str, _Spec]]] = {
         "end": _number(">0", "s"),
         "dt": _number(">0", "s"),
         "output": _number(">0", "s; default time.dt"),
+        "tolerance": _number(">0", "m, the position error allowed by the end of the run; absent = fixed steps"),
+        "dt_max": _number(">0", "s, the largest adaptive step; default time.dt"),
     }),
 }
 _TOP_LEVEL = ("name", "orbit", "gravity", "main", "sub", "tether", "climbers", "initial",
@@ -494,6 +504,11 @@ MAX_STRAIN_ESTIMATE = 2.0
 #: radius this many times (measured: three climbers queued 20 m apart fail at 0.9 of the radius
 #: where the two are equal, and converge at 0.5 of it).
 ROUNDOFF_MARGIN = 10.0
+
+#: Range of ``time.tolerance`` as fractions of the tether length: below 1e-12 L a step's local
+#: error is at the level Newton stops at (its step tolerance -snes_stol 1e-11 relative); above
+#: 0.01 L the "accuracy" would be a hundredth of the tether, no accuracy at all.
+TOLERANCE_RANGE = (1e-12, 0.01)
 
 #: Unit round-off of double precision: positions at orbit radius R carry an error ~2.2e-16 R.
 _ULP = 2.2e-16
@@ -699,6 +714,25 @@ def _check_gravity_strain(orbit: Orbit, gravity: Gravity, tether: Tether, main: 
                    f"this tether and these climber starts")
 
 
+def _check_adaptive(time: Time, length: float) -> None:
+    """Refuse an error tolerance outside `TOLERANCE_RANGE` (relative to the tether length) and a
+    ``time.dt_max`` without a tolerance or below ``time.dt``."""
+    if time.tolerance is not None:
+        low, high = (f * length for f in TOLERANCE_RANGE)
+        if not low <= time.tolerance <= high:
+            raise _bad("time.tolerance", time.tolerance,
+                       f"must be from {low:.3g} to {high:.3g} m ({TOLERANCE_RANGE[0]:g} to "
+                       f"{TOLERANCE_RANGE[1]:g} of tether.length = {_num(length)} m): a smaller one is "
+                       f"below what Newton resolves, a larger one is no accuracy")
+    if time.dt_max is not None:
+        if time.tolerance is None:
+            raise _bad("time.dt_max", time.dt_max, "is the largest adaptive step: set time.tolerance "
+                                                   "(m) too, or remove it (fixed steps are time.dt)")
+        if time.dt_max < time.dt:
+            raise _bad("time.dt_max", time.dt_max, f"must be at least time.dt = {_num(time.dt)} s "
+                                                   f"(the first step)")
+
+
 def _check_elements(elements: int) -> None:
     """Refuse a mesh that cannot fit in memory (see `MAX_ELEMENTS`)."""
     if elements > MAX_ELEMENTS:
@@ -793,11 +827,12 @@ def _build_scene(data: Any, source: str) -> Scene:
     if time.dt > time.end:
         raise _bad("time.dt", time.dt, f"must be positive and at most time.end = "
                                        f"{_num(time.end)} s")
-    if time.output < time.dt:
+    _check_adaptive(time, length)
+    if time.output < time.dt and time.tolerance is None:
         raise _bad("time.output", time.output, f"must be at least time.dt = "
                                                f"{_num(time.dt)} s (output interval)")
     ratio = time.output / time.dt
-    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+    if abs(ratio - round(ratio)) > 1e-9 * ratio and time.tolerance is None:
         below, above = math.floor(ratio) * time.dt, math.ceil(ratio) * time.dt
         raise _bad("time.output", time.output,
                    f"must be a multiple of time.dt = {_num(time.dt)} s (outputs are written at "

@@ -37,6 +37,9 @@ import tempfile
 
 from petsc4py import PETSc
 
+import numpy as np
+
+from .layout import DOFS_PER_NODE, X_DOFS
 from .scene import MAX_STEPS, SceneError
 
 DEFAULTS = {
@@ -57,6 +60,19 @@ DEFAULTS = {
 #: per step on Case 2; large meshes will want it (or an iterative solver) through the options.
 PARALLEL_DEFAULTS = {"pc_type": "redundant", "redundant_pc_type": "lu"}
 
+#: Defaults of error-controlled steps (scene key ``time.tolerance``), over `DEFAULTS`: BDF2, whose
+#: local error estimate PETSc's basic adaptor uses, in the max norm over the weighted dofs (the
+#: tolerance holds for every node, not for their root mean square); a failed Newton solve is a
+#: rejected step,
+#: retried at a quarter of the length inside TSStep (-ts_adapt_scale_solve_failed), whatever the
+#: number of failures so far (-ts_max_snes_failures -1; each step may be rejected -ts_max_reject
+#: times, then the driver halves it).  ``ts_adapt_dt_max`` comes from the scene (`adaptive_defaults`).
+ADAPTIVE_DEFAULTS = {"ts_type": "bdf", "ts_bdf_order": "2", "ts_adapt_type": "basic",
+                     "ts_adapt_wnormtype": "infinity", "ts_max_snes_failures": "-1"}
+
+#: Adaptors that control the local error estimate (with ``time.tolerance``).
+ERROR_ADAPTORS = ("basic", "dsp")
+
 #: Option that switches the unused-options check off (``--allow-unused-options``).
 ALLOW_UNUSED = "tts_allow_unused_options"
 
@@ -73,15 +89,26 @@ class OptionsError(SceneError):
 # ---------------------------------------------------------------------------------------------
 
 
-def effective_options(scene_options: dict, comm, run_options: dict | None = None):
+def adaptive_defaults(time) -> dict:
+    """The defaults a scene's ``[time]`` adds: with ``tolerance``, `ADAPTIVE_DEFAULTS` and the
+    largest step ``-ts_adapt_dt_max`` (``time.dt_max``, else ``time.dt``); without, none."""
+    if time.tolerance is None:
+        return {}
+    dt_max = time.dt_max if time.dt_max is not None else time.dt
+    return dict(ADAPTIVE_DEFAULTS, ts_adapt_dt_max=repr(float(dt_max)))
+
+
+def effective_options(scene_options: dict, comm, run_options: dict | None = None, defaults=None):
     """Insert defaults and scene options into the PETSc options database below anything the
     command line set, and ``run_options`` (the Python API's options of one run) above it.
+    ``defaults`` (`adaptive_defaults`) go over `DEFAULTS`, below the scene's ``[petsc]``.
 
     Returns the options in force (for provenance) and what to undo once the solver objects are
     configured: the keys inserted and the command-line values that ``run_options`` replaced, so
     that the next run in the same process starts from the command line again."""
     opts = PETSc.Options()
     layered = dict(DEFAULTS)
+    layered.update(defaults or {})
     layered.update(scene_options)
     if comm.size > 1 and "pc_type" not in scene_options and not opts.hasName("pc_type"):
         # Only when the redundant PC is the one in use: its sub-solver's default is read at
@@ -127,7 +154,7 @@ def create_ts(problem, mesh, scene, comm, *, check_unused=None):
         `check_unused`) was read by no solver object.  Raised on every rank.
     """
     scene_options = scene.petsc_options()
-    check_options(scene_options)
+    check_options(scene_options, adaptive=scene.time.tolerance is not None)
     ts = PETSc.TS().create(comm=comm)
     ts.setDM(mesh.dm)
     ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
@@ -173,6 +200,65 @@ def create_ts(problem, mesh, scene, comm, *, check_unused=None):
         ts.destroy()
         raise
     return ts
+
+
+def error_tolerance_vector(ts, mesh, fixed_nodes=()):
+    """Make TSAdapt's error norm cover the positions X of the free nodes only: returns the
+    absolute tolerance vector given to the TS, 1 on those dofs and 0 elsewhere, for the caller to
+    scale to the tolerance in m before each step (it stays the TS's).  No relative tolerance (X
+    holds displacements from reference positions, whose size means nothing).  Zero tolerances are
+    skipped and not counted by PETSc's TSErrorWeightedNorm (its ``tol > 0`` tests, PETSc 3.18 and
+    later): the algebraic p, w, lambda, a prescribed body's X and V (imposed exactly), and the
+    velocities V (their local error reaches the positions in the next steps, and weighting it
+    would make the steps resolve fast tether vibrations of amplitudes far below the tolerance)."""
+    atol = mesh.create_global_vector()
+    rtol = atol.duplicate()
+    weights = np.zeros((len(mesh.owned_nodes), DOFS_PER_NODE))
+    weights[:, X_DOFS] = 1.0
+    weights[np.isin(mesh.owned_nodes, list(fixed_nodes))] = 0.0
+    atol.setArray(weights.ravel())
+    rtol.set(0.0)
+    ts.setTolerances(rtol=rtol, atol=atol)
+    rtol.destroy()
+    return atol
+
+
+def _library():
+    return ctypes.CDLL(PETSc.__file__)
+
+
+def _int_type():
+    return ctypes.c_int64 if np.dtype(PETSc.IntType).itemsize == 8 else ctypes.c_int32
+
+
+def _adapt_handle(ts):
+    adapt = ctypes.c_void_p()
+    _checked(_library().TSGetAdapt(ctypes.c_void_p(ts.handle), ctypes.byref(adapt)), "TSGetAdapt")
+    return adapt
+
+
+def _checked(code, name):
+    if code != 0:
+        raise RuntimeError(f"{name} failed: PETSc error code {code}")
+
+
+def set_always_accept(ts, flag):
+    """TSAdaptSetAlwaysAccept (not wrapped by petsc4py 3.18): accept the next steps whatever
+    their error estimate (a speed jump's step)."""
+    _checked(_library().TSAdaptSetAlwaysAccept(_adapt_handle(ts), ctypes.c_int(bool(flag))),
+             "TSAdaptSetAlwaysAccept")
+
+
+def bdf_order(ts):
+    """TSBDFGetOrder (not wrapped by petsc4py 3.18)."""
+    order = _int_type()()
+    _checked(_library().TSBDFGetOrder(ctypes.c_void_p(ts.handle), ctypes.byref(order)), "TSBDFGetOrder")
+    return int(order.value)
+
+
+def set_bdf_order(ts, order):
+    """TSBDFSetOrder (not wrapped by petsc4py 3.18)."""
+    _checked(_library().TSBDFSetOrder(ctypes.c_void_p(ts.handle), _int_type()(order)), "TSBDFSetOrder")
 
 
 def _set_up_sub_solvers(ts, J):
@@ -239,7 +325,14 @@ _SCENE_SETS = {
     "ts_exact_final_time": "the last step is shortened to end exactly at time.end "
                            "(MATCHSTEP): set time.end instead",
     "ts_time_span": "output times are set by the scene's time.output: set time.output instead",
+    "ts_rtol": "the error tolerance of adaptive steps is the scene's time.tolerance (m, node "
+               "positions; PETSc's -ts_rtol/-ts_atol would not apply over it): set it instead",
+    "ts_atol": "the error tolerance of adaptive steps is the scene's time.tolerance (m, node "
+               "positions; PETSc's -ts_rtol/-ts_atol would not apply over it): set it instead",
 }
+
+#: -ts_adapt_* options that mean something with fixed steps too (a monitor of accepted steps).
+_ADAPT_WITHOUT_TOLERANCE = ("ts_adapt_type", "ts_adapt_monitor")
 
 
 #: -pc_factor_mat_solver_type values and the external package each needs.
@@ -300,15 +393,18 @@ def _numeric_rules():
          lambda x: x >= 1, "an iteration limit, an integer >= 1"),
         (re.compile(r"(^|_)snes_linesearch_max_it$"), _integer, lambda x: x >= 0,
          "an integer >= 0"),
+        (re.compile(r"^ts_adapt_dt_(max|min)$"), _real, lambda x: x > 0.0,
+         "a step length, a positive number (s)"),
         (re.compile(r"^ts_theta_theta$"), _real, lambda x: 0.5 <= x <= 1.0,
          "a number from 0.5 (implicit midpoint) to 1 (backward Euler): below 0.5 the theta "
          "method is not A-stable and the stiff axial modes of the tether blow up"),
     )
 
 
-def check_options(scene_options=None):
+def check_options(scene_options=None, adaptive=False):
     """Refuse options in the database that contradict the scene or that this problem, or PETSc,
-    cannot use (module doc).  Raises `OptionsError`."""
+    cannot use (module doc); ``adaptive``: the scene sets ``time.tolerance``.  Raises
+    `OptionsError`."""
     scene_options = scene_options or {}
     db = PETSc.Options().getAll()
     for name, raw in db.items():
@@ -348,12 +444,7 @@ def check_options(scene_options=None):
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise OptionsError(f"{show}: unknown TS type{hint}; {_TS_HINT} (PETSc's TS types: "
                            f"{', '.join(known)})", key="ts_type")
-    adapt = db.get("ts_adapt_type")
-    if adapt is not None and adapt != "none":
-        raise OptionsError(f"{_show('ts_adapt_type', adapt, scene_options)}: adaptive time steps "
-                           f"are not supported (their error estimators would need the algebraic "
-                           f"multipliers excluded); steps are fixed: set time.dt instead",
-                           key="ts_adapt_type")
+    _check_adaptive(db, scene_options, adaptive, ts_type)
     if "ts_bdf_order" in db:
         raw = db["ts_bdf_order"] or ""
         show = _show("ts_bdf_order", raw, scene_options)
@@ -365,6 +456,37 @@ def check_options(scene_options=None):
             raise OptionsError(f"{show}: BDF orders 3 to 6 are not A-stable: the stiff axial "
                                f"modes of the tether blow up (README 'Command line and solver "
                                f"options'); use 1 or 2", key="ts_bdf_order")
+
+
+def _check_adaptive(db, scene_options, adaptive, ts_type):
+    """Adaptive steps are the scene's (``time.tolerance``): without it no adaptor and no
+    ``-ts_adapt_*`` option that would be silently ignored; with it an error-controlled adaptor
+    (`ERROR_ADAPTORS`) over TSBDF, the integrator whose estimate was measured on this DAE."""
+    adapt = db.get("ts_adapt_type")
+    if not adaptive:
+        if adapt is not None and adapt != "none":
+            raise OptionsError(f"{_show('ts_adapt_type', adapt, scene_options)}: error-controlled "
+                               f"steps are switched on by the scene key time.tolerance (m, the "
+                               f"position error allowed by the end of the run): set it, e.g. "
+                               f"time.tolerance=1e-3, instead of this option", key="ts_adapt_type")
+        for name, value in db.items():
+            if name.startswith("ts_adapt_") and name not in _ADAPT_WITHOUT_TOLERANCE:
+                raise OptionsError(f"{_show(name, value, scene_options)}: an option of adaptive "
+                                   f"steps, which the scene key time.tolerance switches on: set "
+                                   f"it too, or remove the option (fixed steps are time.dt)",
+                                   key=name)
+        return
+    if adapt not in ERROR_ADAPTORS:
+        raise OptionsError(f"{_show('ts_adapt_type', adapt, scene_options)}: time.tolerance "
+                           f"(error-controlled steps) needs an adaptor of the local error: "
+                           f"{' or '.join(ERROR_ADAPTORS)} (the default is basic); for fixed "
+                           f"steps remove time.tolerance", key="ts_adapt_type")
+    if ts_type != "bdf":
+        raise OptionsError(f"{_show('ts_type', ts_type, scene_options)}: time.tolerance "
+                           f"(error-controlled steps) needs -ts_type bdf (order 1 or 2, the "
+                           f"default 2), whose local error estimate is the one tested on this "
+                           f"DAE; for fixed steps with this integrator remove time.tolerance",
+                           key="ts_type")
 
 
 _VIEWER_OPTION = re.compile(r"(^|_)(view|view_[a-z_]+|monitor|monitor_[a-z_]+|converged_reason"
@@ -465,7 +587,6 @@ def _options_left():
         get, restore = lib.PetscOptionsLeftGet, lib.PetscOptionsLeftRestore
     except (OSError, AttributeError):
         return None
-    import numpy as np
     count = ctypes.c_int64() if np.dtype(PETSc.IntType).itemsize == 8 else ctypes.c_int32()
     names = ctypes.POINTER(ctypes.c_char_p)()
     values = ctypes.POINTER(ctypes.c_char_p)()
