@@ -207,6 +207,21 @@ TOML_CASES = [
          scene=edit((("time",), {"end": 1e6, "dt": 1e-4}))),
 ]
 
+TOLERANCE_CASES = [
+    Case("tolerance-zero", "time.tolerance = 0: must be a finite positive number", args=["time.tolerance=0"]),
+    Case("tolerance-negative", "time.tolerance = -1.0: must be a finite positive number",
+         scene=edit((("time", "tolerance"), -1.0))),
+    Case("tolerance-huge", "time.tolerance = 1000.0: must be from 1e-08 to 100 m", args=["time.tolerance=1e3"],
+         mpi=True),
+    Case("tolerance-tiny", "time.tolerance = 1e-10: must be from 1e-08 to 100 m", args=["time.tolerance=1e-10"]),
+    Case("tolerance-text", "time.tolerance = 'fine': must be a finite positive number",
+         scene=edit((("time", "tolerance"), "fine"))),
+    Case("dt-max-alone", "time.dt_max = 5.0: is the largest adaptive step: set time.tolerance",
+         args=["time.dt_max=5"]),
+    Case("dt-max-below-dt", "time.dt_max = 0.5: must be at least time.dt = 1 s",
+         args=["time.tolerance=0.01", "time.dt_max=0.5"]),
+]
+
 OVERRIDE_CASES = [
     Case("override-no-equals", "an override must be written section.key=value", args=["time.dt"]),
     Case("override-empty-part", "an override must be written", args=["time..dt=1"]),
@@ -234,7 +249,18 @@ OPTION_CASES = [
     Case("ts-max-steps", "set time.end or time.dt", args=["-ts_max_steps", "5"]),
     Case("exact-final-time", "-ts_exact_final_time interpolate",
          args=["-ts_exact_final_time", "interpolate"]),
-    Case("adaptive", "adaptive time steps are not supported", args=["-ts_adapt_type", "basic"]),
+    Case("adaptive", "-ts_adapt_type basic: error-controlled steps are switched on by the scene key "
+         "time.tolerance", args=["-ts_adapt_type", "basic"], mpi=True),
+    Case("adapt-dt-max-alone", "-ts_adapt_dt_max 5: an option of adaptive steps",
+         args=["-ts_adapt_dt_max", "5"]),
+    Case("ts-atol", "-ts_atol 1e-3: the error tolerance of adaptive steps is the scene's time.tolerance",
+         args=["-ts_atol", "1e-3"]),
+    Case("tolerance-theta", "-ts_type theta: time.tolerance (error-controlled steps) needs -ts_type bdf",
+         args=["time.tolerance=0.01", "-ts_type", "theta"]),
+    Case("tolerance-adapt-none", "-ts_adapt_type none: time.tolerance (error-controlled steps) needs an "
+         "adaptor", args=["time.tolerance=0.01", "-ts_adapt_type", "none"]),
+    Case("tolerance-dt-max-negative", "-ts_adapt_dt_max -1: must be a step length",
+         args=["time.tolerance=0.01", "-ts_adapt_dt_max", "-1"]),
     Case("bdf-order-4", "not A-stable", args=["-ts_bdf_order", "4"]),
     Case("explicit-rk", "explicit method", args=["-ts_type", "rk"]),
     Case("arkimex", "not supported yet", args=["-ts_type", "arkimex"]),
@@ -251,7 +277,7 @@ OPTION_CASES = [
     Case("scene-ts-dt", "petsc.ts_dt = '0.5'", args=["petsc.ts_dt=0.5"]),
 ]
 
-CASES = OUTPUT_CASES + ARGUMENT_CASES + TOML_CASES + OVERRIDE_CASES + OPTION_CASES
+CASES = OUTPUT_CASES + ARGUMENT_CASES + TOML_CASES + TOLERANCE_CASES + OVERRIDE_CASES + OPTION_CASES
 
 
 def snapshot(paths):

@@ -110,22 +110,19 @@ class StepPlanner:
 
 
 def landing(t, stop, not_past=False):
-    """The step length h (s) from t that ends on ``stop`` to the last bit: the shortest h with
-    t + h >= stop, or with ``not_past`` the longest with t + h <= stop.  (t + (stop - t) may miss
-    stop by an ulp, on either side: 0.22865592468643925 + (46.83681864528722 -
-    0.22865592468643925) is 46.83681864528721; and no h may give stop exactly.)  PETSc computes a
-    step's end as t + h too, so a speed jump at a stop falls in the step the planner says."""
+    """The step length h (s) from t that ends on ``stop`` to the last bit or so: t + h >= stop,
+    or with ``not_past`` t + h <= stop, within an ulp of stop.  (t + (stop - t) may miss stop by an
+    ulp, on either side: 0.22865592468643925 + (46.83681864528722 - 0.22865592468643925) is
+    46.83681864528721; and no h may give stop exactly.)  PETSc computes a step's end as t + h too,
+    so a speed jump at a stop falls in the step the planner says."""
     h = stop - t
+    ulp = math.ulp(stop)
     if not_past:
         while t + h > stop:
-            h = math.nextafter(h, -math.inf)
-        while t + math.nextafter(h, math.inf) <= stop:
-            h = math.nextafter(h, math.inf)
+            h -= ulp
     else:
         while t + h < stop:
-            h = math.nextafter(h, math.inf)
-        while t + math.nextafter(h, -math.inf) >= stop:
-            h = math.nextafter(h, -math.inf)
+            h += ulp
     return h
 
 

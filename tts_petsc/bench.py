@@ -4,11 +4,14 @@
     The paper's Case 2 scene (``runs/paper/case2_up.toml``: BDF2, dt = 1 s, 9,800 s) without
     outputs written: wall time, steps, Newton iterations, time per step, where the time goes
     (PETSc log events, and the time outside ``TSStep``: monitors and outputs), and the libration
-    error against a converged run (dt = 0.25 s) per line, over the whole run and over t < 9000 s.
+    error against a converged run (dt = 0.25 s) per line, over the whole run and over t < 9000 s;
+    then the same scene with error-controlled steps (``time.tolerance`` = :data:`CASE2_TOLERANCE`)
+    beside it: steps, wall time, libration and position errors.
 
 ``tradeoff``
-    Libration error against wall time over (a) the time step, (b) the integrator, (c) the element
-    count (a tether without climbers: a fixed mesh cannot let a climber cross a normal node).
+    Libration (and position) error against wall time over (a) the time step, fixed and
+    error-controlled (``time.tolerance``), (b) the integrator, (c) the element count (a tether
+    without climbers: a fixed mesh cannot let a climber cross a normal node).
 
 ``sweep``
     ``tts-petsc sweep`` of 8 Case 2 members of unequal cost on 1 and on 2 ranks (groups of 1):
@@ -51,8 +54,18 @@ INTEGRATORS = {
     "midpoint": {"ts_type": "theta", "ts_theta_theta": "0.5"},
 }
 COLUMNS = ("study", "integrator", "dt s", "elements", "wall s", "steps", "max|d alpha| deg",
-           "|E-E0-W| J")
-_WIDTHS = (10, 10, 6, 8, 8, 7, 16, 11)
+           "|E-E0-W| J", "max|dX| m")
+_WIDTHS = (10, 10, 6, 8, 8, 7, 16, 11, 10)
+#: Columns of the error-controlled rows (``time.tolerance``): the tolerance promises max|dX|.
+ADAPT_COLUMNS = ("study", "integrator", "tol m", "dt_max s", "wall s", "steps", "rejected", "max|dX| m",
+                 "max|d alpha| deg", "|E-E0-W| J")
+_ADAPT_WIDTHS = (10, 10, 6, 8, 8, 7, 8, 10, 16, 11)
+#: Tolerances of the error-controlled rows of ``bench tradeoff`` (m) and their largest step (s).
+TRADEOFF_TOLERANCES = (0.3, 0.1, 0.03, 0.01)
+ADAPT_DT_MAX = 5.0
+#: ``bench case2``'s error-controlled run: the tolerance (m) that gives 0.01 deg against the
+#: converged run (README "Benchmarks"), its largest step (s, the output interval).
+CASE2_TOLERANCE = 0.05
 
 
 def _print(*args):
@@ -86,6 +99,8 @@ class Run:
     newton: int = 0
     times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     alpha: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))    # (nt, lines), rad
+    positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))  # (nt, bodies, 3), m
+    rejections: int = 0                                                    # adaptive steps rejected
     energy_residual: float = float("nan")                                  # max |E - E0 - W|, J
     events: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)                            # in force for the run
@@ -124,9 +139,13 @@ def run_scene(data: dict, options: dict, label: dict, events=(), force=True) -> 
         after = _perf(events)
         run.events = {k: (after[k][0] - before[k][0], after[k][1] - before[k][1]) for k in events}
         run.wall, run.steps, run.newton = result.wall_time, result.steps, result.newton_iterations
+        run.rejections = int(result.figures.get("step_rejections", 0))
         if len(result.times):
             run.times = result.times
             run.alpha = result.alpha
+            # The satellites and the climbers, orbital frame: what time.tolerance promises.
+            run.positions = np.concatenate([result.series["satellites/position_orbital"],
+                                            result.series["climbers/position_orbital"]], axis=1)
             energy, work = result.energy_total, result.drive_work
             run.energy_residual = float(np.max(np.abs(energy - energy[0] - work)))
         return run
@@ -148,18 +167,36 @@ def _timed(timers: dict, name: str, function):
     return timed
 
 
-def alpha_error(run: Run, ref: Run, t_max: float | None = None) -> np.ndarray:
-    """Per-line max over common output times (t < t_max if given) of |alpha - alpha_ref|, degrees."""
+def _common_times(run: Run, ref: Run, t_max: float | None = None):
+    """(keep, k): the outputs of ``run`` at a time ``ref`` has too (t < t_max if given), and the
+    index of that time in ``ref``; None if either run has none."""
     if run.error or ref.error or not len(run.times) or not len(ref.times):
-        return np.full(max(run.alpha.shape[1] if run.alpha.ndim == 2 else 0, 1), np.nan)
+        return None
     k = np.clip(np.searchsorted(ref.times, run.times), 0, len(ref.times) - 1)
     k_low = np.clip(k - 1, 0, len(ref.times) - 1)
     k = np.where(np.abs(ref.times[k_low] - run.times) < np.abs(ref.times[k] - run.times), k_low, k)
     keep = np.abs(ref.times[k] - run.times) <= 1e-6 * np.maximum(1.0, np.abs(run.times))
     if t_max is not None:
         keep &= run.times < t_max
-    if not keep.any():
-        return np.full(run.alpha.shape[1], np.nan)
+    return (keep, k) if keep.any() else None
+
+
+def position_error(run: Run, ref: Run) -> float:
+    """Max over common output times and over the satellites and climbers of |X - X_ref| (orbital
+    frame), m: the measure ``time.tolerance`` promises."""
+    common = _common_times(run, ref)
+    if common is None:
+        return float("nan")
+    keep, k = common
+    return float(np.abs(run.positions[keep] - ref.positions[k[keep]]).max())
+
+
+def alpha_error(run: Run, ref: Run, t_max: float | None = None) -> np.ndarray:
+    """Per-line max over common output times (t < t_max if given) of |alpha - alpha_ref|, degrees."""
+    common = _common_times(run, ref, t_max)
+    if common is None:
+        return np.full(max(run.alpha.shape[1] if run.alpha.ndim == 2 else 0, 1), np.nan)
+    keep, k = common
     d = run.alpha[keep] - ref.alpha[k[keep]]
     d = (d + np.pi) % (2 * np.pi) - np.pi
     return np.degrees(np.abs(d).max(axis=0))
@@ -205,19 +242,41 @@ def table_header() -> str:
                      for i, (name, w) in enumerate(zip(COLUMNS, _WIDTHS)))
 
 
-def table_row(run: Run, error_deg, note: str = "") -> str:
+def table_row(run: Run, error_deg, note: str = "", position_m=None) -> str:
     lab = run.label
     cells = [lab["study"], lab["integrator"], _fmt(float(lab["dt"]), "g"), str(lab["elements"]),
              _fmt(run.wall, ".2f"), str(run.steps) if not run.error else f"{run.steps}!",
-             note or _fmt(float(error_deg), ".3e"), _fmt(run.energy_residual, ".3e")]
+             note or _fmt(float(error_deg), ".3e"), _fmt(run.energy_residual, ".3e"),
+             "-" if note else _fmt(position_m, ".3e")]
     line = "  ".join(c.rjust(w) if i >= 2 else c.ljust(w) for i, (c, w) in enumerate(zip(cells, _WIDTHS)))
     if run.error:
         line += f"   FAILED: {run.error}"
     return line
 
 
-def _scaled_time(data: dict, end: float, dt: float, output: float) -> dict:
-    return dict(data, time={"end": end, "dt": dt, "output": output})
+def adapt_header() -> str:
+    return "  ".join(name.rjust(w) if i >= 2 else name.ljust(w)
+                     for i, (name, w) in enumerate(zip(ADAPT_COLUMNS, _ADAPT_WIDTHS)))
+
+
+def adapt_row(run: Run, ref: Run) -> str:
+    """A row of an error-controlled run (``run.label``: tolerance, dt_max) against ``ref``."""
+    lab = run.label
+    cells = [lab["study"], lab["integrator"], _fmt(float(lab["tolerance"]), "g"), _fmt(float(lab["dt_max"]), "g"),
+             _fmt(run.wall, ".2f"), str(run.steps) if not run.error else f"{run.steps}!", str(run.rejections),
+             _fmt(position_error(run, ref), ".3e"), _fmt(float(alpha_error(run, ref).max()), ".3e"),
+             _fmt(run.energy_residual, ".3e")]
+    line = "  ".join(c.rjust(w) if i >= 2 else c.ljust(w) for i, (c, w) in enumerate(zip(cells, _ADAPT_WIDTHS)))
+    if run.error:
+        line += f"   FAILED: {run.error}"
+    return line
+
+
+def _scaled_time(data: dict, end: float, dt: float, output: float, tolerance=None, dt_max=None) -> dict:
+    time = {"end": end, "dt": dt, "output": output}
+    if tolerance is not None:
+        time.update(tolerance=tolerance, dt_max=dt_max)
+    return dict(data, time=time)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -304,6 +363,20 @@ def case2(scale: float | None = None, dt_ref: float = 0.25, scene_path=CASE2_SCE
            f"(reference: {ref.energy_residual:.3e} J)")
     _print(f"(the last {9800 - CASE2_NEAR_MAIN:g} s have the climber within 900 m of the main "
            f"satellite, where the short line's angle is very sensitive)")
+    _print("")
+    adaptive = run_scene(_scaled_time(data, end, scene.time.dt, scene.time.output, CASE2_TOLERANCE,
+                                      scene.time.output), options,
+                         dict(label, study="case2:tol", tolerance=CASE2_TOLERANCE, dt_max=scene.time.output),
+                         force=False)
+    _print(f"error-controlled steps (time.tolerance = {CASE2_TOLERANCE:g} m, first step {scene.time.dt:g} s, "
+           f"time.dt_max = {scene.time.output:g} s), against the same converged run:")
+    _print(f"  {'run':<26}{'steps':>8}{'rejected':>10}{'wall s':>9}{'max|d alpha| deg':>18}{'max|dX| m':>12}")
+    for name, r in ((f"fixed dt = {scene.time.dt:g} s", run), (f"tolerance {CASE2_TOLERANCE:g} m", adaptive)):
+        if r.error:
+            _print(f"  {name:<26}FAILED after {r.steps} steps: {r.error}")
+            continue
+        _print(f"  {name:<26}{r.steps:>8d}{r.rejections:>10d}{r.wall:>9.2f}{alpha_error(r, ref).max():>18.2e}"
+               f"{position_error(r, ref):>12.2e}")
     _print(f"bench case2: {wallclock.perf_counter() - started:.1f} s in all")
     return run, ref
 
@@ -315,8 +388,10 @@ def case2(scale: float | None = None, dt_ref: float = 0.25, scene_path=CASE2_SCE
 
 def tradeoff(scale: float | None = None, dts=(0.5, 1.0, 2.0, 5.0, 10.0), integrators=tuple(INTEGRATORS),
              dt_ref=0.125, elements=(2, 4, 8, 16), elements_ref=32, dt_elements=0.25,
-             dt_element_error=(0.5, 1.0), end=3000.0, output=10.0, scene_path=CASE2_SCENE):
-    """Speed against accuracy over the time step, the integrator and the element count."""
+             dt_element_error=(0.5, 1.0), end=3000.0, output=10.0, scene_path=CASE2_SCENE,
+             tolerances=TRADEOFF_TOLERANCES, dt_max=ADAPT_DT_MAX):
+    """Speed against accuracy over the time step (fixed, and error-controlled at ``tolerances``),
+    the integrator and the element count."""
     scale = time_scale() if scale is None else scale
     started = wallclock.perf_counter()
     end = end * scale
@@ -346,7 +421,18 @@ def tradeoff(scale: float | None = None, dts=(0.5, 1.0, 2.0, 5.0, 10.0), integra
         r = run_scene(_scaled_time(base, end, dt, output), INTEGRATORS["bdf2"],
                       {"study": "a:dt", "integrator": "bdf2", "dt": dt, "elements": base["tether"]["elements"]})
         runs[("bdf2", dt)] = r
-        _print(table_row(r, alpha_error(r, ref).max()))
+        _print(table_row(r, alpha_error(r, ref).max(), position_m=position_error(r, ref)))
+    _print("")
+    _print(f"(a) error-controlled steps, BDF2 (time.tolerance: the position error allowed by the end "
+           f"of the run, against max|dX| over the satellites and the climber; first step time.dt = 1 s, "
+           f"at most time.dt_max)")
+    _print(adapt_header())
+    for tolerance in tolerances:
+        r = run_scene(_scaled_time(base, end, 1.0, output, tolerance, dt_max), INTEGRATORS["bdf2"],
+                      {"study": "a:tol", "integrator": "bdf2", "tolerance": tolerance, "dt_max": dt_max,
+                       "elements": base["tether"]["elements"]})
+        runs[("tolerance", tolerance)] = r
+        _print(adapt_row(r, ref))
     _print("")
     _print("(b) integrator (bdf2 rows repeated from (a))")
     _print(table_header())
@@ -360,7 +446,7 @@ def tradeoff(scale: float | None = None, dts=(0.5, 1.0, 2.0, 5.0, 10.0), integra
                 runs[(name, dt)] = r
             else:
                 r = Run(**{**r.__dict__, "label": dict(r.label, study="b:integr")})
-            _print(table_row(r, alpha_error(r, ref).max()))
+            _print(table_row(r, alpha_error(r, ref).max(), position_m=position_error(r, ref)))
 
     # (c): no climber, librating tether
     free = dict(base, name="case2_libration", climbers=[],
@@ -378,7 +464,7 @@ def tradeoff(scale: float | None = None, dts=(0.5, 1.0, 2.0, 5.0, 10.0), integra
     _print(table_row(eref, 0.0, note="(reference)"))
     for n in elements:
         r = free_run(n, dt_elements, "c:elems")
-        _print(table_row(r, alpha_error(r, eref).max()))
+        _print(table_row(r, alpha_error(r, eref).max(), position_m=position_error(r, eref)))
     _print("")
     _print(f"(c) time-step error of the element study: {elements_ref} elements at larger dt against "
            f"dt = {dt_elements:g} s")
@@ -387,7 +473,7 @@ def tradeoff(scale: float | None = None, dts=(0.5, 1.0, 2.0, 5.0, 10.0), integra
     for dt in dt_element_error:
         r = free_run(elements_ref, dt, "c:dt")
         dt_err[dt] = alpha_error(r, eref).max()
-        _print(table_row(r, dt_err[dt]))
+        _print(table_row(r, dt_err[dt], position_m=position_error(r, eref)))
     if dt_err:
         dt0 = min(dt_err)
         ratio = dt0 / dt_elements

@@ -312,12 +312,12 @@ class Simulation:
         proposal = state.next_dt or self.scene.time.dt
         h, stop = self.planner.length(t0, proposal, state.next_output)
         self.U.copy(self._last_good)
-        rejections = ts.getStepRejections()
+        rejections, failures = ts.getStepRejections(), ts.getSNESFailures()
         self.in_step = True
         for halvings in range(MAX_HALVINGS + 1):
             jump = self.planner.jump_inside(t0, h)
-            order = bdf_order(ts)
             if jump:
+                order = bdf_order(ts)
                 set_bdf_order(ts, 1)
                 set_always_accept(ts, True)
             ts.setTimeStep(h)
@@ -354,6 +354,7 @@ class Simulation:
                               f"(-snes_type newtonls, the default) or a smaller time.tolerance")
         rejected = ts.getStepRejections() - rejections
         state.step_rejections += rejected
+        state.newton_failures += ts.getSNESFailures() - failures
         taken = t - t0
         following = ts.getTimeStep()                   # the adaptor's proposal for the next step
         wanted = min(proposal, self.planner.dt_max)
@@ -479,7 +480,7 @@ class Simulation:
                               newton_iterations=state.newton_iterations,
                               remesh_events=len(state.remesh_events), step_retries=state.step_retries)
         if self.adaptive:
-            result.figures["step_rejections"] = state.step_rejections
+            result.figures.update(step_rejections=state.step_rejections, newton_failures=state.newton_failures)
         for hook in hooks:
             hook.finish(self, result)
 

@@ -290,10 +290,12 @@ class AccuracyWatch(Hook):
             if step > 0.5 * periods[k]:
                 what = f"2 time.dt = {2 * step:g} s" if not sim.adaptive else \
                     f"twice the longest step since the last output, {2 * step:.3g} s"
+                why = "" if not sim.adaptive else \
+                    " (the error estimate found its amplitude within time.tolerance; a smaller one follows it)"
                 self.warn(sim, "transverse", f"at t = {sim.state.time:g} s the shortest taut segment "
                           f"({lengths[taut][k]:.4g} m at {tension[taut][k]:.4g} N) oscillates with a period of "
                           f"{periods[k]:.3g} s, under {what}: the implicit "
-                          f"steps damp that oscillation instead of following it")
+                          f"steps damp that oscillation instead of following it{why}")
         if sim.prescribed_body_moves() or sim.state.energy_initial is None:
             return
         change = abs(frame["energy/total"] - sim.state.energy_initial)

@@ -103,7 +103,9 @@ class Result:
         retries = self.figures.get("step_retries", 0)
         rejections = self.figures.get("step_rejections")
         text = (f"{self.status}: {self.steps} steps"
-                + (f" (error-controlled, {rejections} rejected by the adaptor)" if rejections is not None else "")
+                + (f" (error-controlled; {rejections} rejected and retried shorter, "
+                   f"{self.figures.get('newton_failures', 0)} of them for a failed Newton solve)"
+                   if rejections is not None else "")
                 + (f" ({retries} sub-steps rejected and retried shorter)" if retries else "")
                 + f", {self.newton_iterations} Newton iterations, "
                 f"{len(events)} remesh events ({divides} divides), {self.wall_time:.2f} s wall")

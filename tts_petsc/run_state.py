@@ -58,7 +58,7 @@ class RunState:
         Sub-steps rejected (a failed Newton solve) and retried at half the length.
     step_rejections : int
         Adaptive steps (``time.tolerance``) that PETSc rejected and retried shorter: an error
-        estimate above the tolerance or a failed Newton solve.
+        estimate above the tolerance or a failed Newton solve (``newton_failures`` of them).
     next_dt : float
         Adaptive steps: the length proposed for the next step, s (0: ``time.dt``).
     next_output : float
@@ -81,6 +81,7 @@ class RunState:
     linear_iterations: int = 0
     step_retries: int = 0
     step_rejections: int = 0
+    newton_failures: int = 0
     next_dt: float = 0.0
     next_output: float = 0.0
     outputs: int = 0
@@ -88,7 +89,7 @@ class RunState:
     remesh_events: list = field(default_factory=list)
 
     _SCALARS = ("time", "omega", "drive_work", "steps", "newton_iterations", "linear_iterations",
-                "step_retries", "step_rejections", "next_dt", "next_output", "outputs")
+                "step_retries", "step_rejections", "newton_failures", "next_dt", "next_output", "outputs")
 
     def to_arrays(self) -> dict:
         """A flat dict of numpy arrays and numbers (an HDF5 group holds it as datasets);
@@ -132,7 +133,8 @@ class RunState:
             steps=int(arrays["steps"]), newton_iterations=int(arrays["newton_iterations"]),
             linear_iterations=int(arrays["linear_iterations"]),
             step_retries=int(arrays.get("step_retries", 0)),
-            step_rejections=int(arrays.get("step_rejections", 0)), next_dt=float(arrays.get("next_dt", 0.0)),
+            step_rejections=int(arrays.get("step_rejections", 0)),
+            newton_failures=int(arrays.get("newton_failures", 0)), next_dt=float(arrays.get("next_dt", 0.0)),
             next_output=float(arrays["next_output"]),
             outputs=int(arrays["outputs"]), energy_initial=optional(arrays["energy_initial"]),
             remesh_events=events)

@@ -223,8 +223,14 @@ def error_tolerance_vector(ts, mesh, fixed_nodes=()):
     return atol
 
 
+_petsc_library = []
+
+
 def _library():
-    return ctypes.CDLL(PETSc.__file__)
+    """The PETSc library petsc4py is linked with (loaded once)."""
+    if not _petsc_library:
+        _petsc_library.append(ctypes.CDLL(PETSc.__file__))
+    return _petsc_library[0]
 
 
 def _int_type():
