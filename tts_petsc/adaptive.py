@@ -10,8 +10,8 @@ TSBDF, on node positions only: :func:`tts_petsc.solver.set_error_tolerance`); th
   and the jump is spread over the step that contains it as an impulse
   (:func:`tts_petsc.physics.profiles.impulse_acceleration`), the step before a start
   (``side`` "right") or after an arrival ("left").  That step is cut to
-  ``tolerance / |jump|`` (the position error of spreading a speed jump over a step of length h is
-  at most h |jump|), taken with backward Euler (which delivers the whole impulse in the step: BDF2
+  ``tolerance / (4 |jump|)`` (the position error of spreading a speed jump over a step of length h
+  is at most h |jump|; 4 is :data:`ERROR_ACCUMULATION`), taken with backward Euler (which delivers the whole impulse in the step: BDF2
   would deliver 2/3 of it and the rest over the following steps, and a restarted BDF2 step 1.25 or
   0.5 of it), accepted whatever the error estimate says (a jump is not smooth: its estimate does
   not shrink with h), and followed by a restart of the BDF history (the next estimate must not
@@ -33,16 +33,17 @@ from .physics.profiles import breakpoints, jump_in_step, velocity_jumps
 STRETCH = 0.1
 
 #: How much more than the sum of its steps' estimated local errors a run's position error is, at
-#: most, as measured (README "Error-controlled steps"): 1.1 to 2.4 times in Case 2 (the velocity
-#: errors, which the norm does not weigh, add to the positions in the following steps), 1.5 in
-#: Case 1, 0.25 with three climbers.  The local budget is divided by it.
-ERROR_ACCUMULATION = 3.0
+#: most, as measured (README "Error-controlled steps"): up to 3.3 times in Case 2 over 3,000 s, 2.0
+#: over 9,800 s (the velocity errors, which the norm does not weigh, add to the positions in the
+#: following steps), 1.5 in Case 1, 0.25 with three climbers.  The local budget is divided by it:
+#: not a bound, a measured factor with a margin.
+ERROR_ACCUMULATION = 4.0
 
 
 def local_tolerance(time, h):
     """The local error a step of length h (s) may make in any node position, m: its share
     h / time.end of ``time.tolerance``, divided by :data:`ERROR_ACCUMULATION` (error per unit step:
-    the local errors of the whole run sum to a third of the tolerance)."""
+    the local errors of the whole run sum to a quarter of the tolerance)."""
     return time.tolerance * h / (time.end * ERROR_ACCUMULATION)
 
 
@@ -78,9 +79,9 @@ class StepPlanner:
 
     def jump_step(self, dv):
         """Length of the step that carries a speed jump dv (m/s): its position error h |dv| is
-        the tolerance (s; at least 1e-6 ``time.dt``, a thousand times the closest two stops may
-        be)."""
-        return min(max(self.tolerance / abs(dv), 1e3 * self.eps), self.dt_max)
+        the tolerance over :data:`ERROR_ACCUMULATION`, what all the run's local errors may add up
+        to (s; at least 1e-6 ``time.dt``, a thousand times the closest two stops may be)."""
+        return min(max(self.tolerance / (ERROR_ACCUMULATION * abs(dv)), 1e3 * self.eps), self.dt_max)
 
     def next_stop(self, t, next_output):
         """(time, not_past) of the first stop after t (s): a breakpoint, the next output time,
@@ -97,7 +98,7 @@ class StepPlanner:
         h = min(proposal, self.dt_max)
         stop, not_past = self.next_stop(t, next_output)
         left = stop - t
-        if h * (1.0 + STRETCH) >= left:
+        if h * (1.0 + STRETCH) >= left and left <= self.dt_max:
             return landing(t, stop, not_past), stop
         if 2.0 * h > left:
             return 0.5 * left, None

@@ -65,7 +65,7 @@ TRADEOFF_TOLERANCES = (0.3, 0.1, 0.03, 0.01)
 ADAPT_DT_MAX = 5.0
 #: ``bench case2``'s error-controlled run: the tolerance (m) that gives 0.01 deg against the
 #: converged run (README "Benchmarks"), its largest step (s, the output interval).
-CASE2_TOLERANCE = 0.05
+CASE2_TOLERANCE = 0.07
 
 
 def _print(*args):
