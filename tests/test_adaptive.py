@@ -211,3 +211,22 @@ def test_two_ranks_agree_with_one_within_the_tolerance(tmp_path):
         assert np.abs(one[name] - two[name]).max() <= 0.1 * tolerance, name
     assert np.degrees(np.abs(one["libration/alpha"] - two["libration/alpha"])).max() < 1e-3
     assert abs(len(one["solver/dt"]) - len(two["solver/dt"])) <= 0.05 * len(one["solver/dt"])
+
+
+def test_restart_continues_with_the_proposed_step(tmp_path):
+    """A run to 300 s, continued from its checkpoint to 600 s: the proposed step comes back with
+    it, and the whole agrees with the uninterrupted run within the tolerance (measured 0.012 m at
+    0.05 m: the restarted BDF history takes other steps)."""
+    from tts_petsc.driver import restart
+    tolerance = 0.05
+    overrides = [f"time.tolerance={tolerance}", "time.dt_max=5"]
+    simulate(load_scene(CASE2, overrides + ["time.end=300"]), output_dir=tmp_path)
+    sim = restart(tmp_path, end_time=600.0)
+    assert 0.0 < sim.state.next_dt <= 5.0
+    sim.run(tmp_path, progress=False, resume=True)
+    whole = simulate(load_scene(CASE2, overrides + ["time.end=600"]))
+    with h5py.File(tmp_path / "result.h5", "r") as h5:
+        np.testing.assert_array_equal(h5["time"][()], whole.times)
+        continued = np.concatenate([h5["satellites/position_orbital"][()], h5["climbers/position_orbital"][()]],
+                                   axis=1)
+    assert np.abs(continued - body_positions(whole)).max() <= tolerance
