@@ -1,8 +1,9 @@
 """Where error-controlled steps must end, and how long the next one may be (no PETSc).
 
 With ``time.tolerance`` the step length is PETSc's (TSAdapt over the local error estimate of
-TSBDF, on node positions only: :func:`tts_petsc.solver.set_error_tolerance`); the driver asks a
-:class:`StepPlanner` before each step to cut it so that it ends exactly on
+TSBDF, on node positions only: :func:`tts_petsc.solver.error_tolerance_vector`, scaled by
+:func:`local_tolerance`); the driver asks a :class:`StepPlanner` before each step to cut it so
+that it ends, to within an ulp, on
 
 * the next output time k ``time.output`` and ``time.end``;
 * every breakpoint of a climber's path (:func:`tts_petsc.physics.profiles.breakpoints`);
@@ -11,9 +12,9 @@ TSBDF, on node positions only: :func:`tts_petsc.solver.set_error_tolerance`); th
   (:func:`tts_petsc.physics.profiles.impulse_acceleration`), the step before a start
   (``side`` "right") or after an arrival ("left").  That step is cut to
   ``tolerance / (4 |jump|)`` (the position error of spreading a speed jump over a step of length h
-  is at most h |jump|; 4 is :data:`ERROR_ACCUMULATION`), taken with backward Euler (which delivers the whole impulse in the step: BDF2
-  would deliver 2/3 of it and the rest over the following steps, and a restarted BDF2 step 1.25 or
-  0.5 of it), accepted whatever the error estimate says (a jump is not smooth: its estimate does
+  is at most h |jump|; 4 is :data:`ERROR_ACCUMULATION`), taken with backward Euler (which
+  delivers the whole impulse in the step: BDF2 would deliver 2/3 of it and the rest over the
+  following steps, and a restarted BDF2 step 1.25 or 0.5 of it), accepted whatever the error estimate says (a jump is not smooth: its estimate does
   not shrink with h), and followed by a restart of the BDF history (the next estimate must not
   span the jump).
 
@@ -93,16 +94,16 @@ class StepPlanner:
         return stop
 
     def length(self, t, proposal, next_output):
-        """(h, stop): the length of the step from t given the adaptor's proposal (s), and the
-        stop it ends on (None if it ends short of the next stop)."""
+        """The length of the step from t (s) given the adaptor's proposal (s): onto the next
+        stop, half way to it, or the proposal (at most ``dt_max``)."""
         h = min(proposal, self.dt_max)
         stop, not_past = self.next_stop(t, next_output)
         left = stop - t
         if h * (1.0 + STRETCH) >= left and left <= self.dt_max:
-            return landing(t, stop, not_past), stop
+            return landing(t, stop, not_past)
         if 2.0 * h > left:
-            return 0.5 * left, None
-        return h, None
+            return 0.5 * left
+        return h
 
     def jump_inside(self, t, h):
         """Does the step from t of length h carry a speed jump (the test of the assembly's

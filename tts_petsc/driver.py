@@ -310,7 +310,7 @@ class Simulation:
         ts, state = self.ts, self.state
         t0 = ts.getTime()
         proposal = state.next_dt or self.scene.time.dt
-        h, stop = self.planner.length(t0, proposal, state.next_output)
+        h = self.planner.length(t0, proposal, state.next_output)
         self.U.copy(self._last_good)
         rejections, failures = ts.getStepRejections(), ts.getSNESFailures()
         self.in_step = True
@@ -343,7 +343,7 @@ class Simulation:
             self._last_good.copy(self.U)               # reject: back to the step's start
             ts.setTime(t0)
             ts.restartStep()
-            h, stop = 0.5 * h, None
+            h *= 0.5
             state.step_retries += 1
         self.in_step = False
         t = ts.getTime()
