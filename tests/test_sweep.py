@@ -25,7 +25,7 @@ from tts_petsc.physics.profiles import climber_path
 from tts_petsc.scene import parse_override, scene_from_dict
 from tts_petsc.sweep import SweepError, load_sweep
 from tts_petsc.sweep.spec import toml_value
-from test_faults import mpi_env, our_errors
+from test_faults import mpi_env, our_errors, small_disk  # noqa: F401 (a fixture)
 
 REPO = Path(__file__).resolve().parents[1]
 CASE2 = REPO / "runs" / "paper" / "case2_up.toml"
@@ -212,6 +212,7 @@ time.output = 10.0
 
 [[variants]]                      # 0: arrives at 150 s
 time.end = 300.0
+time.dt = 0.25
 climbers.0.distance = 150.0
 [[variants]]                      # 1: its own PETSc option
 time.end = 200.0
@@ -365,9 +366,10 @@ def test_sweep_on_two_ranks_matches_every_members_result_and_isolates_failures(t
     assert checked > 100
     remeshed, fallen, short = rows[names[6].name], rows[names[7].name], rows[names[3].name]
     assert int(remeshed["remesh_events"]) >= 1 and float(fallen["slack_time_s"]) == pytest.approx(10.0)
-    # The constant profile's abrupt stop at 150 s slackens the 250 m segment below the climber
-    # for an output (at 170 s); the smooth start-stop profile does not.
-    assert float(rows[names[0].name]["slack_time_s"]) == 10.0 and float(rows[names[2].name]["slack_time_s"]) == 0.0
+    # The constant profile's abrupt stop at 150 s slackens the segment below the climber for
+    # ~50 s (from 151.35 s at dt = 0.05 s; dt = 0.25 s resolves it, dt = 1 s leaves it at 0.05 N):
+    # several 10 s outputs; the smooth start-stop profile does not slacken it.
+    assert float(rows[names[0].name]["slack_time_s"]) >= 20.0 and float(rows[names[2].name]["slack_time_s"]) == 0.0
     assert short["residual_alpha_deg"] == "nan" and float(rows[names[0].name]["residual_alpha_deg"]) > 0
 
     # The same command again runs nothing and leaves every file as it was.
@@ -390,8 +392,9 @@ def test_interrupted_sweep_leaves_a_consistent_summary_and_resumes_only_the_miss
 scene = {q(CASE2)}
 [set]
 time.output = 10.0
+time.dt = 0.25                    # slow enough that the 9,800 s member still runs when the signal comes
 [grid]
-time.end = [9800.0, 6000.0, 300.0, 300.1, 300.2, 300.3]
+time.end = [9800.0, 6000.0, 300.0, 300.25, 300.5, 300.75]
 """)
     out = tmp_path / "out"
     proc = subprocess.Popen(sweep_command(sweep_file, "-o", out, ranks=2), stdout=subprocess.PIPE,
@@ -402,9 +405,10 @@ time.end = [9800.0, 6000.0, 300.0, 300.1, 300.2, 300.3]
     assert line.startswith("tts-petsc: [1/6]"), line + proc.stderr.read()
     # SIGTERM to the ranks themselves, as a batch system signals its tasks: signalling mpiexec
     # too lets Open MPI SIGKILL ranks that are still finishing (no message, flaky on a busy machine).
-    ranks = subprocess.run(["pgrep", "-f", "--", f"tts_petsc sweep {sweep_file}"], capture_output=True,
-                           text=True).stdout.split()
-    ranks = [int(pid) for pid in ranks if int(pid) != proc.pid]
+    # (the ranks are mpiexec's children; a process a rank forks would match the pattern too)
+    ranks = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "--", f"tts_petsc sweep {sweep_file}"],
+                           capture_output=True, text=True).stdout.split()
+    ranks = [int(pid) for pid in ranks]
     assert len(ranks) == 2, ranks
     for pid in ranks:
         os.kill(pid, signal.SIGTERM)
@@ -583,3 +587,85 @@ def test_sweep_files_figures_and_summaries_need_no_petsc():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "schedule needs petsc"
+
+
+# A sweep whose member's figures hook raises on world rank 0 only (a bug that one rank of a
+# group meets): rank 1 then waits for rank 0 inside the member.
+ONE_RANK_BUG = """
+import sys
+from mpi4py import MPI
+import tts_petsc.sweep.schedule as schedule
+from tts_petsc.sweep.figures import SweepFigures
+schedule.GROUP_ERROR_WAIT_SECONDS = float(sys.argv[1])
+original = SweepFigures.output
+def output(self, sim, frame):
+    if MPI.COMM_WORLD.rank == 0 and sim.state.time > 20.0 and sys.argv[2] in ("rank0", "both") \\
+            or MPI.COMM_WORLD.rank == 1 and sim.state.time > 20.0 and sys.argv[2] == "both":
+        raise RuntimeError("injected bug")
+    return original(self, sim, frame)
+SweepFigures.output = output
+from tts_petsc.cli import main
+main(sys.argv[3:])
+"""
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
+@pytest.mark.parametrize("where", ["rank0", "both"])
+def test_an_internal_error_on_one_rank_of_a_group_ends_the_job_instead_of_hanging(tmp_path, where):
+    """Groups of 2 ranks: a member whose run raises on rank 0 only leaves rank 1 waiting in a
+    collective, so the job ends (exit 3, one line naming the member) instead of hanging; when
+    both ranks raise, the member is recorded as failed and the sweep goes on (exit 3 too, a
+    member failed; the other member completes)."""
+    sweep_file = write(tmp_path / "bug.toml", f"""
+scene = {q(LIBRATION)}
+group_size = 2
+[set]
+time.end = 60.0
+[grid]
+initial.pitch_deg = [2.0, 4.0]
+""")
+    command = ["mpiexec", "-n", "2", sys.executable, "-c", ONE_RANK_BUG, "3", where,
+               "sweep", str(sweep_file), "-o", str(tmp_path / "out"), "--quiet"]
+    started = time.perf_counter()
+    done = run(command, timeout=120)
+    assert done.returncode == 3 or (where == "rank0" and done.returncode != 0), done.stderr[-2000:]
+    assert time.perf_counter() - started < 100
+    if where == "rank0":
+        assert "on rank 0 only" in done.stderr and "run the same command again" in done.stderr, done.stderr[-2000:]
+    else:
+        rows = summary_rows(tmp_path / "out")
+        assert sorted(r["status"] for r in rows.values()) == ["failed", "failed"]
+        assert all("injected bug" in r["reason"] for r in rows.values())
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
+def test_a_full_disk_fails_each_member_with_its_reason_and_keeps_a_summary(small_disk):
+    """4 members of 400 elements with an output every step on an 8 MiB disk, 2 ranks: each member
+    that meets the full disk is recorded as failed with "disk full", the committed outputs of
+    its result.h5 stay readable, the summary is written, and the job exits 3 with one line."""
+    sweep_file = write(small_disk.parent / "full.toml", f"""
+scene = {q(LIBRATION)}
+[set]
+time.output = 1.0
+tether.elements = 400
+[grid]
+initial.pitch_deg = [1.0, 2.0, 3.0, 4.0]
+""")
+    out = small_disk / "out"
+    done = run(sweep_command(sweep_file, "-o", out, "--quiet", ranks=2))
+    assert done.returncode == 3, done.stderr[-2000:]
+    errors = our_errors(done.stderr, 2)
+    assert len(errors) == 1 and "failed" in errors[0], done.stderr[-2000:]
+    rows = summary_rows(out)
+    assert len(rows) == 4
+    failed = [name for name, r in rows.items() if r["status"] == "failed"]
+    assert failed and all("disk full" in rows[name]["reason"] for name in failed), rows
+    for name in rows:
+        path = out / "members" / name / "result.h5"
+        if path.exists() and path.stat().st_size:
+            with open_result(path) as f:
+                if "time" in f:
+                    t = f["time"][()]
+                    assert np.all(np.diff(t) > 0) and np.all(np.isfinite(f["libration/alpha"][: len(t)]))

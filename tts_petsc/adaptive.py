@@ -108,7 +108,7 @@ class StepPlanner:
     def jump_inside(self, t, h):
         """Does the step from t of length h carry a speed jump (the test of the assembly's
         impulse, :func:`tts_petsc.physics.profiles.jump_in_step`)?"""
-        return any(jump_in_step(tj, side, t + h, h) for tj, _, side in self.jumps)
+        return any(jump_in_step(tj, side, t, t + h) for tj, _, side in self.jumps)
 
 
 def landing(t, stop, not_past=False):

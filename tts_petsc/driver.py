@@ -38,8 +38,9 @@ from .physics.frame import RotatingFrame
 from .physics.gravity import field_for, model_for
 from .result import Result
 from .run_state import RunState, output_due
-from .solver import (adaptive_defaults, bdf_order, create_ts, effective_options, remove_options,
-                     set_always_accept, set_bdf_order, error_tolerance_vector)
+from .scene import SceneError
+from .solver import (adaptive_defaults, bdf_order, create_ts, effective_options, error_tolerance_vector,
+                     remove_options, set_always_accept, set_bdf_order)
 
 
 #: Halvings of a time step whose Newton solve fails before the run gives up (dt / 1024).
@@ -104,6 +105,8 @@ class Simulation:
         self.run_options = dict(options or {})
         self.gravity = model_for(scene.gravity.model)
         self.field = field_for(scene.gravity, scene.orbit)
+        self.kernels = element_kernels(self.run_options.pop("tts_kernels", None))
+        self._check_memory(scene.tether.elements if run_state is None else run_state.nodes.count - 1)
         if run_state is None:
             nodes = build_nodes(scene)
             full, _, prescribed, omega, _ = initial_state(scene, nodes)
@@ -114,15 +117,36 @@ class Simulation:
         self.frame = RotatingFrame(self.gravity.frame_origin(scene.orbit), run_state.omega)
         self.pending_remesh = None
         self.last_dt = 0.0
+        #: the accepted sub-steps of the last step: (start s, end s, :meth:`climber_drive` at the
+        #: end), one unless a failed Newton solve made the step retry shorter
+        self.substeps = []
         self.in_step = False            #: a step is being computed (the state is not consistent)
         self.stop_requested = False     #: set (e.g. by a signal handler) to stop after this step
         self.ts = None
-        self.kernels = element_kernels(self.run_options.pop("tts_kernels", None))
         self._build(run_state.nodes, run_state.state, run_state.time)
         self.adaptive = scene.time.tolerance is not None     #: error-controlled steps
         self.planner = None
         if self.adaptive:
             self.planner = StepPlanner(scene, dt_max_of(self.options, scene))
+
+    def _check_memory(self, elements):
+        """Refuse (SceneError, on every rank) a run that will not fit in this machine's memory,
+        before anything is allocated (:mod:`tts_petsc.memory`)."""
+        from . import memory
+        mpi = self.comm.tompi4py()
+        on_node = memory.ranks_on_this_node(mpi)
+        reason = None
+        if self.comm.rank == 0:
+            try:
+                available = memory.environment_override()
+            except ValueError as error:
+                reason = str(error)
+            else:
+                reason = memory.refusal(elements, self.kernels, self.comm.size, on_node, available)
+        if self.comm.size > 1:
+            reason = mpi.bcast(reason, root=0)
+        if reason is not None:
+            raise SceneError(reason)
 
     # -- the discretisation --------------------------------------------------------------------
     def _prescribed(self, nodes):
@@ -253,6 +277,10 @@ class Simulation:
         target = min(t0 + dt, self.scene.time.end)          # the last step ends on time.end
         self.U.copy(self._last_good)
         t, halvings = t0, 0
+        self.substeps = []
+        one_step = self._multistep_across_jump(t0, target)
+        if one_step:
+            ts.setType("beuler")
         self.in_step = True
         while t < target - 1e-9 * dt:
             h = min(dt / 2 ** halvings, target - t)
@@ -278,9 +306,12 @@ class Simulation:
                 halvings += 1
                 self.state.step_retries += 1
                 continue
+            self.substeps.append((t, ts.getTime(), self.climber_drive() if self.scene.climbers else None))
             t = ts.getTime()
             self.U.copy(self._last_good)
         self.in_step = False
+        if one_step:
+            ts.setType(one_step)            # a fresh history: the next step restarts after the jump
         ts.setTimeStep(dt)
         norm = self.U.norm()
         if not np.isfinite(norm):
@@ -292,6 +323,20 @@ class Simulation:
         self.state.time = ts.getTime()
         self.last_dt = self.state.time - t0
         ts.monitor(ts.getStepNumber(), self.state.time, self.U)
+
+    def _multistep_across_jump(self, t0, t1):
+        """The TS type to return to ("bdf") if the step from t0 to t1 holds a climber's speed jump
+        and the integrator is BDF2, else None.  BDF2 differentiates across the jump (its history
+        holds the state before it): the energy right after the jump is off by a fixed fraction of
+        the impulse's work, decaying by ~3x a step, at any dt.  That step is taken by backward
+        Euler (one step: the impulse's work closes to O(h)) and BDF2 restarts after it."""
+        if self.ts.getType() != "bdf" or str(self.options.get("ts_bdf_order", "2")) == "1":
+            return None
+        from .physics.profiles import jump_in_step, velocity_jumps
+        for climber in self.scene.climbers:
+            if any(jump_in_step(tj, side, t0, t1) for tj, _, side in velocity_jumps(climber)):
+                return "bdf"
+        return None
 
     def local_tolerance(self, h):
         """The local error a step of length h (s) may make in a node position, m
@@ -369,6 +414,7 @@ class Simulation:
         state.next_dt = min(following, self.planner.dt_max)
         state.time = t
         self.last_dt = taken
+        self.substeps = [(t0, t, self.climber_drive() if self.scene.climbers else None)]
         ts.monitor(ts.getStepNumber(), t, self.U)
 
     def _stop_agreed(self):

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .layout import CLIMBER, X_DOFS
+from .physics.vectors import cross
 from .result import SERIES
 
 
@@ -105,48 +107,78 @@ class SolverStatistics(Hook):
 
 
 class DriveWork(Hook):
-    """Integrates the climbers' drive power sum_j lambda_j w_j over each step into
+    """Integrates the climbers' drive power sum_j lambda_j w_j over each (sub-)step into
     ``sim.state.drive_work``: the right-hand side of the energy balance dE/dt = sum_j lambda_j w_j.
 
-    Trapezoid, except for a climber whose speed jumps inside the step (a constant-speed profile
-    starting after a delay, or arriving): the step's drive force is then dominated by the
-    impulse spread over the step (:func:`tts_petsc.physics.profiles.impulse_acceleration`), whose
-    work is the impulse times the mean of the rates before and after the jump, so that step
-    counts h lambda_{n+1} (w_n + w_{n+1}) / 2.  (The trapezoid would weight the impulse by the
-    rate after the jump alone: zero at an arrival, and the balance would miss the energy the stop
-    takes out, without converging as dt -> 0.)
+    Trapezoid, except around a speed jump of a climber (a constant-speed profile starting after a
+    delay, or arriving).  The step from t0 to t1 = t0 + h that holds a jump at tj carries its
+    impulse J, spread over the step (:func:`tts_petsc.physics.profiles.impulse_acceleration`), so
+    its end force is lambda_{n+1} = J / h + F^+ (the regular drive force after the jump).  An
+    impulsive constraint does the work J (w^- + w^+) / 2 (the jump of the kinetic energy
+    (1/2) (v^+ - v^-) . M (v^+ + v^-), with M (v^+ - v^-) the impulse), and the regular force
+    F^- (p(tj) - p(t0)) + F^+ (p(t1) - p(tj)) over the step.  With F^- ~ lambda_n and
+    F^+ ~ lambda_{n+2} (the next step's end force, the first regular value after the jump):
 
-    The drive force at the end of a jump's step is that impulse's, not the force the next step
-    starts with: the next step takes its own end's force at both ends for that climber (its
-    left force is carried as NaN).  (Taking the impulse's force there added h lambda_{n+1} w / 2,
-    about m |jump| w / 2 whatever h, after a start with w != 0: the ~450 J of a delayed start at
-    10 m/s that did not shrink with dt.)"""
+        W = h (lambda_{n+1} - lambda_{n+2}) (w^- + w^+) / 2 + lambda_n (p(tj) - p(t0))
+            + lambda_{n+2} (p(t1) - p(tj)),
+
+    counted in two parts: what is known when the step is taken, and the lambda_{n+2} terms with
+    the next step, which counts its own work as lambda_{n+2} times the path's displacement (its
+    left end lambda_{n+1} is no point value of the force: the trapezoid there would count
+    h lambda_{n+1} w^+ / 2 = J w^+ / 2 once more, which is zero at an arrival but the whole
+    impulse's work at a delayed start, 450 J of 12 kJ at 10 m/s at every dt).  Each step's error
+    is O(h) in the force, so the balance closes at first order in dt whatever the jump's place in
+    the step.  A step retried in shorter sub-steps is integrated sub-step by sub-step."""
 
     def __init__(self):
-        self._jumps = None
+        self._jumps = self._climbers = None
 
     def start(self, sim):
         from .physics.profiles import velocity_jumps
-        self._jumps = [velocity_jumps(c) for c in sim.scene.climbers]
+        self._climbers = sim.scene.climbers
+        self._jumps = [velocity_jumps(c) for c in self._climbers]
 
     def step(self, sim):
-        from .physics.profiles import jump_in_step
         state = sim.state
-        right = sim.climber_drive()
-        left = state.drive_left.copy() if state.drive_left is not None else right.copy()
-        unknown = np.isnan(left[:, 0])                 # after a jump: this step's own end force
-        left[unknown, 0] = right[unknown, 0]
-        h, t = sim.last_dt, state.time
-        left_power, right_power = left[:, 0] * left[:, 1], right[:, 0] * right[:, 1]
-        work = 0.5 * h * (left_power.sum() + right_power.sum())
-        carried = right.copy()
-        for j, jumps in enumerate(self._jumps):
-            if any(jump_in_step(tj, side, t, h) for tj, _, side in jumps):
-                work += 0.5 * h * right[j, 0] * (left[j, 1] + right[j, 1]) \
-                    - 0.5 * h * (left_power[j] + right_power[j])
-                carried[j, 0] = np.nan
-        state.drive_work += work
-        state.drive_left = carried
+        if not self._jumps:
+            return
+        for t0, t1, right in sim.substeps:
+            state.drive_work += self._work(state, t0, t1, right)
+
+    def _work(self, state, t0, t1, right):
+        """The work (J) of the sub-step from t0 to t1 (s) whose end drive is ``right`` (q, 2: N,
+        m/s); sets ``state.drive_left`` to what the next sub-step starts from (a NaN force after a
+        jump) and ``state.drive_pending`` to the displacements (m) whose work waits for it."""
+        from .physics.profiles import climber_path, jump_in_step
+        h = t1 - t0
+        stored = state.drive_left
+        left = right if stored is None else stored
+        pending = np.zeros(len(self._climbers)) if state.drive_pending is None else state.drive_pending.copy()
+        ended = right.copy()
+        work = 0.0
+        for j, (climber, jumps) in enumerate(zip(self._climbers, self._jumps)):
+            force = right[j, 0]
+            inside = [tj for tj, _, side in jumps if jump_in_step(tj, side, t0, t1)]
+            if inside:
+                (p0, w0, _), (p1, w1, _) = climber_path(climber, t0), climber_path(climber, t1)
+                pj = climber_path(climber, min(inside))[0]
+                work += 0.5 * h * force * (w0 + w1)
+                pending[j] += (p1 - pj) - 0.5 * h * (w0 + w1)
+                if stored is None or np.isnan(left[j, 0]):
+                    pending[j] += pj - p0                # no force before the jump known: F^+
+                else:
+                    work += left[j, 0] * (pj - p0)
+                ended[j, 0] = np.nan
+                continue
+            if np.isnan(left[j, 0]):                       # the step after a jump
+                work += force * (climber_path(climber, t1)[0] - climber_path(climber, t0)[0])
+            else:
+                work += 0.5 * h * (left[j, 0] * left[j, 1] + force * right[j, 1])
+            work += force * pending[j]
+            pending[j] = 0.0
+        state.drive_left = ended
+        state.drive_pending = pending if np.any(pending) else None
+        return work
 
 
 class Progress(Hook):
@@ -175,12 +207,21 @@ class RemeshPlanner(Hook):
     """After each step, asks :func:`tts_petsc.remesh.plan` whether the mesh must be divided or
     merged next to a climber; the loop applies the action before the next step."""
 
+    def __init__(self):
+        self._rows_for = self._rows = None      # the node list, and the rows the plan reads
+
     def step(self, sim):
         from . import remesh
         if sim.at_end():
             return
-        # Lengths, w and kink distances are rotation-invariant: rotating-frame positions do.
-        sim.pending_remesh = remesh.plan(sim.state.nodes, sim.rotating_state(), sim.scene.remesh,
+        # Lengths, w and kink distances are rotation-invariant: rotating-frame positions do; and
+        # the plan reads the climbers' neighbourhoods only: those rows are gathered, not the tether.
+        nodes = sim.state.nodes
+        if self._rows_for is not nodes:
+            self._rows_for, self._rows = nodes, remesh.plan_rows(nodes)
+        rows = sim.mesh.gather_rows(sim.U, self._rows)
+        rows[:, X_DOFS] += sim.reference[self._rows]
+        sim.pending_remesh = remesh.plan(nodes, remesh.NodeRows(self._rows, rows), sim.scene.remesh,
                                          sim.scene.climbers)
 
 
@@ -216,21 +257,32 @@ class AccuracyWatch(Hook):
     """Warns (one line each, printed once and kept in ``result.warnings`` and ``result.h5``'s
     ``warnings`` attribute) when the run's own figures say its answer is poor:
 
-    * a step above 1/50 of the libration period (in orbit 2 pi / (sqrt(3) omega), the in-plane
-      pitch of a gravity-gradient-stabilised tether; under uniform gravity the pendulum
+    * ``time.dt`` above 1/50 of the libration period (in orbit 2 pi / (sqrt(3) omega), the
+      in-plane pitch of a gravity-gradient-stabilised tether; under uniform gravity the pendulum
       2 pi sqrt(L / g)): implicit steps damp and slow the libration (Case 2 at dt = 100 s keeps
       half its amplitude);
-    * a step above half the transverse period 2 l / c of the shortest taut segment
+    * ``time.dt`` above half the transverse period 2 l / c of the shortest taut segment
       (c = sqrt(T / rho A), the wave speed of NOTES): its oscillation is not resolved, and the
       implicit step damps it;
-    * the energy balance residual |E - E0 - W| above :attr:`ENERGY_FRACTION` of the energy
-      scale (the largest |W| and |E - E0| so far), once it is above the round-off of the total
-      energy (1e-12 of it); not with a prescribed body that moves (in orbit), whose constraint
-      does work.
+    * a climber whirling about the satellite its path ends next to (:meth:`_whirl`): the
+      segment between them is reeled in while the centripetal force of the climber's motion
+      about the satellite carries most of its tension, so their relative angular momentum h is
+      kept (a central force) and reeling to the path's end r_e spins the climber up to h / r_e,
+      with tension m h^2 / r_e^3 and a revolution in 2 pi r_e^2 / h; warned when that period is
+      under 2 ``time.dt`` (no step the run could take follows it);
+    * at the end of the run, the largest energy balance residual |E - E0 - W| above
+      :attr:`ENERGY_FRACTION` of the energy exchanged (the largest |W| and change of the
+      kinetic, strain and gravity energies: not |E - E0|, which is the residual itself when
+      nothing drives the tether), and above the round-off of the total energy (1e-12 of it); not
+      with a prescribed body that moves (in orbit), whose constraint does work.  Judged on the
+      whole run: a start-up transient (BDF2's first steps damp what the initial state excites)
+      is small against what a long run exchanges, a dissipating integrator's residual grows with
+      it.  A restarted run measures the changes from its first output and counts the residual it
+      starts with as exchanged (it was judged before).
 
     The step is ``time.dt`` with fixed steps (checked at the start), and with error-controlled
     steps (``time.tolerance``) the steps taken: each one for the libration, the longest since the
-    last output for the transverse period."""
+    last output for the transverse period and the whirl."""
 
     LIBRATION_STEPS = 50
     ENERGY_FRACTION = 0.01
@@ -239,6 +291,8 @@ class AccuracyWatch(Hook):
         self.warnings = []
         self._said = set()
         self._scale = 0.0
+        self._forms_initial = None      # kinetic, strain and gravity energies at the first output, J
+        self._residual = (0.0, 0.0, 0.0)  # largest balance residual, J: (residual, time s, round-off floor J)
         self._period = self._what = None
         self._longest = 0.0            # the longest step since the last output, s (adaptive)
 
@@ -280,6 +334,7 @@ class AccuracyWatch(Hook):
             step = sim.scene.time.dt
         if frame is None:
             return
+        self._whirl(sim, frame, step)
         tension = frame["tether/element_tension"]
         lengths = np.diff(frame["tether/material_coordinate"])
         taut = tension > 0.0
@@ -298,20 +353,67 @@ class AccuracyWatch(Hook):
                           f"steps damp that oscillation instead of following it{why}")
         if sim.prescribed_body_moves() or sim.state.energy_initial is None:
             return
-        change = abs(frame["energy/total"] - sim.state.energy_initial)
-        work = abs(frame["energy/drive_work"])
-        self._scale = max(self._scale, change, work)
+        forms = np.array([frame["energy/kinetic"], frame["energy/strain"], frame["energy/gravity"]], dtype=float)
         residual = abs(frame["energy/total"] - sim.state.energy_initial - frame["energy/drive_work"])
-        floor = 1e-12 * abs(frame["energy/total"])
-        if residual > max(self.ENERGY_FRACTION * self._scale, floor):
-            fix = "a smaller time.tolerance reduces it" if sim.adaptive else \
-                "a smaller time.dt or -ts_type bdf -ts_bdf_order 2 reduces it"
-            self.warn(sim, "energy", f"at t = {sim.state.time:g} s the energy balance is off by "
-                      f"{residual:.3g} J, over {100 * self.ENERGY_FRACTION:g} % of the energy exchanged "
-                      f"({self._scale:.3g} J): the integrator dissipates or the steps are too long; "
-                      f"{fix}")
+        if self._forms_initial is None:
+            self._forms_initial = forms
+            if sim.state.outputs > 0:                    # a restart: judged before it
+                self._scale = residual / self.ENERGY_FRACTION
+        change = float(np.abs(forms - self._forms_initial).max())
+        self._scale = max(self._scale, change, abs(frame["energy/drive_work"]))
+        if residual > self._residual[0]:
+            self._residual = (residual, sim.state.time, 1e-12 * abs(frame["energy/total"]))
+
+    def _whirl(self, sim, frame, step):
+        """The whirl warning (class doc), for each moving climber whose node ahead is a satellite,
+        against steps of ``step`` s.  h = |d x v| with d, v the climber's inertial position and
+        velocity relative to the satellite; m the reduced mass (the climber's own with a ``fixed``
+        satellite)."""
+        from .physics.profiles import climber_path
+        if "whirl" in self._said:
+            return
+        nodes, scene, t = sim.state.nodes, sim.scene, sim.state.time
+        X, V = frame["tether/position_inertial"], frame["tether/velocity_inertial"]
+        tension = frame["tether/element_tension"]
+        mass = sim.problem.node_mass
+        last = nodes.count - 1
+        for i in np.flatnonzero(nodes.kind == CLIMBER):
+            climber = scene.climbers[nodes.climber[i]]
+            s = i - 1 if climber.sign < 0 else i + 1
+            if s not in (0, last) or climber_path(climber, t)[1] == 0.0:
+                continue
+            body = scene.main if s == 0 else scene.sub
+            m = mass[i] if body.fixed else mass[i] * mass[s] / (mass[i] + mass[s])
+            d, v = X[i] - X[s], V[i] - V[s]
+            r = float(np.linalg.norm(d))
+            h = float(np.linalg.norm(cross(d, v)))
+            T = float(tension[min(i, s)])
+            centripetal = m * (h / r) ** 2 / r
+            r_end = abs(climber.end - nodes.material[s])
+            period = 2.0 * np.pi * r_end ** 2 / max(h, 1e-300)
+            if T > 0.0 and centripetal > 0.5 * T and period < 2.0 * step:
+                which = "main" if s == 0 else "sub"
+                self.warn(sim, "whirl", f"at t = {t:g} s climber {nodes.climber[i]} whirls about the {which} "
+                          f"satellite, {r:.4g} m from it at {h / r:.3g} m/s across the line (centripetal force "
+                          f"{centripetal:.3g} N of the {T:.3g} N tension): reeled in to its path's end "
+                          f"{r_end:.3g} m from it with its angular momentum about it (h = {h:.4g} m^2/s, kept by a "
+                          f"central force) it would turn at {h / r_end:.3g} m/s under {m * h ** 2 / r_end ** 3:.3g} N, "
+                          f"a revolution in {period:.3g} s, which no time.dt follows; end the path farther from "
+                          f"the satellite or move the climber slower")
+                return
 
     def finish(self, sim, result):
+        residual, time, floor = self._residual
+        if residual > max(self.ENERGY_FRACTION * self._scale, floor):
+            hint = ("the unresolved whirl warned about above; a smaller time.dt makes the drive work larger, "
+                    "not the balance better") if "whirl" in self._said else (
+                    "the integrator dissipates or the steps are too long; a smaller time.tolerance reduces it"
+                    if sim.adaptive else
+                    "the integrator dissipates or the steps are too long; a smaller time.dt or "
+                    "-ts_type bdf -ts_bdf_order 2 reduces it")
+            self.warn(sim, "energy", f"the energy balance is off by up to {residual:.3g} J (at t = {time:g} s), "
+                      f"over {100 * self.ENERGY_FRACTION:g} % of the energy exchanged ({self._scale:.3g} J): "
+                      f"{hint}")
         result.warnings = list(self.warnings)
 
 
