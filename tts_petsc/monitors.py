@@ -197,7 +197,8 @@ class Progress(Hook):
             return
         self._last = now
         s, end = sim.state, sim.scene.time.end
-        sim.print(f"  t = {s.time:10.2f} s / {end:g} s ({100 * s.time / end:5.1f} %), step {s.steps}, "
+        step = f" (dt {sim.last_dt:.3g} s, {s.step_rejections} rejected)" if sim.adaptive else ""
+        sim.print(f"  t = {s.time:10.2f} s / {end:g} s ({100 * s.time / end:5.1f} %), step {s.steps}{step}, "
                   f"{s.nodes.count - 1} elements, {len(s.remesh_events)} remesh events, "
                   f"{now - self._start:7.1f} s wall")
 
@@ -277,7 +278,11 @@ class AccuracyWatch(Hook):
       whole run: a start-up transient (BDF2's first steps damp what the initial state excites)
       is small against what a long run exchanges, a dissipating integrator's residual grows with
       it.  A restarted run measures the changes from its first output and counts the residual it
-      starts with as exchanged (it was judged before)."""
+      starts with as exchanged (it was judged before).
+
+    The step is ``time.dt`` with fixed steps (checked at the start), and with error-controlled
+    steps (``time.tolerance``) the steps taken: each one for the libration, the longest since the
+    last output for the transverse period and the whirl."""
 
     LIBRATION_STEPS = 50
     ENERGY_FRACTION = 0.01
@@ -288,6 +293,8 @@ class AccuracyWatch(Hook):
         self._scale = 0.0
         self._forms_initial = None      # kinetic, strain and gravity energies at the first output, J
         self._residual = (0.0, 0.0, 0.0)  # largest balance residual, J: (residual, time s, round-off floor J)
+        self._period = self._what = None
+        self._longest = 0.0            # the longest step since the last output, s (adaptive)
 
     def warn(self, sim, kind, text):
         if kind in self._said:
@@ -299,20 +306,35 @@ class AccuracyWatch(Hook):
     def start(self, sim):
         scene = sim.scene
         if sim.gravity.orbiting:
-            period = 2.0 * np.pi / (np.sqrt(3.0) * sim.state.omega)
-            what = "the in-plane libration period 2 pi / (sqrt(3) omega)"
+            self._period = 2.0 * np.pi / (np.sqrt(3.0) * sim.state.omega)
+            self._what = "the in-plane libration period 2 pi / (sqrt(3) omega)"
         else:
-            period = 2.0 * np.pi * np.sqrt(scene.tether.length / max(scene.gravity.g, 1e-30))
-            what = "the pendulum period 2 pi sqrt(L / g)"
-        if scene.time.dt > period / self.LIBRATION_STEPS:
+            self._period = 2.0 * np.pi * np.sqrt(scene.tether.length / max(scene.gravity.g, 1e-30))
+            self._what = "the pendulum period 2 pi sqrt(L / g)"
+        limit = self._period / self.LIBRATION_STEPS
+        if not sim.adaptive and scene.time.dt > limit:
             self.warn(sim, "libration", f"time.dt = {scene.time.dt:g} s is above 1/{self.LIBRATION_STEPS} of "
-                      f"{what} = {period:.4g} s: the implicit steps damp and slow the libration; "
-                      f"time.dt <= {period / self.LIBRATION_STEPS:.3g} s resolves it")
+                      f"{self._what} = {self._period:.4g} s: the implicit steps damp and slow the libration; "
+                      f"time.dt <= {limit:.3g} s resolves it")
+
+    def step(self, sim):
+        if not sim.adaptive:
+            return
+        self._longest = max(self._longest, sim.last_dt)
+        limit = self._period / self.LIBRATION_STEPS
+        if sim.last_dt > limit:
+            self.warn(sim, "libration", f"at t = {sim.state.time:g} s a step of {sim.last_dt:.4g} s is above "
+                      f"1/{self.LIBRATION_STEPS} of {self._what} = {self._period:.4g} s: the implicit steps "
+                      f"damp and slow the libration; time.dt_max <= {limit:.3g} s resolves it")
 
     def output(self, sim, frame):
+        if sim.adaptive:
+            step, self._longest = self._longest, 0.0
+        else:
+            step = sim.scene.time.dt
         if frame is None:
             return
-        self._whirl(sim, frame)
+        self._whirl(sim, frame, step)
         tension = frame["tether/element_tension"]
         lengths = np.diff(frame["tether/material_coordinate"])
         taut = tension > 0.0
@@ -320,11 +342,15 @@ class AccuracyWatch(Hook):
             mu_l = sim.scene.tether.linear_density
             periods = 2.0 * lengths[taut] * np.sqrt(mu_l / tension[taut])
             k = int(np.argmin(periods))
-            if sim.scene.time.dt > 0.5 * periods[k]:
+            if step > 0.5 * periods[k]:
+                what = f"2 time.dt = {2 * step:g} s" if not sim.adaptive else \
+                    f"twice the longest step since the last output, {2 * step:.3g} s"
+                why = "" if not sim.adaptive else \
+                    " (the error estimate found its amplitude within time.tolerance; a smaller one follows it)"
                 self.warn(sim, "transverse", f"at t = {sim.state.time:g} s the shortest taut segment "
                           f"({lengths[taut][k]:.4g} m at {tension[taut][k]:.4g} N) oscillates with a period of "
-                          f"{periods[k]:.3g} s, under 2 time.dt = {2 * sim.scene.time.dt:g} s: the implicit "
-                          f"steps damp that oscillation instead of following it")
+                          f"{periods[k]:.3g} s, under {what}: the implicit "
+                          f"steps damp that oscillation instead of following it{why}")
         if sim.prescribed_body_moves() or sim.state.energy_initial is None:
             return
         forms = np.array([frame["energy/kinetic"], frame["energy/strain"], frame["energy/gravity"]], dtype=float)
@@ -338,10 +364,11 @@ class AccuracyWatch(Hook):
         if residual > self._residual[0]:
             self._residual = (residual, sim.state.time, 1e-12 * abs(frame["energy/total"]))
 
-    def _whirl(self, sim, frame):
-        """The whirl warning (class doc), for each moving climber whose node ahead is a satellite.
-        h = |d x v| with d, v the climber's inertial position and velocity relative to the
-        satellite; m the reduced mass (the climber's own with a ``fixed`` satellite)."""
+    def _whirl(self, sim, frame, step):
+        """The whirl warning (class doc), for each moving climber whose node ahead is a satellite,
+        against steps of ``step`` s.  h = |d x v| with d, v the climber's inertial position and
+        velocity relative to the satellite; m the reduced mass (the climber's own with a ``fixed``
+        satellite)."""
         from .physics.profiles import climber_path
         if "whirl" in self._said:
             return
@@ -364,7 +391,7 @@ class AccuracyWatch(Hook):
             centripetal = m * (h / r) ** 2 / r
             r_end = abs(climber.end - nodes.material[s])
             period = 2.0 * np.pi * r_end ** 2 / max(h, 1e-300)
-            if T > 0.0 and centripetal > 0.5 * T and period < 2.0 * scene.time.dt:
+            if T > 0.0 and centripetal > 0.5 * T and period < 2.0 * step:
                 which = "main" if s == 0 else "sub"
                 self.warn(sim, "whirl", f"at t = {t:g} s climber {nodes.climber[i]} whirls about the {which} "
                           f"satellite, {r:.4g} m from it at {h / r:.3g} m/s across the line (centripetal force "
@@ -380,6 +407,8 @@ class AccuracyWatch(Hook):
         if residual > max(self.ENERGY_FRACTION * self._scale, floor):
             hint = ("the unresolved whirl warned about above; a smaller time.dt makes the drive work larger, "
                     "not the balance better") if "whirl" in self._said else (
+                    "the integrator dissipates or the steps are too long; a smaller time.tolerance reduces it"
+                    if sim.adaptive else
                     "the integrator dissipates or the steps are too long; a smaller time.dt or "
                     "-ts_type bdf -ts_bdf_order 2 reduces it")
             self.warn(sim, "energy", f"the energy balance is off by up to {residual:.3g} J (at t = {time:g} s), "
