@@ -31,8 +31,9 @@ def test_existing_result_is_not_overwritten_without_force(tmp_path):
 
 def test_sigterm_leaves_readable_outputs(tmp_path):
     out = tmp_path / "run"
-    # Outputs every step, flushed at least every 5 s of wall time.
-    proc = subprocess.Popen(command(out, "time.output=1"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    # An output every second, flushed at least every 5 s of wall time; 196,000 steps of 0.05 s, so
+    # that the run (~25 s) still goes on when the signal comes at 8 s.
+    proc = subprocess.Popen(command(out, "time.output=1", "time.dt=0.05"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     time.sleep(8.0)
     assert proc.poll() is None, "the run ended before it could be interrupted"
