@@ -120,6 +120,9 @@ class Simulation:
         #: the accepted sub-steps of the last step: (start s, end s, :meth:`climber_drive` at the
         #: end), one unless a failed Newton solve made the step retry shorter
         self.substeps = []
+        from .physics.profiles import velocity_jumps
+        #: (time s, side) of every climber's speed jump (constant-speed starts and arrivals)
+        self._speed_jumps = [(tj, side) for c in scene.climbers for tj, _, side in velocity_jumps(c)]
         self.in_step = False            #: a step is being computed (the state is not consistent)
         self.stop_requested = False     #: set (e.g. by a signal handler) to stop after this step
         self.ts = None
@@ -330,12 +333,13 @@ class Simulation:
         holds the state before it): the energy right after the jump is off by a fixed fraction of
         the impulse's work, decaying by ~3x a step, at any dt.  That step is taken by backward
         Euler (one step: the impulse's work closes to O(h)) and BDF2 restarts after it."""
+        if not self._speed_jumps:
+            return None
         if self.ts.getType() != "bdf" or str(self.options.get("ts_bdf_order", "2")) == "1":
             return None
-        from .physics.profiles import jump_in_step, velocity_jumps
-        for climber in self.scene.climbers:
-            if any(jump_in_step(tj, side, t0, t1) for tj, _, side in velocity_jumps(climber)):
-                return "bdf"
+        from .physics.profiles import jump_in_step
+        if any(jump_in_step(tj, side, t0, t1) for tj, side in self._speed_jumps):
+            return "bdf"
         return None
 
     def local_tolerance(self, h):

@@ -137,6 +137,7 @@ class DriveWork(Hook):
         from .physics.profiles import velocity_jumps
         self._climbers = sim.scene.climbers
         self._jumps = [velocity_jumps(c) for c in self._climbers]
+        self._all_jumps = [(tj, side) for jumps in self._jumps for tj, _, side in jumps]
 
     def step(self, sim):
         state = sim.state
@@ -152,6 +153,11 @@ class DriveWork(Hook):
         from .physics.profiles import climber_path, jump_in_step
         h = t1 - t0
         stored = state.drive_left
+        if stored is not None and state.drive_pending is None and not np.isnan(stored[:, 0]).any() \
+                and not any(jump_in_step(tj, side, t0, t1) for tj, side in self._all_jumps):
+            # The common step (no jump in it or just before it): the trapezoid of the loop below.
+            state.drive_left = right.copy()
+            return float((0.5 * h * (stored[:, 0] * stored[:, 1] + right[:, 0] * right[:, 1])).sum())
         left = right if stored is None else stored
         pending = np.zeros(len(self._climbers)) if state.drive_pending is None else state.drive_pending.copy()
         ended = right.copy()
