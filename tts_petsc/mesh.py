@@ -270,17 +270,28 @@ class TetherMesh:
             full[ids] = rows
         return full
 
-    def gather_rows(self, vec, nodes):
-        """Rows ``nodes`` (global node indices) of a global vector as a (len(nodes), 9) array on
-        every rank (collective: one allreduce of these rows only)."""
+    def owned_rows(self, nodes):
+        """(mine, rows): which of the global node indices ``nodes`` this rank owns, and their rows
+        in the vector's array (for :meth:`gather_rows`; compute once per node set)."""
         if self._owned_order is None:
             self._owned_order = np.argsort(self.owned_nodes)
             self._owned_sorted = self.owned_nodes[self._owned_order]
+        if not len(self._owned_sorted):
+            return np.zeros(len(nodes), bool), np.zeros(0, np.int64)
+        k = np.minimum(np.searchsorted(self._owned_sorted, nodes), len(self._owned_sorted) - 1)
+        mine = self._owned_sorted[k] == nodes
+        return mine, self._owned_order[k[mine]]
+
+    def gather_rows(self, vec, nodes, owned=None):
+        """Rows ``nodes`` (global node indices) of a global vector as a (len(nodes), 9) array on
+        every rank (collective: one allreduce of these rows only); ``owned``: their
+        :meth:`owned_rows`, if known."""
+        mine, rows = self.owned_rows(nodes) if owned is None else owned
         arr = vec.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
-        k = np.minimum(np.searchsorted(self._owned_sorted, nodes), max(len(self._owned_sorted) - 1, 0))
-        mine = self._owned_sorted[k] == nodes if len(self._owned_sorted) else np.zeros(len(nodes), bool)
+        if self.comm.size == 1:
+            return arr[rows]
         out = np.zeros((len(nodes), DOFS_PER_NODE))
-        out[mine] = arr[self._owned_order[k[mine]]]
+        out[mine] = arr[rows]
         if self.comm.size > 1:                        # each row is owned by exactly one rank
             from mpi4py import MPI
             self.comm.tompi4py().Allreduce(MPI.IN_PLACE, out, op=MPI.SUM)

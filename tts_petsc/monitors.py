@@ -223,12 +223,15 @@ class RemeshPlanner(Hook):
         # Lengths, w and kink distances are rotation-invariant: rotating-frame positions do; and
         # the plan reads the climbers' neighbourhoods only: those rows are gathered, not the tether.
         nodes = sim.state.nodes
-        if self._rows_for is not nodes:
-            self._rows_for, self._rows = nodes, remesh.plan_rows(nodes)
-        rows = sim.mesh.gather_rows(sim.U, self._rows)
+        if self._rows_for is None or self._rows_for[0] is not nodes or self._rows_for[1] is not sim.mesh:
+            # a new mesh: a new node list, new owners
+            self._rows_for, self._rows = (nodes, sim.mesh), remesh.plan_rows(nodes)
+            self._positions = remesh.NodeRows.positions(self._rows)
+            self._owned = sim.mesh.owned_rows(self._rows)
+        rows = sim.mesh.gather_rows(sim.U, self._rows, self._owned)
         rows[:, X_DOFS] += sim.reference[self._rows]
-        sim.pending_remesh = remesh.plan(nodes, remesh.NodeRows(self._rows, rows), sim.scene.remesh,
-                                         sim.scene.climbers)
+        sim.pending_remesh = remesh.plan(nodes, remesh.NodeRows(self._rows, rows, self._positions),
+                                         sim.scene.remesh, sim.scene.climbers)
 
 
 class EnergyBalance(Hook):

@@ -23,13 +23,13 @@ L_s + L_min < L_max (with the paper's ratios), so the same node is never divided
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .layout import CLIMBER, NORMAL, P_DOF, V_DOFS, W_DOF, X_DOFS, NodeList, element_arrays
 from .physics import element as el
-from .physics.vectors import cross
 
 
 @dataclass(frozen=True)
@@ -56,16 +56,23 @@ class NodeRows:
     ``self[i, dofs]`` reads node i's dofs as the whole (n, 9) array would, and a node that is
     not held raises KeyError."""
 
-    def __init__(self, index, rows):
+    def __init__(self, index, rows, position=None):
         self.index = np.asarray(index)
         self.rows = rows
+        #: row of each node held (pass :meth:`positions` of the same index to reuse it)
+        self.position = self.positions(self.index) if position is None else position
+
+    @staticmethod
+    def positions(index) -> dict:
+        """{node: row} for the sorted node indices ``index``."""
+        return {int(node): k for k, node in enumerate(index)}
 
     def __getitem__(self, key):
         node, dofs = key
-        k = int(np.searchsorted(self.index, node))
-        if k >= len(self.index) or self.index[k] != node:
-            raise KeyError(f"node {node} is not among the rows held ({self.index.tolist()})")
-        return self.rows[k, dofs]
+        try:
+            return self.rows[self.position[node], dofs]
+        except KeyError:
+            raise KeyError(f"node {node} is not among the rows held ({self.index.tolist()})") from None
 
 
 def plan(nodes: NodeList, state, remesh, climbers):
@@ -96,9 +103,9 @@ def plan(nodes: NodeList, state, remesh, climbers):
 
 def kink_distance(X_prev, X_node, X_next):
     """Distance of X_node from the straight line through X_prev and X_next, m."""
-    d = X_next - X_prev
-    r = X_node - X_prev
-    return float(np.linalg.norm(cross(d, r)) / np.linalg.norm(d))
+    (d0, d1, d2), (r0, r1, r2) = (X_next - X_prev).tolist(), (X_node - X_prev).tolist()
+    c0, c1, c2 = d1 * r2 - d2 * r1, d2 * r0 - d0 * r2, d0 * r1 - d1 * r0     # d x r, on floats
+    return math.sqrt(c0 * c0 + c1 * c1 + c2 * c2) / math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
 def divide(nodes: NodeList, state, element: int, p_new: float):
