@@ -32,6 +32,13 @@ CASES = {
     "remesh_10": (REPO / "runs" / "paper" / "case2_up.toml",
                   ["time.end=1600", "time.output=10", "tether.elements=10", "remesh.standard_length=1000",
                    "remesh.max_length=1650", "remesh.min_length=490"]),
+    # A climber crossing the rank boundary: 5 m/s up over 7 km of a remeshed 10-element tether;
+    # its moving node is rank 1's until the divide at 1,111 s and rank 0's after it (measured
+    # with the mesh's owned nodes on 2 ranks), through 10 remesh events.
+    "remesh_crossing": (REPO / "runs" / "paper" / "case2_up.toml",
+                        ["time.end=1300", "time.output=10", "tether.elements=10", "climbers.0.speed=5.0",
+                         "climbers.0.distance=7000.0", "remesh.standard_length=1000", "remesh.max_length=1650",
+                         "remesh.min_length=490"]),
 }
 TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
 
