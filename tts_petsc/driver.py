@@ -297,11 +297,9 @@ class Simulation:
             if ts.getConvergedReason() < 0:
                 snes = ts.getSNES()
                 if halvings == MAX_HALVINGS:
-                    raise SolverError(
-                        f"time step from t = {t:.6g} s failed: TS {_reason_name(PETSc.TS.ConvergedReason, ts.getConvergedReason())}, "
-                        f"SNES {_reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())} after "
-                        f"{snes.getIterationNumber()} Newton iterations, also at dt = {h:.3g} s ({MAX_HALVINGS} "
-                        f"halvings); try a smaller time.dt, -snes_max_it 50, or -snes_monitor to see the residuals")
+                    raise self._step_failure(t, f" after {snes.getIterationNumber()} Newton iterations, also at dt = "
+                                                f"{h:.3g} s ({MAX_HALVINGS} halvings); try a smaller time.dt, "
+                                                f"-snes_max_it 50, or -snes_monitor to see the residuals")
                 ts.setConvergedReason(PETSc.TS.ConvergedReason.ITERATING)
                 self._last_good.copy(self.U)           # reject: back to the last accepted state
                 ts.setTime(t)
@@ -326,6 +324,14 @@ class Simulation:
         self.state.time = ts.getTime()
         self.last_dt = self.state.time - t0
         ts.monitor(ts.getStepNumber(), self.state.time, self.U)
+
+    def _step_failure(self, t, detail) -> SolverError:
+        """The error of a step from t (s) that cannot be completed: the TS and SNES reasons by
+        name, then ``detail`` (what was tried, and a hint)."""
+        ts = self.ts
+        return SolverError(f"time step from t = {t:.6g} s failed: TS "
+                           f"{_reason_name(PETSc.TS.ConvergedReason, ts.getConvergedReason())}, SNES "
+                           f"{_reason_name(PETSc.SNES.ConvergedReason, ts.getSNES().getConvergedReason())}{detail}")
 
     def _multistep_across_jump(self, t0, t1):
         """The TS type to return to ("bdf") if the step from t0 to t1 holds a climber's speed jump
@@ -382,12 +388,9 @@ class Simulation:
             if ts.getConvergedReason() >= 0:
                 break
             if halvings == MAX_HALVINGS:
-                snes = ts.getSNES()
-                raise SolverError(
-                    f"time step from t = {t0:.6g} s failed: TS {_reason_name(PETSc.TS.ConvergedReason, ts.getConvergedReason())}, "
-                    f"SNES {_reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())}, also from "
-                    f"dt = {h:.3g} s ({MAX_HALVINGS} halvings); try a larger time.tolerance, -ts_max_reject 50, "
-                    f"or -ts_adapt_monitor -snes_monitor to see the steps and residuals")
+                raise self._step_failure(t0, f", also from dt = {h:.3g} s ({MAX_HALVINGS} halvings); try a larger "
+                                             f"time.tolerance, -ts_max_reject 50, or -ts_adapt_monitor "
+                                             f"-snes_monitor to see the steps and residuals")
             ts.setConvergedReason(PETSc.TS.ConvergedReason.ITERATING)
             self._last_good.copy(self.U)               # reject: back to the step's start
             ts.setTime(t0)
