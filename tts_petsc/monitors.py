@@ -571,10 +571,14 @@ class OutputFiles(Hook):
                 writer.write_remesh(state.remesh_events)
                 writer.set(**attributes, warnings=json.dumps(result.warnings))
             else:                    # no new rows after a failed write: only the status, if it fits
+                from .io.results import check_free_space
+                # (a margin, not the attributes' few kB: another process, a sweep's other member,
+                # may be writing to the same disk; HDF5 that meets a full disk may crash on close)
+                check_free_space(writer.path, 0, "")
                 for key, value in attributes.items():
                     writer.file.attrs[key] = value
                 writer.file.flush()
-        except OSError:
+        except (OSError, RuntimeError):   # h5py reports some I/O failures as RuntimeError
             pass          # the disk is full or failing: what was committed stays, and was said
         finally:
             try:
@@ -583,7 +587,7 @@ class OutputFiles(Hook):
                 pass
             try:
                 self.xdmf.close(commit=self._failure is None)     # nothing new after a failed write
-            except OSError:
+            except (OSError, RuntimeError):
                 pass
 
 

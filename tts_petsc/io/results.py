@@ -38,8 +38,21 @@ RAGGED_ELEMENT = ("tether/element_tension", "tether/element_strain")
 OFFSETS = ("tether/node_offset", "tether/element_offset")
 STEP_FIELDS = ("time", "dt", "newton_iterations", "linear_iterations", "converged_reason", "wall_time")
 REMESH_NUMBERS = ("time", "material_coordinate", "energy_before", "energy_after", "nodes_after")
-#: Free space kept beyond a batch's size, bytes.
-SPACE_MARGIN = 1 << 20
+#: Free space kept beyond a batch's size, bytes, for each process that may be writing to the
+#: same disk at the same time (:func:`set_concurrent_writers`).
+SPACE_MARGIN = 2 << 20
+_concurrent_writers = 1
+
+
+def set_concurrent_writers(count: int) -> None:
+    """Declare that ``count`` processes may write outputs to the same disk at once (a sweep's
+    groups): each then keeps ``count`` times :data:`SPACE_MARGIN` free beyond its own batch.
+    Every writer checks the free space before a batch of at most ~1 MiB (:data:`FLUSH_BYTES`;
+    one output at a time when an output is larger), so, all of them checking at once, what they
+    write together stays below that margin and no write meets a full disk halfway (where HDF5
+    may crash on close) as long as the outputs are under ~1 MiB."""
+    global _concurrent_writers
+    _concurrent_writers = max(1, int(count))
 #: A batch is written once it holds this many bytes (besides ``flush_every`` and
 #: ``flush_seconds``): the free-space check then asks for little more than it needs.
 FLUSH_BYTES = 1 << 20
@@ -87,7 +100,7 @@ def check_free_space(path, nbytes, kept: str) -> None:
     :data:`SPACE_MARGIN` free: HDF5 that hits a full disk mid-write leaves dirty metadata that it
     cannot flush (and may crash on close), so a write must not start without room. ``kept``
     says what stays intact."""
-    need = nbytes + SPACE_MARGIN
+    need = nbytes + SPACE_MARGIN * _concurrent_writers
     try:
         stat = os.statvfs(os.path.dirname(os.path.abspath(path)))
     except OSError:

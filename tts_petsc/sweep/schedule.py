@@ -287,6 +287,8 @@ class SweepRun:
     def run(self):
         """Run the members (every rank); returns (exit code, message) on every rank: 0 all
         completed, 3 a member failed, 4 the summary could not be written, 130 interrupted."""
+        from ..io.results import set_concurrent_writers
+        set_concurrent_writers(self.world.size // self.group_size)    # one writer a group, at once
         if self.world.rank == 0:
             while True:
                 self.serve()
