@@ -78,13 +78,18 @@ def _targets(vert_i, vert_f, v, paths):
 
 
 @_jit
-def _gather(u, ud, oa, ob, dO, zdd_a, zdd_b):
-    """q, v, a (8-tuples) of an element from the state arrays (TetherProblem.element_arrays)."""
-    qk = (u[oa], u[oa + 1], u[oa + 2], u[ob] + dO[0], u[ob + 1] + dO[1], u[ob + 2] + dO[2],
+def _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud):
+    """Element k's vertices va, vb, their dof offsets oa, ob, its q, v, a (8-tuples, as
+    TetherProblem.element_arrays) from the state arrays, and its reference origin O_a."""
+    va, vb = cells[k, 0], cells[k, 1]
+    oa, ob = vert_i[va, VI_DOF], vert_i[vb, VI_DOF]
+    zdd_a = _targets(vert_i, vert_f, va, paths)[2]
+    zdd_b = _targets(vert_i, vert_f, vb, paths)[2]
+    qk = (u[oa], u[oa + 1], u[oa + 2], u[ob] + cell_f[k, 3], u[ob + 1] + cell_f[k, 4], u[ob + 2] + cell_f[k, 5],
           u[oa + P_DOF], u[ob + P_DOF])
     vk = (u[oa + 3], u[oa + 4], u[oa + 5], u[ob + 3], u[ob + 4], u[ob + 5], u[oa + W_DOF], u[ob + W_DOF])
     ak = (ud[oa + 3], ud[oa + 4], ud[oa + 5], ud[ob + 3], ud[ob + 4], ud[ob + 5], zdd_a, zdd_b)
-    return qk, vk, ak
+    return va, vb, oa, ob, qk, vk, ak, (cell_f[k, 0], cell_f[k, 1], cell_f[k, 2])
 
 
 @_jit
@@ -137,12 +142,7 @@ def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, cli
     H4 = np.empty((4, 4))
     f[:] = 0.0
     for k in range(cells.shape[0]):
-        va, vb = cells[k, 0], cells[k, 1]
-        oa, ob = vert_i[va, VI_DOF], vert_i[vb, VI_DOF]
-        zdd_a = _targets(vert_i, vert_f, va, paths)[2]
-        zdd_b = _targets(vert_i, vert_f, vb, paths)[2]
-        qk, vk, ak = _gather(u, ud, oa, ob, (cell_f[k, 3], cell_f[k, 4], cell_f[k, 5]), zdd_a, zdd_b)
-        Oak = (cell_f[k, 0], cell_f[k, 1], cell_f[k, 2])
+        va, vb, oa, ob, qk, vk, ak, Oak = _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud)
         ck.element_terms(qk, vk, ak, Oak, params, W, False, fe, dummy, dummy, dummy, 0, JI, H4)
         if vert_i[va, VI_PRESCRIBED] < 0:
             for i in range(3):
@@ -208,12 +208,7 @@ def jacobian_pass(u, ud, vals, t, t0, h, shift, cells, cell_f, vert_i, vert_f, p
     H4 = np.empty((4, 4))
     vals[:] = 0.0
     for k in range(nc):
-        va, vb = cells[k, 0], cells[k, 1]
-        oa, ob = vert_i[va, VI_DOF], vert_i[vb, VI_DOF]
-        zdd_a = _targets(vert_i, vert_f, va, paths)[2]
-        zdd_b = _targets(vert_i, vert_f, vb, paths)[2]
-        qk, vk, ak = _gather(u, ud, oa, ob, (cell_f[k, 3], cell_f[k, 4], cell_f[k, 5]), zdd_a, zdd_b)
-        Oak = (cell_f[k, 0], cell_f[k, 1], cell_f[k, 2])
+        va, vb, oa, ob, qk, vk, ak, Oak = _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud)
         ck.element_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, JI, H4)
         fixed_a = vert_i[va, VI_PRESCRIBED] >= 0
         fixed_b = vert_i[vb, VI_PRESCRIBED] >= 0

@@ -290,11 +290,10 @@ class TetherMesh:
         arr = vec.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)
         if self.comm.size == 1:
             return arr[rows]
+        from mpi4py import MPI
         out = np.zeros((len(nodes), DOFS_PER_NODE))
         out[mine] = arr[rows]
-        if self.comm.size > 1:                        # each row is owned by exactly one rank
-            from mpi4py import MPI
-            self.comm.tompi4py().Allreduce(MPI.IN_PLACE, out, op=MPI.SUM)
+        self.comm.tompi4py().Allreduce(MPI.IN_PLACE, out, op=MPI.SUM)    # each row has one owner
         return out
 
     def scatter(self, full, vec):
