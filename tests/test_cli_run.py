@@ -4,10 +4,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 import xml.etree.ElementTree as ET
 
 import h5py
+
+from events import wait_for_outputs
 
 
 def command(out, *extra):
@@ -31,12 +32,11 @@ def test_existing_result_is_not_overwritten_without_force(tmp_path):
 
 def test_sigterm_leaves_readable_outputs(tmp_path):
     out = tmp_path / "run"
-    # An output every second, flushed at least every 5 s of wall time; 196,000 steps of 0.05 s, so
-    # that the run (~25 s) still goes on when the signal comes at 8 s.
+    # An output every second, committed in batches; 196,000 steps of 0.05 s.  The signal comes
+    # once more than ten outputs are committed (so the run is well past its set-up).
     proc = subprocess.Popen(command(out, "time.output=1", "time.dt=0.05"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
-    time.sleep(8.0)
-    assert proc.poll() is None, "the run ended before it could be interrupted"
+    wait_for_outputs(out / "result.h5", proc, outputs=11)
     os.killpg(proc.pid, signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr

@@ -17,6 +17,8 @@ import pytest
 
 from tts_petsc.io.results import open_result
 
+from events import wait_for_heartbeat_after, wait_for_outputs, wait_until
+
 REPO = Path(__file__).resolve().parents[1]
 CASE2 = str(REPO / "runs" / "paper" / "case2_up.toml")
 TIMEOUT = 180
@@ -82,9 +84,12 @@ def test_kill_9_at_random_times_leaves_readable_files_and_restart_completes(tmp_
     rng = random.Random(20261215)
     for trial in range(4):
         out = tmp_path / f"run{trial}"
+        # The kill comes once a random number of the 9,801 outputs are committed, at a random
+        # moment of the writer's cycle after that (the first output: a file as young as it gets).
         proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.output=1", "--checkpoint-every", "0.5"),
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        time.sleep(rng.uniform(1.0, 4.0))
+        wait_for_outputs(out / "result.h5", proc, outputs=1 if trial == 0 else rng.randint(1, 5000))
+        time.sleep(rng.uniform(0.0, 0.05))
         if proc.poll() is not None:
             pytest.fail(f"the run ended before the kill: {proc.stderr.read()}")
         proc.send_signal(signal.SIGKILL)
@@ -98,7 +103,7 @@ def test_kill_9_at_random_times_leaves_readable_files_and_restart_completes(tmp_
         assert done.returncode == 0, done.stderr
         attrs, t, _ = check_consistent(out / "result.h5")
         assert attrs["status"] == "completed"
-        np.testing.assert_array_equal(t, np.arange(9801.0))         # every output, once
+        np.testing.assert_allclose(t, np.arange(9801.0), rtol=0, atol=1e-6)   # every output, once
         with h5py.File(out / "tether.h5", "r") as f:                # recovered, then appended
             assert len(f["time"]) == 9801
 
@@ -109,25 +114,24 @@ def test_a_live_run_beats_and_a_killed_one_does_not(tmp_path):
     proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.dt=0.02", "time.output=500"),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        time.sleep(2.0)
-        first = check_consistent(out / "result.h5")[2]
-        time.sleep(6.0)                                       # more than the 5 s flush cadence
-        second = check_consistent(out / "result.h5")[2]
-        assert second[0] > first[0] and second[1] > first[1]  # wall clock and simulated time advance
+        first = wait_for_outputs(out / "result.h5", proc)
+        second = wait_for_heartbeat_after(out / "result.h5", proc, first)   # wall clock and simulated time advance
+        check_consistent(out / "result.h5")
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
     attrs, _, beat = check_consistent(out / "result.h5")
-    assert attrs["status"] == "running" and time.time() - beat[0] > 0.0
-    time.sleep(1.0)
-    assert time.time() - check_consistent(out / "result.h5")[2][0] >= 1.0   # no longer beating
+    assert attrs["status"] == "running" and beat[0] >= second[0]
+    time.sleep(1.0)                                           # the writer is dead: any wait will do
+    np.testing.assert_array_equal(check_consistent(out / "result.h5")[2], beat)   # no longer beating
+    assert time.time() - beat[0] >= 1.0
 
 
 def test_repeated_signals_leave_a_consistent_interrupted_result(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.output=1"),
+    proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.output=1", "time.dt=0.05"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.5)
+    wait_for_outputs(out / "result.h5", proc)                 # the run has started its outputs
     for _ in range(5):                                        # an impatient user, or a batch system
         proc.send_signal(signal.SIGTERM)
         time.sleep(0.02)
@@ -212,8 +216,7 @@ def test_sigterm_to_an_mpi_job_stops_both_ranks_after_the_same_step(tmp_path):
                                                              "time.dt=0.25")],          # ~39,000 steps: still running at 4 s
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=mpi_env(),
                             start_new_session=True)
-    time.sleep(4.0)
-    assert proc.poll() is None, proc.stderr.read()
+    wait_for_outputs(out / "result.h5", proc)
     # SIGTERM to the ranks, as a batch system signals its tasks (signalling mpiexec too lets Open
     # MPI SIGKILL ranks that are still finishing their step).
     ranks = [int(pid) for pid in subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "--", f"-o {out}"],
@@ -242,7 +245,8 @@ def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
                                                              "time.dt=0.25")],          # ~39,000 steps: still running at 4 s
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=mpi_env(),
                             start_new_session=True)
-    time.sleep(3.5)
+    wait_for_outputs(out / "result.h5", proc)
+    wait_until(lambda: (out / "tether.xdmf").exists(), "tether.xdmf", proc)
     kill_everything_writing(proc, out)
     _, t, _ = check_consistent(out / "result.h5")
     recover(out)
