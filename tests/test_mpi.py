@@ -1,4 +1,4 @@
-"""`mpiexec -n 2` gives the same result.h5 numbers as one rank (to 1e-10 relative).
+"""`mpiexec -n 2` gives the same result.h5 numbers as one rank (to 1e-10 relative; forces to 1e-8 N more).
 
 Each case runs the unchanged program on one rank and under `mpiexec -n 2` (mesh built on rank 0
 and distributed with the SIMPLE partitioner, assembly on local cells with ghost vertices, the same LU on every rank
@@ -59,6 +59,13 @@ SAME_ORDERING = {1: ["-pc_factor_mat_ordering_type", "nd"], 2: ["-redundant_pc_f
 #: (-snes_atol 1e-10 on residuals of ~1e0-1e4): measured 1.1e-10 relative (energy/gravity of the
 #: 4-element case); 1e-8 leaves room for a Newton iteration stopping on the other side.
 TOL_DEFAULTS = 1e-8
+#: Forces (N) are also allowed an absolute 1e-8 N, 100 -snes_atol: Newton stops with force
+#: residuals under 1e-10 N, and a Lagrange multiplier (the drive force) is known to that residual
+#: over its row's conditioning; on an AMD EPYC, whose SIMD sin/cos/sqrt round differently from the
+#: machine the tolerances were set on, the remeshed crossing's drive force (max 1.9 N) differed
+#: by 6.4e-10 N between 1 and 2 ranks.
+FORCES = {"climbers/drive_force", "climbers/tension_adjacent", "tether/element_tension"}
+FORCE_FLOOR = 1e-8
 # Newton may take one iteration more on one side where the residual lands at -snes_atol
 # (converged_reason then says FNORM_ABS instead of FNORM_RELATIVE); the state is compared above.
 SKIP = {"solver/wall_time", "heartbeat", "solver/newton_iterations", "solver/linear_iterations", "solver/converged_reason"}
@@ -142,7 +149,7 @@ def test_two_ranks_match_one_rank(case, ordering, tmp_path):
         a, b = a.astype(float), b.astype(float)
         diff, scale = np.abs(a - b).max(), np.abs(a).max()
         tol = TOL if ordering == "same" else TOL_DEFAULTS
-        if diff > tol * scale:
+        if diff > tol * scale + (FORCE_FLOOR if name in FORCES else 0.0):
             failures.append(f"{name}: max |diff| {diff:.3e} > {tol:g} * max |a| ({scale:.3e})")
     assert not failures, f"{case}: 1 rank vs 2 ranks:\n" + "\n".join(failures)
     if "remesh/kind" in one:
