@@ -309,6 +309,22 @@ def test_invalid_toml(tmp_path):
     assert "\n" not in str(info.value)
 
 
+def test_utf8_byte_order_mark_is_accepted(tmp_path):
+    """A scene saved by an editor that writes a UTF-8 BOM reads as the same scene."""
+    plain = write_scene(tmp_path, CASE2, stem="plain")
+    marked = tmp_path / "bom.toml"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    assert load_scene(marked).to_dict() == load_scene(plain).to_dict()
+
+
+def test_python_requirement_matches_the_standard_library_used():
+    """The scene reader imports tomllib, new in Python 3.11: pyproject must not promise less."""
+    import tomllib
+    with open(REPO / "pyproject.toml", "rb") as stream:
+        requires = tomllib.load(stream)["project"]["requires-python"]
+    assert requires.replace(" ", "") == ">=3.11"
+
+
 # --------------------------------------------------------------------------------------------
 # The command line turns a SceneError into one line on stderr and exit code 2
 # --------------------------------------------------------------------------------------------

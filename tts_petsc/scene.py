@@ -991,7 +991,10 @@ def load_scene(path, overrides: Sequence[str] = ()) -> Scene:
     source = str(path)
     try:
         with open(path, "rb") as stream:
-            data = tomllib.load(stream)
+            raw = stream.read()
+        # A UTF-8 byte-order mark (some Windows editors write one) is not TOML; it carries no
+        # meaning in UTF-8, so it is dropped rather than reported as an "invalid statement".
+        data = tomllib.loads(raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8"))
     except FileNotFoundError:
         raise SceneError(f"{source}: no such scene file") from None
     except OSError as error:
