@@ -30,3 +30,80 @@ def test_output_rule_keeps_the_grid_over_many_steps():
                     late.append(k)
                 outputs += 1
         assert not late and outputs == 20000 // every + 1, (dt, output, late[:3])
+
+
+# --------------------------------------------------------------------------------------------
+# Step times are products k dt, not sums: no sliver step, every output on the grid to the bit
+# --------------------------------------------------------------------------------------------
+
+from pathlib import Path                                                      # noqa: E402
+
+import h5py                                                                   # noqa: E402
+
+from tts_petsc import Hook, load_scene                                        # noqa: E402
+from tts_petsc.driver import Simulation, restart                              # noqa: E402
+
+CASE2_FILE = Path(__file__).resolve().parents[1] / "runs" / "paper" / "case2_up.toml"
+
+
+def on_the_grid(times, output, end):
+    """The output times a run must write: k * output (k = 0, 1, ...) up to time.end, and
+    time.end itself when it is not a grid point."""
+    grid = np.arange(int(np.floor(end / output + 1e-9)) + 1) * output
+    return grid if grid[-1] == end else np.append(grid, end)
+
+
+@pytest.mark.parametrize("dt, end, output", [(0.05, 660.0, 5.0), (0.01, 171.0, 1.0)])
+def test_fixed_steps_make_no_sliver_step_and_write_every_output_on_the_grid(dt, end, output):
+    """A sum of 13,200 steps of 0.05 s is 659.99999999995 s: a run adding its steps took a
+    13,201st step of 5e-11 s and wrote two outputs 5e-11 s apart (Case 2 at time.dt = 0.05 to
+    9800 s: 196,001 steps); every output time drifted off the grid."""
+    scene = load_scene(CASE2_FILE, [f"time.dt={dt}", f"time.end={end}", f"time.output={output}"])
+    result = Simulation(scene).run(progress=False)
+    assert result.steps == round(end / dt)
+    times = np.asarray(result.times)
+    np.testing.assert_array_equal(times, on_the_grid(times, output, end))
+
+
+def test_a_last_step_shorter_than_dt_ends_on_time_end():
+    result = simulate(make_scene(time={"end": 10.5, "dt": 1.0, "output": 2.0}, climbers=[]))
+    assert result.steps == 11
+    np.testing.assert_array_equal(result.times, [0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 10.5])
+
+
+def test_a_time_end_a_hair_past_the_grid_makes_no_sliver_step():
+    """time.end = 10 + 1e-9 s at dt = 1 s: the remainder joins the last step (a step of 1e-9 s
+    would be a solve for nothing, and an output 1e-9 s after the one before)."""
+    result = simulate(make_scene(time={"end": 10.000000001, "dt": 1.0, "output": 1.0}, climbers=[]))
+    assert result.steps == 10
+    assert len(result.times) == 11 and result.times[-1] == 10.000000001
+
+
+def test_error_controlled_outputs_are_on_the_grid_to_the_bit():
+    scene = load_scene(CASE2_FILE, ["time.end=500", "time.tolerance=0.05", "time.dt_max=5",
+                                    "time.output=0.7", "time.dt=0.3"])
+    times = np.asarray(Simulation(scene).run(progress=False).times)
+    np.testing.assert_array_equal(times, on_the_grid(times, 0.7, 500.0))
+
+
+class StopAt(Hook):
+    def __init__(self, t):
+        self.t = t
+
+    def step(self, sim):
+        if sim.state.time >= self.t:
+            sim.stop_requested = True
+
+
+def test_a_restarted_run_goes_on_on_the_same_grid(tmp_path):
+    """Stopped at 300 s and continued from its checkpoint, a run at dt = 0.05 s still takes
+    13,200 steps to 660 s and writes every output on the grid."""
+    overrides = ["time.dt=0.05", "time.end=660", "time.output=5"]
+    with pytest.raises(KeyboardInterrupt):
+        Simulation(load_scene(CASE2_FILE, overrides)).run(tmp_path, progress=False, hooks=[StopAt(300.0)])
+    sim = restart(tmp_path)
+    assert sim.run(tmp_path, progress=False, resume=True).status == "completed"
+    with h5py.File(tmp_path / "result.h5", "r") as f:
+        times, steps = f["time"][()], int(f.attrs["steps"])
+    assert steps == 13200
+    np.testing.assert_array_equal(times, on_the_grid(times, 5.0, 660.0))

@@ -18,6 +18,7 @@ rebuilt from it after a remesh.
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import time as wallclock
 from pathlib import Path
@@ -277,7 +278,7 @@ class Simulation:
         ts = self.ts
         t0 = ts.getTime()
         dt = self.scene.time.dt
-        target = min(t0 + dt, self.scene.time.end)          # the last step ends on time.end
+        target = self.step_end(t0)
         self.U.copy(self._last_good)
         t, halvings = t0, 0
         self.substeps = []
@@ -307,8 +308,11 @@ class Simulation:
                 halvings += 1
                 self.state.step_retries += 1
                 continue
-            self.substeps.append((t, ts.getTime(), self.climber_drive() if self.scene.climbers else None))
-            t = ts.getTime()
+            start, t = t, ts.getTime()
+            if t >= target - 1e-9 * dt and t != target:
+                t = target                         # t + h may miss the grid by an ulp
+                ts.setTime(t)
+            self.substeps.append((start, t, self.climber_drive() if self.scene.climbers else None))
             self.U.copy(self._last_good)
         self.in_step = False
         if one_step:
@@ -324,6 +328,32 @@ class Simulation:
         self.state.time = ts.getTime()
         self.last_dt = self.state.time - t0
         ts.monitor(ts.getStepNumber(), self.state.time, self.U)
+
+    def step_end(self, t0):
+        """Where a fixed step from t0 (s) ends: the next point k dt of the step grid, a product
+        of integers and dt (a sum of steps would drift: 196,000 steps of 0.05 s add up to
+        9799.999999997637 s), on the output time k' ``time.output`` to the last bit when it is
+        that one, and on ``time.end`` at the last step (shorter when time.end is not a multiple
+        of dt; a remainder below 1e-6 dt joins the step before instead of making a sliver step).
+        t0 is on the grid (a time this method returned, or 0): its index is round(t0 / dt), so a
+        run continued from a checkpoint goes on on the same grid."""
+        time = self.scene.time
+        dt = time.dt
+        target = (round(t0 / dt) + 1) * dt
+        if abs(target - self.state.next_output) <= 1e-9 * dt:
+            target = self.state.next_output
+        if target >= time.end - 1e-6 * dt:
+            target = time.end
+        return target
+
+    def on_stop(self, t, slack):
+        """t (s), or the output time or time.end it is within ``slack`` s of (an adaptive step
+        lands on its stop to an ulp or so, on either side: the output is written at the stop's
+        time exactly)."""
+        for stop in (self.state.next_output, self.scene.time.end):
+            if abs(t - stop) <= slack:
+                return stop
+        return t
 
     def _step_failure(self, t, detail) -> SolverError:
         """The error of a step from t (s) that cannot be completed: the TS and SNES reasons by
@@ -398,7 +428,9 @@ class Simulation:
             h *= 0.5
             state.step_retries += 1
         self.in_step = False
-        t = ts.getTime()
+        t = self.on_stop(ts.getTime(), 1e-7 * self.scene.time.dt)
+        if t != ts.getTime():
+            ts.setTime(t)
         norm = self.U.norm()
         if not np.isfinite(norm):
             raise SolverError(f"time step from t = {t0:.6g} s gave a state that is not finite (norm {norm}); "
@@ -436,7 +468,10 @@ class Simulation:
         for hook in hooks:
             hook.output(self, frame)
         self.state.outputs += 1
-        self.state.next_output = self.state.outputs * self.scene.time.output    # no accumulated sums
+        # The next point of the output grid k time.output after this one (a product, no
+        # accumulated sums; an output at a time.end off the grid is not a grid point).
+        output = self.scene.time.output
+        self.state.next_output = (math.floor(self.state.time / output + 1e-9) + 1) * output
 
     def remesh(self, action):
         """Apply a divide or merge now and rebuild the discretisation; returns the event."""

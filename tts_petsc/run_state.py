@@ -21,10 +21,10 @@ REMESH_FIELDS = ("time", "kind", "material_coordinate", "energy_before", "energy
 def output_due(time, next_output, dt):
     """Is an output due after a step that ended at ``time`` (s)?  At the step that reaches the
     next output time ``next_output`` = k ``time.output`` (a product, not an accumulated sum), to
-    1 % of a step ``dt``: step times carry round-off that grows with the step count (1e-10 s after
-    1e4 steps of 0.1 s; 1e-4 dt after 1e6 steps), the output grid does not; a step that ends
-    further short of it (PETSc splits the last steps before a time.end that is not on the step
-    grid) is not an output."""
+    1 % of a step ``dt``.  The driver's steps end on that time exactly (fixed steps on the grid
+    k dt, computed as products; error-controlled steps cut onto it); the slack keeps a time
+    that carries the round-off of a sum of steps (1e-10 s after 1e4 steps of 0.1 s) on its
+    output."""
     return time >= next_output - 0.01 * dt
 
 
@@ -68,7 +68,9 @@ class RunState:
     next_dt : float
         Adaptive steps: the length proposed for the next step, s (0: ``time.dt``).
     next_output : float
-        Time of the next output, s (the output cursor); ``outputs`` written so far.
+        Time of the next output, s (the output cursor: the next point k ``time.output`` of the
+        output grid); ``outputs`` written so far.  Fixed steps need no step index here: a step
+        time is on the grid k ``time.dt``, so k = round(time / dt).
     energy_initial : float or None
         Total energy at t = 0, J (the reference of the energy balance).
     remesh_events : list of dict
