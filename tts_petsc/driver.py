@@ -134,21 +134,22 @@ class Simulation:
             self.planner = StepPlanner(scene, dt_max_of(self.options, scene))
 
     def _check_memory(self, elements):
-        """Refuse (SceneError, on every rank) a run that will not fit in this machine's memory,
-        before anything is allocated (:mod:`tts_petsc.memory`)."""
+        """Refuse (SceneError, on every rank) a run that will not fit under the memory limits
+        of any rank (the machine's, the cgroup's, the process's ``ulimit``), before anything is
+        allocated (:mod:`tts_petsc.memory`)."""
         from . import memory
         mpi = self.comm.tompi4py()
         on_node = memory.ranks_on_this_node(mpi)
-        reason = None
-        if self.comm.rank == 0:
-            try:
-                available = memory.environment_override()
-            except ValueError as error:
-                reason = str(error)
-            else:
-                reason = memory.refusal(elements, self.kernels, self.comm.size, on_node, available)
+        try:
+            available = memory.environment_override()
+        except ValueError as error:
+            reason = str(error)
+        else:
+            reason = memory.refusal(elements, self.kernels, self.comm.size, on_node, available)
         if self.comm.size > 1:
-            reason = mpi.bcast(reason, root=0)
+            # Each rank has its own resource limits (and maybe its own machine): the first
+            # rank's refusal, in rank order, is everyone's.
+            reason = next((r for r in mpi.allgather(reason) if r is not None), None)
         if reason is not None:
             raise SceneError(reason)
 

@@ -1,0 +1,108 @@
+"""Limits the process runs under (README "Scene limits"): a run that cannot fit under the
+memory a virtual-memory limit (``ulimit -v``), a data limit or a memory cgroup (a batch job's
+allocation) leaves is refused before it allocates, with one line naming the limit and how many
+elements fit; numba's on-disk cache is not needed to run; provenance names the kernels that ran."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tts_petsc import memory
+
+REPO = Path(__file__).resolve().parents[1]
+CASE2 = REPO / "runs" / "paper" / "case2_up.toml"
+GIB = 2 ** 30
+MPI_ENV = dict(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+
+
+def run_cli(arguments, ranks=1, env=None, shell_prefix="", timeout=300):
+    command = [sys.executable, "-m", "tts_petsc", "run", *map(str, arguments)]
+    if ranks > 1:
+        command = ["mpiexec", "-n", str(ranks), *command]
+    if shell_prefix:
+        command = ["bash", "-c", shell_prefix + ' && exec "$@"', "bash", *command]
+    return subprocess.run(command, capture_output=True, text=True, timeout=timeout, cwd=REPO,
+                          env=dict(os.environ, **MPI_ENV, **(env or {})))
+
+
+def one_refusal(done, *words):
+    assert done.returncode == 2, done.stderr[-3000:]
+    lines = [line for line in done.stderr.splitlines() if line.startswith("tts-petsc: error")]
+    assert len(lines) == 1, done.stderr[-3000:]
+    assert "Traceback" not in done.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+    return lines[0]
+
+
+def fits_in(line):
+    """The element count the refusal says fits."""
+    return int(line.split("at most ~")[1].split(" elements fit")[0].replace(",", ""))
+
+
+@pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
+def test_a_run_beyond_ulimit_v_is_refused_before_it_allocates(tmp_path, ranks):
+    """3e5 elements need ~3.7 GiB (4.7 GiB a rank on two ranks): under ulimit -v of 2.4 GiB the
+    run died after 6-8 s with a MemoryError traceback; it is refused at once, and the count it
+    says fits is what the room left under the limit holds (~1.7 GiB of 2.4: ~1e5 elements)."""
+    out = tmp_path / "run"
+    done = run_cli([CASE2, "-o", out, "tether.elements=300000"], ranks, shell_prefix="ulimit -v 2500000")
+    line = one_refusal(done, "ulimit -v", "elements fit", "tether.elements = 300000")
+    assert 50_000 < fits_in(line) < 160_000, line
+    assert not out.exists()
+
+
+def fake_cgroup(root, version, limit, usage, cache=0):
+    """A cgroup file system under ``root`` with a memory limit at its top (``TTS_CGROUP_ROOT``:
+    the process's own cgroup directory is not there, so its ancestors are read, as in a container)."""
+    if version == 2:
+        top = root
+        top.mkdir(parents=True)
+        (top / "memory.max").write_text(f"{limit}\n")
+        (top / "memory.current").write_text(f"{usage}\n")
+        (top / "memory.stat").write_text(f"anon {usage - cache}\ninactive_file {cache}\n")
+    else:
+        top = root / "memory"
+        top.mkdir(parents=True)
+        (top / "memory.limit_in_bytes").write_text(f"{limit}\n")
+        (top / "memory.usage_in_bytes").write_text(f"{usage}\n")
+        (top / "memory.stat").write_text(f"rss {usage - cache}\ntotal_inactive_file {cache}\n")
+    return {"TTS_CGROUP_ROOT": str(root)}
+
+
+@pytest.mark.parametrize("version, ranks", [(2, 1), (1, 1), pytest.param(2, 2, marks=pytest.mark.mpi)])
+def test_a_run_beyond_the_cgroup_limit_is_refused(tmp_path, version, ranks):
+    """A batch job's 3 GiB (Slurm --mem) with 1 GiB in use: 3e5 elements (3.7 GiB) are refused,
+    naming the cgroup file; the two ranks of an mpiexec share it."""
+    env = fake_cgroup(tmp_path / "cgroup", version, 3 * GIB, 1 * GIB)
+    out = tmp_path / "run"
+    done = run_cli([CASE2, "-o", out, "tether.elements=300000"], ranks, env=env)
+    name = "memory.max" if version == 2 else "memory.limit_in_bytes"
+    line = one_refusal(done, "cgroup", name, "elements fit")
+    # 0.9 x 2 GiB left, shared by the ranks on this machine, 0.2 GiB fixed a rank.
+    per = memory.BYTES_PER_ELEMENT[("compiled", ranks)]
+    assert fits_in(line) == int((0.9 * 2 * GIB / ranks - memory.BASE_BYTES) / per), line
+    assert not out.exists()
+
+
+def test_a_run_that_fits_the_cgroup_limit_runs(tmp_path):
+    """The same limit with its page cache counted as in use by the kernel (2.9 GiB, 2 GiB of it
+    cache that can be dropped) refuses nothing that fits: Case 2 runs."""
+    env = fake_cgroup(tmp_path / "cgroup", 2, 3 * GIB, int(2.9 * GIB), cache=2 * GIB)
+    done = run_cli([CASE2, "-o", tmp_path / "run", "time.end=20"], env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+def test_the_tightest_limit_decides_and_resource_limits_are_per_rank():
+    """Shared limits are divided by the ranks on the machine, a process's own limit is not."""
+    shared = memory.Budget("shared", 4 * GIB, True)
+    own = memory.Budget("own", 2.5 * GIB, False)
+    assert memory.refusal(100_000, "compiled", 2, 2, limits=[shared, own]) is None
+    assert "shared" in memory.refusal(100_000, "compiled", 2, 4, limits=[shared, own])
+    tight = memory.Budget("own tight", 1 * GIB, False)
+    message = memory.refusal(100_000, "compiled", 2, 2, limits=[shared, own, tight])
+    assert "own tight" in message
+    assert memory.refusal(10, "compiled", 1, 1, limits=[]) is None
