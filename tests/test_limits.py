@@ -106,3 +106,117 @@ def test_the_tightest_limit_decides_and_resource_limits_are_per_rank():
     message = memory.refusal(100_000, "compiled", 2, 2, limits=[shared, own, tight])
     assert "own tight" in message
     assert memory.refusal(10, "compiled", 1, 1, limits=[]) is None
+
+
+# --------------------------------------------------------------------------------------------
+# numba's cache, and the kernels that really ran
+# --------------------------------------------------------------------------------------------
+
+def read_only_copy(tmp_path):
+    """The package copied without any numba cache into a directory this test's runs cannot write
+    (as root: runs as ``nobody``, for whom root's files are read-only), a scene, and a
+    directory the runs may write their outputs to."""
+    import shutil
+    import tempfile
+    # Not under root's private tmp_path, and at the same place every time: numba keys its cache
+    # on the source's path and time stamp (copied), so a second run of the test needs no compile.
+    base = Path(tempfile.gettempdir()) / f"tts-readonly-test-{os.getuid()}"
+    shutil.rmtree(base, ignore_errors=True)
+    base.mkdir()
+    os.chmod(base, 0o755)
+    shutil.copytree(REPO / "tts_petsc", base / "pkg" / "tts_petsc",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(CASE2, base / "case2_up.toml")
+    out = base / "out"
+    out.mkdir()
+    os.chmod(out, 0o777)
+    home = base / "home"
+    home.mkdir()
+    if os.getuid() == 0:
+        if not shutil.which("setpriv"):
+            pytest.skip("running as root without setpriv: cannot make the package read-only")
+        prefix = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+    else:
+        prefix = []
+        for path in [base / "pkg", *(base / "pkg").rglob("*"), home]:
+            if path.is_dir():
+                os.chmod(path, 0o555)
+    return base, prefix
+
+
+def final_datasets(path):
+    import h5py
+    import numpy as np
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda n, o: out.__setitem__(n, o[()]) if isinstance(o, h5py.Dataset)
+                     and o.dtype.kind == "f" and not n.startswith(("solver", "heartbeat")) else None)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+@pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
+def test_a_read_only_installation_and_home_run_with_the_kernels_cached_elsewhere(tmp_path, ranks):
+    """No writable __pycache__ beside the package, HOME read-only: numba found no place for its
+    cache and the run crashed at start-up (RuntimeError: cannot cache function '_lc', 38 lines).
+    It runs, says once (not once a rank) where the kernels are cached, and gives the numbers of
+    a normal run."""
+    import numpy as np
+    base, prefix = read_only_copy(tmp_path)
+    try:
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "PYTHON"))}
+        env.update(HOME=str(base / "home"), XDG_CACHE_HOME=str(base / "home" / ".cache"), **MPI_ENV)
+        command = [sys.executable, "-m", "tts_petsc", "run", str(base / "case2_up.toml"), "-o",
+                   str(base / "out" / "run"), "time.end=20"]
+        if ranks > 1:
+            command = ["mpiexec", "-n", str(ranks), *command]
+        done = subprocess.run(prefix + command, capture_output=True, text=True, timeout=600,
+                              cwd=base / "pkg", env=env)
+        assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-2000:]
+        assert "Traceback" not in done.stderr
+        notes = [line for line in (done.stdout + done.stderr).splitlines() if "numba cache" in line]
+        assert len(notes) == 1 and "tts-petsc: note:" in notes[0], done.stdout + done.stderr
+        assert not any((base / "pkg").rglob("*.nbi"))             # nothing written beside the package
+        reference = tmp_path / "reference"
+        normal = run_cli([CASE2, "-o", reference, "time.end=20"])
+        assert normal.returncode == 0, normal.stderr[-2000:]
+        mine, theirs = final_datasets(base / "out" / "run" / "result.h5"), final_datasets(reference / "result.h5")
+        assert set(mine) == set(theirs) and mine
+        for name in mine:
+            np.testing.assert_allclose(mine[name], theirs[name], rtol=1e-9, atol=1e-9, err_msg=name)
+    finally:
+        import shutil
+        shutil.rmtree(base, ignore_errors=True)
+
+
+def test_no_writable_place_for_the_cache_compiles_without_one(monkeypatch):
+    """Nor a temporary directory to cache in: the kernels are compiled with no cache, and the
+    note says so and what to set."""
+    import numba.core.caching as caching
+    from tts_petsc.physics import compiled
+
+    def unwritable(self):
+        raise OSError("read-only file system")
+    monkeypatch.setattr(caching._CacheLocator, "ensure_cache_path", unwritable)
+    monkeypatch.setattr(compiled, "_private_cache_dir", lambda: None)
+    monkeypatch.setattr(compiled, "_cache", True)
+    monkeypatch.setattr(compiled, "CACHE_NOTE", None)
+
+    def twice(x):
+        return 2.0 * x
+    kernel = compiled.jit(twice)
+    assert kernel(1.5) == 3.0
+    assert compiled._cache is False and "NUMBA_CACHE_DIR" in compiled.CACHE_NOTE
+
+
+def test_numba_disable_jit_runs_the_numpy_kernels_and_says_so(tmp_path):
+    """NUMBA_DISABLE_JIT=1 made the numba kernels run as Python (11x slower) while the
+    provenance said ``compiled``: the numpy kernels run, a note says why, the provenance says
+    ``numpy``."""
+    import json
+    import h5py
+    out = tmp_path / "run"
+    done = run_cli([CASE2, "-o", out, "time.end=20"], env={"NUMBA_DISABLE_JIT": "1"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert sum("NUMBA_DISABLE_JIT" in line for line in done.stdout.splitlines()) == 1, done.stdout
+    with h5py.File(out / "result.h5", "r") as f:
+        assert json.loads(f.attrs["petsc_options"])["tts_kernels"] == "numpy"

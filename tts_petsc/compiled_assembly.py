@@ -46,13 +46,12 @@ Per-mesh arrays (built once by :class:`CompiledAssembly`; numba cannot take the 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from .layout import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF
 from .physics import compiled as ck
 from .physics.compiled import CENTRAL, GRAVITY_G, GRAVITY_MODEL, GRAVITY_MU, ORIGIN
 
-_jit = njit(cache=True, error_model="numpy")
+_jit = ck.jit          # on-disk cache (or its fallback), numpy's error model
 
 #: The entries of a vertex's 9 x 9 block that the Jacobian pass writes: X-X and X-V diagonals
 #: (dX/dt - V), the V-X and V-V blocks of the point mass, the p, w and lambda diagonals.

@@ -68,8 +68,10 @@ def _reason_name(enum, value):
 
 def element_kernels(requested=None):
     """The element kernels to use: ``-tts_kernels compiled`` (default: the numba pass) or
-    ``numpy`` (the reference); ``compiled`` falls back to ``numpy`` with a note when numba is
-    not installed."""
+    ``numpy`` (the reference).  ``compiled`` falls back to ``numpy`` with a note when numba is
+    not installed or ``NUMBA_DISABLE_JIT`` is set (the numba kernels would run as Python, ~11x
+    slower than numpy's: the provenance must say what ran); it prints numba's cache note
+    (:data:`tts_petsc.physics.compiled.CACHE_NOTE`) once, on rank 0."""
     from .solver import OptionsError
     name = requested or PETSc.Options().getString("tts_kernels", "compiled")
     if name not in ("compiled", "numpy"):
@@ -77,12 +79,30 @@ def element_kernels(requested=None):
                            key="tts_kernels")
     if name == "compiled":
         try:
-            import numba  # noqa: F401
+            import numba
         except ImportError:
             PETSc.Sys.Print("tts-petsc: note: numba is not installed; using the numpy element kernels "
                             "(-tts_kernels numpy)")
             return "numpy"
+        if numba.config.DISABLE_JIT:
+            _note_once("disable_jit", "tts-petsc: note: NUMBA_DISABLE_JIT is set, which would run the compiled "
+                                      "kernels as Python; using the numpy element kernels (-tts_kernels numpy)")
+            return "numpy"
+        from . import compiled_assembly  # noqa: F401  (both kernel modules find their cache now)
+        from .physics import compiled
+        if compiled.CACHE_NOTE:
+            _note_once("cache", compiled.CACHE_NOTE)
     return name
+
+
+_NOTES_PRINTED = set()
+
+
+def _note_once(key, text):
+    """Print a note on rank 0, once in a process (a sweep or a remesh builds several problems)."""
+    if key not in _NOTES_PRINTED:
+        _NOTES_PRINTED.add(key)
+        PETSc.Sys.Print(text)
 
 
 class Simulation:

@@ -67,15 +67,68 @@ gravity/scene dataclasses and because one array is the cheapest argument to pass
 """
 from __future__ import annotations
 
+import os
+import tempfile
+
+import numba
 import numpy as np
 from numba import njit
 
 from .element import gauss_points
 
-#: Every kernel: cached on disk (no recompilation per process), and numpy's floating-point error
-#: model (x / 0 gives inf/nan as in the reference instead of a ZeroDivisionError check on every
-#: division, which made the residual three times slower).
-_jit = njit(cache=True, error_model="numpy")
+#: Why the kernels are not cached where numba would put them (None: they are), one line for the
+#: run to print once (:func:`tts_petsc.driver.element_kernels`).
+CACHE_NOTE = None
+_cache = True
+
+
+def _private_cache_dir():
+    """A cache directory of this user's own under the temporary directory, or None.  (A fixed
+    name, so that the next run finds the kernels compiled; a directory someone else made there
+    is not used: numba's cache files are pickles.)"""
+    path = os.path.join(tempfile.gettempdir(), f"tts-petsc-numba-{os.getuid()}")
+    try:
+        os.makedirs(path, mode=0o700, exist_ok=True)
+        info = os.stat(path, follow_symlinks=False)
+        if info.st_uid != os.getuid() or info.st_mode & 0o077 or not os.path.isdir(path):
+            return None
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError:
+        return None
+    return path
+
+
+def _fall_back(error):
+    """numba found no writable place for its cache (a read-only installation and a read-only
+    HOME): use a private directory under the temporary directory, or no cache."""
+    global CACHE_NOTE, _cache
+    path = _private_cache_dir()
+    if path is not None:
+        numba.config.CACHE_DIR = path
+        CACHE_NOTE = (f"tts-petsc: note: no writable numba cache next to the package nor in HOME; the compiled "
+                      f"kernels are cached in {path} (set NUMBA_CACHE_DIR to choose the place)")
+    else:
+        _cache = False
+        CACHE_NOTE = ("tts-petsc: note: no writable place for numba's cache (package, HOME, temporary "
+                      "directory): the compiled kernels are compiled again by every run (~12 s); set "
+                      "NUMBA_CACHE_DIR to a writable directory")
+
+
+def jit(func):
+    """Compile a kernel: cached on disk (no recompilation per process; where numba finds no
+    writable place, see :func:`_fall_back`), and numpy's floating-point error model (x / 0 gives
+    inf/nan as in the reference instead of a ZeroDivisionError check on every division, which
+    made the residual three times slower)."""
+    try:
+        return njit(cache=_cache, error_model="numpy")(func)
+    except RuntimeError as error:
+        if "no locator available" not in str(error):
+            raise
+        _fall_back(error)
+        return njit(cache=_cache, error_model="numpy")(func)
+
+
+_jit = jit
 
 __all__ = ["element_params", "params_for", "fused_element_terms", "element_residual",
            "fused_element_terms_into", "element_residual_into", "element_terms", "cross_matrix",
