@@ -224,8 +224,56 @@ def test_stand_in_set_up_changes_no_number(options):
 
 def test_suggestions():
     assert solver._suggest("ts_typo", {"ts_type", "ts_dt"}) == "ts_type"
-    assert solver._suggest("redundant_pc_typo", {"pc_type"}) == "redundant_pc_type"
+    sub = {"redundant_": ("ksp_", "pc_")}
+    assert solver._suggest("redundant_pc_typo", {"pc_type"}, sub) == "redundant_pc_type"
     assert solver._suggest("zzzz", {"pc_type"}) is None
+
+
+@pytest.mark.parametrize("typo, made_up", [("mat_typ", "mat_ts_type"), ("dm_vec_tpye", "dm_vec_ts_type"),
+                                           ("pc_factor_mat_ordering_tpye", "pc_factor_mat_ordering_ts_type")])
+def test_suggestions_are_real_option_names(options, typo, made_up):
+    """'did you mean' put any prefix of the typo on a known name: -mat_typ got -mat_ts_type, an
+    option that does not exist.  A suggestion is a name PETSc knows, or a sub-solver's prefix in
+    use on a name of its kind."""
+    message = refusal(options, {typo: "x"})
+    assert made_up not in message, message
+    if "did you mean" in message:
+        suggested = message.split("did you mean -")[1].split("?")[0]
+        real = solver._help_option_names() | set(solver.DEFAULTS) | set(solver.SERIAL_DEFAULTS)
+        assert suggested in real, suggested
+
+
+def test_a_sub_solver_prefix_not_in_use_is_not_suggested(options):
+    message = refusal(options, {"redundant_pc_typo": "lu"})        # PC lu: no redundant_ solver
+    assert "redundant_pc_type" not in message, message
+    message = refusal(options, {"pc_type": "redundant", "redundant_pc_typo": "lu"})
+    assert "did you mean -redundant_pc_type?" in message, message
+
+
+@pytest.mark.parametrize("snes_type", ["nrichardson", "anderson", "ngmres", "ncg"])
+def test_the_codes_own_defaults_never_cause_a_refusal(options, snes_type):
+    """A nonlinear solver without a linear solve reads no PC options: the default LU and its
+    ordering (-pc_factor_mat_ordering_type natural, the code's) were refused as unused."""
+    assert_accepted(options, {"snes_type": snes_type})
+
+
+def test_a_value_with_a_space_names_its_true_source(options):
+    """The message compared values without the space: a command-line ' bdf' under a scene's
+    'bdf' was blamed on the scene, a scene's ' bdf' on the command line."""
+    message = refusal(options, {"ts_type": " bdf"}, with_petsc(ts_type="bdf"))
+    assert message.startswith("-ts_type ' bdf': the value has a space"), message
+    options.delValue("ts_type")
+    message = refusal(options, {}, with_petsc(ts_type=" bdf"))
+    assert message.startswith("petsc.ts_type = ' bdf' (the scene's [petsc] table): the value has a space"), message
+    assert "write 'bdf'" in message
+
+
+def test_a_boolean_type_in_the_scene_is_refused_as_written():
+    """ts_type = true was shown as petsc.ts_type = '' (needs a value)."""
+    from tts_petsc.scene import SceneError
+    with pytest.raises(SceneError) as info:
+        with_petsc(ts_type=True)
+    assert str(info.value).startswith("petsc.ts_type = true: names a type"), str(info.value)
 
 
 # --------------------------------------------------------------------------------------------

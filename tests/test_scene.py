@@ -233,7 +233,7 @@ BAD_SCENES = {
     "unknown-section": (_set("orbitt", {"radius": 7e6}), "orbitt"),
     "missing-mass": (_drop("main", "mass"), "main.mass"),
     "float-elements": (_edit("tether", "elements", 2.5), "tether.elements = 2.5"),
-    "bool-elements": (_edit("tether", "elements", True), "tether.elements = True"),
+    "bool-elements": (_edit("tether", "elements", True), "tether.elements = true"),
     "string-mass": (_edit("sub", "mass", "1000"), "sub.mass = '1000'"),
     "string-bool": (_edit("main", "fixed", "yes"), "main.fixed = 'yes'"),
     "unknown-model": (_edit("gravity", "model", "flat"), "gravity.model = 'flat'"),

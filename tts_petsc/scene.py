@@ -518,8 +518,8 @@ _ULP = 2.2e-16
 
 
 def _show(value: Any) -> str:
-    """`repr` of a value, on one line and at most 60 characters."""
-    text = repr(value)
+    """`repr` of a value (a boolean as TOML writes it), on one line and at most 60 characters."""
+    text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
@@ -582,6 +582,9 @@ def _read_petsc(table: Any) -> tuple[tuple[str, str], ...]:
         if not _PETSC_NAME.fullmatch(name):
             raise _bad(key, value, "option names may contain only letters, digits and '_'")
         if isinstance(value, bool):
+            if value and name.endswith("_type"):
+                raise _bad(key, value, f"names a type: give the type's name as a string "
+                                       f"(e.g. {name} = \"...\"), or false to drop it")
             if value:
                 options.append((name, ""))
         elif isinstance(value, (int, float)):

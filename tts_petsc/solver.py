@@ -122,21 +122,33 @@ def effective_options(scene_options: dict, comm, run_options: dict | None = None
         # count as unused (the redundant PC's sub-solver reads its own at set-up).
         layered.update(PARALLEL_DEFAULTS if comm.size > 1 else SERIAL_DEFAULTS)
     undo = []
+    _SOURCES.clear()
+    _SOURCES.update({key: "command line" for key in opts.getAll()})
     for key, value in layered.items():
         if not opts.hasName(key):
             opts.setValue(key, value)
             undo.append((key, None))
+            _SOURCES[key] = "scene" if key in scene_options else "default"
     for key, value in (run_options or {}).items():
         key = key.lstrip("-")
         previous = opts.getString(key) if opts.hasName(key) else None
         if not any(k == key for k, _ in undo):
             undo.append((key, previous))
         opts.setValue(key, "" if value is True else str(value))
+        _SOURCES[key] = "run"
     return dict(opts.getAll()), undo
+
+
+#: Where each option in the database came from, by name, while :func:`effective_options` has
+#: its layers in the database: "command line", "scene", "default" (this module's) or "run" (the
+#: Python API's options of one run).  Messages name the true source (a value compared with the
+#: scene's would blame the scene for a command-line value that equals it but for a space).
+_SOURCES: dict = {}
 
 
 def remove_options(undo):
     """Undo :func:`effective_options`: delete what it inserted, restore what it replaced."""
+    _SOURCES.clear()
     opts = PETSc.Options()
     for key, previous in undo:
         if previous is None:
@@ -422,7 +434,7 @@ def check_options(scene_options=None, adaptive=False):
     db = PETSc.Options().getAll()
     for name, raw in db.items():
         value = "" if raw is None else raw
-        show = _show(name, value, scene_options)
+        show = _Shown(name, value, scene_options)
         if name in _SCENE_SETS:
             raise OptionsError(f"{show}: {_SCENE_SETS[name]}", key=name)
         if name.endswith("_type") and not value.strip():
@@ -460,7 +472,7 @@ def check_options(scene_options=None, adaptive=False):
     _check_adaptive(db, scene_options, adaptive, ts_type)
     if "ts_bdf_order" in db:
         raw = db["ts_bdf_order"] or ""
-        show = _show("ts_bdf_order", raw, scene_options)
+        show = _Shown("ts_bdf_order", raw, scene_options)
         order = _integer(raw)
         if order is None or not 1 <= order <= 6:
             raise OptionsError(f"{show}: must be 1 or 2 (PETSc's BDF has orders 1 to 6; 3 and "
@@ -518,11 +530,57 @@ def _viewer_file(name, value):
 
 
 def _show(name, value, scene_options):
-    """How a message names an option: as the scene wrote it, or as on the command line."""
+    """How a message names an option: as the scene wrote it, or as on the command line (a value
+    with a leading or trailing space quoted, so that the space shows)."""
     value = "" if value is None else str(value)
-    if name in scene_options and scene_options[name] == value:
-        return f"petsc.{name} = {value!r} (the scene's [petsc] table)"
-    return f"-{name} {value}".rstrip()
+    source = _SOURCES.get(name)
+    if source is None:                  # not set through effective_options
+        source = "scene" if name in scene_options and scene_options[name].strip() == value.strip() else "command line"
+    if source == "scene" and name in scene_options:
+        return f"petsc.{name} = {scene_options[name]!r} (the scene's [petsc] table)"
+    real = _true_value(name, value)
+    return f"-{name} {real if real == real.strip() else repr(real)}".rstrip()
+
+
+class _Shown:
+    """:func:`_show` when a message is formatted, not before (it reads the option's value,
+    which marks the option used: a check must not make a typo look read)."""
+
+    def __init__(self, name, value, scene_options):
+        self.args = (name, value, scene_options)
+
+    def __format__(self, spec):
+        return format(_show(*self.args), spec)
+
+    __str__ = lambda self: _show(*self.args)      # noqa: E731
+
+
+def _true_value(name, value):
+    """An option's value as the database holds it: petsc4py's ``getAll`` splits the database's
+    text at spaces, dropping a leading one (``-ts_type " bdf"`` reads 'bdf').  Read from
+    PetscOptionsGetAll's text, which marks nothing used (PetscOptionsGetString would: a message
+    must not make a typo look read); ``value`` where that is not possible."""
+    try:
+        text = ctypes.c_char_p()
+        if _library().PetscOptionsGetAll(None, ctypes.byref(text)) != 0 or text.value is None:
+            return value
+        raw = text.value.decode(errors="replace")     # "-name value -flag -name2 value2 " (a few bytes left unfreed)
+    except (OSError, AttributeError):
+        return value
+    names = list(PETSc.Options().getAll())
+    starts, cursor = [], 0
+    for option in names:
+        at = raw.find(f"-{option}", cursor)
+        if at < 0:
+            return value
+        starts.append(at)
+        cursor = at + len(option) + 1
+    if name not in names:
+        return value
+    i = names.index(name)
+    begin = starts[i] + len(name) + 2
+    end = starts[i + 1] - 1 if i + 1 < len(starts) else len(raw) - 1
+    return raw[begin:end] if begin <= end else ""
 
 
 class _petsc_refusal:
@@ -548,6 +606,10 @@ class _petsc_refusal:
             name = quoted[0]
             show = _show(name, db[name], self.scene_options)
             message = f"{show}: PETSc refused it: {reason}"
+            real = _true_value(name, db[name])
+            if real != real.strip():
+                raise OptionsError(f"{show}: the value has a space before or after it: write "
+                                   f"{real.strip()!r} (PETSc: {reason})", key=name) from None
             for pattern, what, known in _TYPE_OPTIONS:
                 if pattern.search(name):
                     # PETSc decides which types exist (petsc4py's lists are a little off: they
@@ -627,15 +689,23 @@ def unused_options(comm, scene_options=None):
                             "mistyped options are not detected", comm=comm)
         return []
     scene_options = scene_options or {}
-    defaults = dict(DEFAULTS, **PARALLEL_DEFAULTS)
     unused = [(name, value) for name, value in left
-              if not _READ_ELSEWHERE.search(name)
-              and not (name in defaults and name not in scene_options
-                       and value == defaults[name])]
+              if not _READ_ELSEWHERE.search(name) and not _code_default(name, value, scene_options)]
     if comm.size > 1:
         everywhere = set.intersection(*comm.tompi4py().allgather({n for n, _ in unused}))
         unused = [(n, v) for n, v in unused if n in everywhere]
     return unused
+
+
+def _code_default(name, value, scene_options) -> bool:
+    """Is this option one of this module's defaults, put in by it (not the scene's nor the
+    command line's)?  A default the solver in use does not read (the LU ordering under
+    -snes_type nrichardson, which uses no linear solver) is no one's mistake."""
+    source = _SOURCES.get(name)
+    if source is not None:
+        return source == "default"
+    return name not in scene_options and any(
+        d.get(name) == value for d in (DEFAULTS, PARALLEL_DEFAULTS, SERIAL_DEFAULTS, ADAPTIVE_DEFAULTS))
 
 
 _noted: set = set()
@@ -660,17 +730,55 @@ def _superseded(name, value, scene_options):
     return False
 
 
-def _suggest(name, known):
-    """The known option closest to ``name``, also as the same prefix on a known option
-    (``redundant_pc_typo`` -> ``redundant_pc_type``), or None."""
+def _suggest(name, known, prefixes=None):
+    """The real option closest to ``name``, or None: one of the ``known`` names, or an option of
+    a sub-solver in use, its prefix on a known name of its kind (``redundant_pc_typo`` ->
+    ``redundant_pc_type`` when a redundant PC is in use).  ``prefixes``: sub-solver prefix ->
+    the families its options come from (:func:`_solver_prefixes`).  No other prefix is put on a
+    name: ``-mat_typ`` is not answered with ``-mat_ts_type``, an option that does not exist."""
     known = sorted(known)
     candidates = difflib.get_close_matches(name, known, n=1)
-    for i, char in enumerate(name):
-        if char == "_" and 0 < i < len(name) - 1:
-            candidates += [name[:i + 1] + match for match in
-                           difflib.get_close_matches(name[i + 1:], known, n=1)]
+    for prefix, families in (prefixes or {}).items():
+        if prefix and name.startswith(prefix) and len(name) > len(prefix):
+            kind = [k for k in known if k.startswith(families)]
+            candidates += [prefix + match for match in
+                           difflib.get_close_matches(name[len(prefix):], kind, n=1)]
     scored = [(difflib.SequenceMatcher(None, name, c).ratio(), c) for c in candidates if c != name]
     return max(scored)[1] if scored and max(scored)[0] >= 0.6 else None
+
+
+#: The prefixes PETSc gives the sub-solvers of a preconditioner type (PCSetUp_*).
+_SUB_PREFIXES = {"redundant": ("redundant_",), "bjacobi": ("sub_",), "asm": ("sub_",),
+                 "gasm": ("sub_",), "mg": ("mg_levels_", "mg_coarse_"),
+                 "gamg": ("mg_levels_", "mg_coarse_"), "ksp": ("ksp_",)}
+_KSP_FAMILIES = ("ksp_", "pc_")
+
+
+def _solver_prefixes(ts) -> dict:
+    """The option prefixes of the sub-solvers in use below ``ts`` (prefix -> the families of
+    option names they read)."""
+    out = {}
+
+    def walk(ksp, depth):
+        prefix = ksp.getOptionsPrefix() or ""
+        pc = ksp.getPC()
+        for sub in _SUB_PREFIXES.get(pc.getType(), ()):
+            out[prefix + sub] = _KSP_FAMILIES
+        if pc.getType() == PETSc.PC.Type.FIELDSPLIT and depth < 3:
+            try:
+                subs = pc.getFieldSplitSubKSP()
+            except PETSc.Error:
+                subs = []
+            for sub in subs:
+                out[sub.getOptionsPrefix() or ""] = _KSP_FAMILIES
+                walk(sub, depth + 1)
+
+    snes = ts.getSNES()
+    walk(snes.getKSP(), 0)
+    if snes.hasNPC():
+        out[(snes.getOptionsPrefix() or "") + "npc_"] = ("snes_", *_KSP_FAMILIES)
+    out.pop("", None)
+    return out
 
 
 def _unused_error(unused, ts, scene_options):
@@ -680,7 +788,7 @@ def _unused_error(unused, ts, scene_options):
                f"PC {ksp.getPC().getType()}")
     name, value = unused[0]
     known = _known_option_names(ts) - {n for n, _ in unused}
-    close = _suggest(name, known)
+    close = _suggest(name, known, _solver_prefixes(ts))
     from_scene = name in scene_options and scene_options[name] == value
     hint = f" (did you mean {close if from_scene else '-' + close}?)" if close else ""
     drop = f"remove it (override petsc.{name}=false)" if from_scene else "remove it"
