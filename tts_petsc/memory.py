@@ -8,12 +8,14 @@ element of the whole tether, ~12.6 kB with the compiled kernels (1.33 GiB at 1e5
 the reference kernels). On several ranks each rank holds the whole matrix and its LU factor
 (PCREDUNDANT, the parallel default): 1.72 GiB a rank at 1e5 elements, ~16 kB an element.
 
-The virtual size of a rank grows by as much from the moment of the check (``VmPeak`` at the end
-of a run minus ``VmSize`` at the check, a tether without climbers, 3 steps): compiled kernels
-0.16 GiB + 12.6 kB an element (1.34 GiB at 1e5, 0.52 GiB at 3e4), numpy kernels 0.14 GiB +
-46 kB, two ranks 0.16 GiB + 15.9 kB a rank; so the same estimate is held against the room left
-under a virtual limit (``ulimit -v``, RLIMIT_AS, counted from the current ``VmSize``) and a data
-limit (``ulimit -d``, RLIMIT_DATA, from ``VmData``), which hold per process.
+The virtual size of a rank grows by about as much from the moment of the check (``VmPeak`` at
+the end of a run minus ``VmSize`` at the check; a tether without climbers, 3 steps): compiled
+kernels 0.16 GiB + 12.6 kB an element (1.34 GiB at 1e5, 0.52 GiB at 3e4; 1.1e5 elements ran
+under a ``ulimit -v`` of 2.38 GiB), numpy kernels 0.14 GiB + 46 kB, two ranks 0.16 GiB + 15.9 kB
+a rank; a run that compiles the kernels (no cache) takes ~0.05 GiB more, inside the margin of
+`USABLE_FRACTION`.  So the same estimate is held against the room left under a virtual limit
+(``ulimit -v``, RLIMIT_AS, counted from the current ``VmSize``) and a data limit (``ulimit -d``,
+RLIMIT_DATA, from ``VmData``), which hold per process.
 
 The limits: ``MemAvailable`` of ``/proc/meminfo``, the memory cgroup's limit less its usage
 (v2 ``memory.max`` - ``memory.current``, v1 ``memory.limit_in_bytes`` - ``memory.usage_in_bytes``,
