@@ -1,8 +1,12 @@
 """Outputs land on the ``time.output`` grid, however many steps accumulate round-off."""
+from pathlib import Path
+
+import h5py
 import numpy as np
 import pytest
 
-from tts_petsc import simulate
+from tts_petsc import Hook, load_scene, simulate
+from tts_petsc.driver import Simulation, restart
 from scenes import make_scene
 
 
@@ -36,17 +40,10 @@ def test_output_rule_keeps_the_grid_over_many_steps():
 # Step times are products k dt, not sums: no sliver step, every output on the grid to the bit
 # --------------------------------------------------------------------------------------------
 
-from pathlib import Path                                                      # noqa: E402
-
-import h5py                                                                   # noqa: E402
-
-from tts_petsc import Hook, load_scene                                        # noqa: E402
-from tts_petsc.driver import Simulation, restart                              # noqa: E402
-
 CASE2_FILE = Path(__file__).resolve().parents[1] / "runs" / "paper" / "case2_up.toml"
 
 
-def on_the_grid(times, output, end):
+def on_the_grid(output, end):
     """The output times a run must write: k * output (k = 0, 1, ...) up to time.end, and
     time.end itself when it is not a grid point."""
     grid = np.arange(int(np.floor(end / output + 1e-9)) + 1) * output
@@ -62,7 +59,7 @@ def test_fixed_steps_make_no_sliver_step_and_write_every_output_on_the_grid(dt, 
     result = Simulation(scene).run(progress=False)
     assert result.steps == round(end / dt)
     times = np.asarray(result.times)
-    np.testing.assert_array_equal(times, on_the_grid(times, output, end))
+    np.testing.assert_array_equal(times, on_the_grid(output, end))
 
 
 def test_a_last_step_shorter_than_dt_ends_on_time_end():
@@ -83,7 +80,7 @@ def test_error_controlled_outputs_are_on_the_grid_to_the_bit():
     scene = load_scene(CASE2_FILE, ["time.end=500", "time.tolerance=0.05", "time.dt_max=5",
                                     "time.output=0.7", "time.dt=0.3"])
     times = np.asarray(Simulation(scene).run(progress=False).times)
-    np.testing.assert_array_equal(times, on_the_grid(times, 0.7, 500.0))
+    np.testing.assert_array_equal(times, on_the_grid(0.7, 500.0))
 
 
 class StopAt(Hook):
@@ -106,4 +103,4 @@ def test_a_restarted_run_goes_on_on_the_same_grid(tmp_path):
     with h5py.File(tmp_path / "result.h5", "r") as f:
         times, steps = f["time"][()], int(f.attrs["steps"])
     assert steps == 13200
-    np.testing.assert_array_equal(times, on_the_grid(times, 5.0, 660.0))
+    np.testing.assert_array_equal(times, on_the_grid(5.0, 660.0))
