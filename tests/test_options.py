@@ -380,3 +380,23 @@ def test_cli_allow_unused_options(tmp_path):
     proc = run_cli(tmp_path, "-ts_typo", "bdf", "--allow-unused-options")
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out" / "result.h5").exists()
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("extra, fragment", [
+    (["-ts_type", " bdf"], "-ts_type ' bdf': the value has a space before or after it"),
+    (["petsc.ts_type= bdf"], "petsc.ts_type = ' bdf' (the scene's [petsc] table): the value has a space"),
+    (["petsc.ts_type=true"], "petsc.ts_type = true: names a type"),
+])
+def test_option_messages_end_both_ranks_with_one_line(tmp_path, extra, fragment):
+    import os
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    proc = subprocess.run(["mpiexec", "-n", "2", sys.executable, "-m", "tts_petsc", "run",
+                           "runs/paper/case2_up.toml", "-o", str(tmp_path / "out"), "--quiet", "time.end=3",
+                           *extra], cwd=REPO, capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 2, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("tts-petsc: error")]
+    assert len(lines) == 1 and fragment in lines[0], proc.stderr
+    assert "Traceback" not in proc.stdout + proc.stderr
+    assert not (tmp_path / "out").exists()
