@@ -233,7 +233,7 @@ BAD_SCENES = {
     "unknown-section": (_set("orbitt", {"radius": 7e6}), "orbitt"),
     "missing-mass": (_drop("main", "mass"), "main.mass"),
     "float-elements": (_edit("tether", "elements", 2.5), "tether.elements = 2.5"),
-    "bool-elements": (_edit("tether", "elements", True), "tether.elements = True"),
+    "bool-elements": (_edit("tether", "elements", True), "tether.elements = true"),
     "string-mass": (_edit("sub", "mass", "1000"), "sub.mass = '1000'"),
     "string-bool": (_edit("main", "fixed", "yes"), "main.fixed = 'yes'"),
     "unknown-model": (_edit("gravity", "model", "flat"), "gravity.model = 'flat'"),
@@ -307,6 +307,22 @@ def test_invalid_toml(tmp_path):
         load_scene(path)
     assert str(info.value).startswith(f"{path}: not valid TOML: ")
     assert "\n" not in str(info.value)
+
+
+def test_utf8_byte_order_mark_is_accepted(tmp_path):
+    """A scene saved by an editor that writes a UTF-8 BOM reads as the same scene."""
+    plain = write_scene(tmp_path, CASE2, stem="plain")
+    marked = tmp_path / "bom.toml"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    assert load_scene(marked).to_dict() == load_scene(plain).to_dict()
+
+
+def test_python_requirement_matches_the_standard_library_used():
+    """The scene reader imports tomllib, new in Python 3.11: pyproject must not promise less."""
+    import tomllib
+    with open(REPO / "pyproject.toml", "rb") as stream:
+        requires = tomllib.load(stream)["project"]["requires-python"]
+    assert requires.replace(" ", "") == ">=3.11"
 
 
 # --------------------------------------------------------------------------------------------
