@@ -38,6 +38,23 @@ class Diagnostics:
             + (self.mass * self.field.potential(X)).sum()
         return kinetic, strain, gravity
 
+    def orbiting_kinetic_energy(self, state, r_cm, v_cm):
+        """Kinetic energy relative to the orbiting frame, J: of the velocities
+        v - v_cm - Omega x (x - r_cm), where r_cm, v_cm are the centre of mass's position and
+        velocity (:meth:`centre_of_mass`) and Omega = r_cm x v_cm / |r_cm|^2 is the rate of its
+        orbital frame (zero under uniform gravity).  It leaves out what the orbit carries (the
+        centre of mass's motion, and the rigid turning of the whole system with its orbital
+        frame: König's split), keeping the libration, the vibration and the climbers' motion
+        along the tether.  Exact for the elements' linear fields, as :meth:`energies`: the
+        subtracted field is linear in x."""
+        X = state[:, X_DOFS]
+        omega = cross(r_cm, v_cm) / float(r_cm @ r_cm) if self.gravity_model.orbiting else np.zeros(3)
+        relative = state.copy()
+        relative[:, V_DOFS] -= v_cm + cross(omega, X - r_cm)
+        q, v = element_arrays(relative)
+        U = relative[:, V_DOFS]
+        return float(el.kinetic_energy(self.mu_l, q, v).sum() + 0.5 * (self.mass * (U * U).sum(1)).sum())
+
     def angular_momentum(self, state):
         q, v = element_arrays(state)
         X, V = state[:, X_DOFS], state[:, V_DOFS]
@@ -83,6 +100,7 @@ class Diagnostics:
             "cm/position_inertial": r_cm, "cm/radius": np.linalg.norm(r_cm),
             "energy/kinetic": kinetic, "energy/strain": strain, "energy/gravity": gravity,
             "energy/total": kinetic + strain + gravity,
+            "energy/kinetic_orbiting": self.orbiting_kinetic_energy(state, r_cm, v_cm),
             "angular_momentum": self.angular_momentum(state),
             "tether/position_inertial": X, "tether/position_orbital": X_orb,
             "tether/velocity_inertial": state[:, V_DOFS], "tether/material_coordinate": state[:, P_DOF],

@@ -46,6 +46,17 @@ from .solver import (adaptive_defaults, bdf_order, create_ts, effective_options,
 #: Halvings of a time step whose Newton solve fails before the run gives up (dt / 1024).
 MAX_HALVINGS = 10
 
+#: A nonlinear solve left its residual unsolved when it is above UNSOLVED_FACTOR times the
+#: SNES's tolerance max(snes_atol, snes_rtol |F0|) (|F0| the residual it started from) and above
+#: UNSOLVED_FRACTION of |F0| (less than 90 % of it removed): a Newton solve "converged" by step
+#: size so is a failed step, a -snes_type ksponly step so is warned about.  Measured: Newton's
+#: legitimate step-size convergences stop within 40,000 times the tolerance (a snapping tether,
+#: at its residual's floor) having removed all but 2.4e-5 of |F0|; a preconditioner that does
+#: not solve (-pc_type mg -ksp_type gmres) leaves |F0| whole, ksponly across a jump or a snap
+#: up to 11 |F0|.
+UNSOLVED_FACTOR = 1e3
+UNSOLVED_FRACTION = 0.1
+
 
 class SolverError(RuntimeError):
     """A nonlinear or time-step solve failed; the message gives the time, the reasons, a hint."""
@@ -275,6 +286,7 @@ class Simulation:
         tension law's kink defeats Newton); the next step starts again at ``time.dt``.  A multistep
         method (BDF2) restarts its history at a rejected sub-step (one first-order step)."""
         ts = self.ts
+        self._prepare_checks()
         t0 = ts.getTime()
         dt = self.scene.time.dt
         target = min(t0 + dt, self.scene.time.end)          # the last step ends on time.end
@@ -294,10 +306,11 @@ class Simulation:
                 ts.step()
             except PETSc.Error as error:
                 raise SolverError(f"PETSc error at t = {t:.6g} s: {error}") from error
-            if ts.getConvergedReason() < 0:
+            stalled = self._stalled()
+            if ts.getConvergedReason() < 0 or stalled:
                 snes = ts.getSNES()
                 if halvings == MAX_HALVINGS:
-                    raise self._step_failure(t, f" after {snes.getIterationNumber()} Newton iterations, also at dt = "
+                    raise self._step_failure(t, h, f" after {snes.getIterationNumber()} Newton iterations, also at dt = "
                                                 f"{h:.3g} s ({MAX_HALVINGS} halvings); try a smaller time.dt, "
                                                 f"-snes_max_it 50, or -snes_monitor to see the residuals")
                 ts.setConvergedReason(PETSc.TS.ConvergedReason.ITERATING)
@@ -307,6 +320,7 @@ class Simulation:
                 halvings += 1
                 self.state.step_retries += 1
                 continue
+            self._check_ksponly()
             self.substeps.append((t, ts.getTime(), self.climber_drive() if self.scene.climbers else None))
             t = ts.getTime()
             self.U.copy(self._last_good)
@@ -325,13 +339,91 @@ class Simulation:
         self.last_dt = self.state.time - t0
         ts.monitor(ts.getStepNumber(), self.state.time, self.U)
 
-    def _step_failure(self, t, detail) -> SolverError:
+    def _step_failure(self, t, h, detail) -> SolverError:
         """The error of a step from t (s) that cannot be completed: the TS and SNES reasons by
-        name, then ``detail`` (what was tried, and a hint)."""
+        name, then ``detail`` (what was tried, and a hint); for a Newton solve that stalled
+        (:meth:`_stalled`) what it left at the last try (a step of h s), and what to change."""
         ts = self.ts
+        snes = ts.getSNES()
+        if self._stall is not None:
+            residual, start, tolerance = self._stall
+            ksp = snes.getKSP()
+            return SolverError(
+                f"time step from t = {t:.6g} s failed: Newton stopped by step size (SNES CONVERGED_SNORM_RELATIVE, "
+                f"its updates below -snes_stol) with the residual at {residual:.3g}, {residual / start:.2g} times "
+                f"the {start:.3g} it started from and {residual / tolerance:.2g} times its tolerance "
+                f"max(snes_atol, snes_rtol |F0|) = {tolerance:.3g}, also at dt = {h:.3g} s "
+                f"({MAX_HALVINGS} halvings): the linear solves (KSP {ksp.getType()}, PC {ksp.getPC().getType()}) "
+                f"do not solve the Newton systems; use the default direct solve (no -ksp_type / -pc_type), "
+                f"or see -ksp_converged_reason -snes_monitor")
         return SolverError(f"time step from t = {t:.6g} s failed: TS "
                            f"{_reason_name(PETSc.TS.ConvergedReason, ts.getConvergedReason())}, SNES "
-                           f"{_reason_name(PETSc.SNES.ConvergedReason, ts.getSNES().getConvergedReason())}{detail}")
+                           f"{_reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())}{detail}")
+
+    #: the first step that -snes_type ksponly did not solve: (end time s, residual, residual it
+    #: started from, SNES tolerance), or None (warned by monitors.AccuracyWatch)
+    unsolved = None
+    _stall = None           # (residual, starting residual, tolerance) of the last stalled Newton solve
+    _checks_for = None      # the TS the checks below are set up on
+
+    def _prepare_checks(self):
+        """Set the SNES of a new TS up for :meth:`_stalled` (its residual history, kept by
+        PETSc at each iteration) and, with ``-snes_type ksponly``, :meth:`_check_ksponly` (a
+        monitor: PETSc's ksponly then computes the residual after its linear solve, the one
+        function evaluation a step this check costs)."""
+        ts = self.ts
+        if self._checks_for is ts:
+            return
+        self._checks_for = ts
+        snes = ts.getSNES()
+        snes.setConvergenceHistory(length=snes.getTolerances()[3] + 2, reset=True)
+        self._ksponly = snes.getType() == PETSc.SNES.Type.KSPONLY
+        if self._ksponly:
+            self._ksponly_norms = [0.0, 0.0]
+
+            def monitor(snes, iteration, norm):
+                self._ksponly_norms[min(iteration, 1)] = norm
+            snes.setMonitor(monitor)
+
+    def _unsolved(self, residual, start):
+        """The SNES tolerance if ``residual`` after a solve that started from ``start`` counts
+        as unsolved (:data:`UNSOLVED_FACTOR`, :data:`UNSOLVED_FRACTION`), else None."""
+        rtol, atol = self.ts.getSNES().getTolerances()[:2]
+        tolerance = max(atol, rtol * start)
+        if residual > UNSOLVED_FACTOR * tolerance and residual > UNSOLVED_FRACTION * start:
+            return tolerance
+        return None
+
+    def _stalled(self) -> bool:
+        """Did the last step's Newton solve "converge" by step size with its residual unsolved
+        (:data:`UNSOLVED_FACTOR`)?  PETSc tests the residual (atol, rtol) before the step size
+        (stol), so such a solve never met the residual tolerance; one whose updates are zero
+        (a preconditioner that does not solve) ends with the residual it started from.  Such a
+        step is failed: rejected and retried shorter, as when Newton diverges.  Costs one reason
+        query a step (the norms are PETSc's own)."""
+        snes = self.ts.getSNES()
+        self._stall = None
+        if snes.getConvergedReason() != PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE:
+            return False
+        history = snes.getConvergenceHistory()[0]
+        if len(history) == 0:
+            return False
+        residual, start = snes.getFunctionNorm(), float(history[0])
+        tolerance = self._unsolved(residual, start)
+        if tolerance is None:
+            return False
+        self._stall = (residual, start, tolerance)
+        return True
+
+    def _check_ksponly(self):
+        """With -snes_type ksponly: record the first step whose one linear solve left the residual
+        unsolved (:attr:`unsolved`)."""
+        if not self._ksponly or self.unsolved is not None:
+            return
+        start, residual = self._ksponly_norms
+        tolerance = self._unsolved(residual, start)
+        if tolerance is not None:
+            self.unsolved = (self.ts.getTime(), residual, start, tolerance)
 
     def _multistep_across_jump(self, t0, t1):
         """The TS type to return to ("bdf") if the step from t0 to t1 holds a climber's speed jump
@@ -363,6 +455,7 @@ class Simulation:
         from its start at half the length, up to :data:`MAX_HALVINGS` times; raises
         :class:`SolverError` then."""
         ts, state = self.ts, self.state
+        self._prepare_checks()
         t0 = ts.getTime()
         proposal = state.next_dt or self.scene.time.dt
         h = self.planner.length(t0, proposal, state.next_output)
@@ -385,10 +478,12 @@ class Simulation:
                 if jump:
                     set_bdf_order(ts, order)
                     set_always_accept(ts, False)
-            if ts.getConvergedReason() >= 0:
+            stalled = self._stalled()
+            if ts.getConvergedReason() >= 0 and not stalled:
+                self._check_ksponly()
                 break
             if halvings == MAX_HALVINGS:
-                raise self._step_failure(t0, f", also from dt = {h:.3g} s ({MAX_HALVINGS} halvings); try a larger "
+                raise self._step_failure(t0, h, f", also from dt = {h:.3g} s ({MAX_HALVINGS} halvings); try a larger "
                                              f"time.tolerance, -ts_max_reject 50, or -ts_adapt_monitor "
                                              f"-snes_monitor to see the steps and residuals")
             ts.setConvergedReason(PETSc.TS.ConvergedReason.ITERATING)

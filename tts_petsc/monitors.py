@@ -234,17 +234,35 @@ class RemeshPlanner(Hook):
                                          sim.scene.remesh, sim.scene.climbers)
 
 
+def visible_energy(frame, strain_initial):
+    """The energy a run's user sees move at an output, J: the largest of the drive work |W|, the
+    kinetic energy relative to the orbiting frame (``energy/kinetic_orbiting``: the climbers',
+    the tether's and the satellites' motion about the centre of mass, with the rigid turning at
+    the orbital rate left out) and the change of the strain energy since ``strain_initial`` (J).
+
+    The scale the energy balance residual is judged on (:class:`EnergyBalance`,
+    :class:`AccuracyWatch`).  Not the inertial kinetic and gravity energies: in orbit they swing
+    by ~1e6-1e7 J a run (the centre of mass's orbit, the whole system turning with it), energy
+    the integrator carries in the reference motion of the rotating frame almost exactly, and
+    which hid residuals of the size of all the drive work.  The libration's gravity-gradient
+    energy and the pendulum's potential energy under uniform gravity are exchanged with this
+    kinetic energy, so they are of its size."""
+    return max(abs(float(frame["energy/drive_work"])), float(frame["energy/kinetic_orbiting"]),
+               abs(float(frame["energy/strain"]) - strain_initial))
+
+
 class EnergyBalance(Hook):
     """Tracks the energy balance total - total(0) = drive_work at output times (rank 0) and
     reports its largest residual among the run's figures (``energy_residual_max``, J, and the
-    energy scale it is measured against, ``energy_scale``: the largest of the drive work and of
-    the kinetic and strain energy changes).  Not meaningful with a prescribed (``fixed``) body
-    that moves (on its orbit), whose constraint does work: the figure is then NaN (a body fixed
-    under uniform gravity does no work)."""
+    energy scale it is measured against, ``energy_scale``, J: the largest :func:`visible_energy`
+    of the run).  Not meaningful with a prescribed (``fixed``) body that moves (on its orbit),
+    whose constraint does work: the figure is then NaN (a body fixed under uniform gravity does
+    no work)."""
 
     def __init__(self):
         self.residual_max = 0.0
         self.scale = 0.0
+        self._strain_initial = None
 
     def output(self, sim, frame):
         if frame is None:
@@ -252,9 +270,11 @@ class EnergyBalance(Hook):
         state = sim.state
         if state.energy_initial is None:
             state.energy_initial = float(frame["energy/total"])
+        if self._strain_initial is None:
+            self._strain_initial = float(frame["energy/strain"])
         residual = frame["energy/total"] - state.energy_initial - frame["energy/drive_work"]
         self.residual_max = max(self.residual_max, abs(float(residual)))
-        self.scale = max(self.scale, abs(float(frame["energy/drive_work"])))
+        self.scale = max(self.scale, visible_energy(frame, self._strain_initial))
 
     def finish(self, sim, result):
         result.figures["energy_residual_max"] = float("nan") if sim.prescribed_body_moves() else self.residual_max
@@ -280,14 +300,26 @@ class AccuracyWatch(Hook):
       with tension m h^2 / r_e^3 and a revolution in 2 pi r_e^2 / h; warned when that period is
       under 2 ``time.dt`` (no step the run could take follows it);
     * at the end of the run, the largest energy balance residual |E - E0 - W| above
-      :attr:`ENERGY_FRACTION` of the energy exchanged (the largest |W| and change of the
-      kinetic, strain and gravity energies: not |E - E0|, which is the residual itself when
-      nothing drives the tether), and above the round-off of the total energy (1e-12 of it); not
-      with a prescribed body that moves (in orbit), whose constraint does work.  Judged on the
-      whole run: a start-up transient (BDF2's first steps damp what the initial state excites)
-      is small against what a long run exchanges, a dissipating integrator's residual grows with
-      it.  A restarted run measures the changes from its first output and counts the residual it
-      starts with as exchanged (it was judged before).
+      :attr:`ENERGY_FRACTION` of the energy the user sees move (:func:`visible_energy`: the
+      largest drive work |W|, kinetic energy relative to the orbiting frame and change of the
+      strain energy, J; not |E - E0|, which is the residual itself when nothing drives the
+      tether, nor the orbital swing of the inertial kinetic and gravity energies), and above the
+      round-off of the total energy (1e-12 of it); not with a prescribed body that moves (in
+      orbit), whose constraint does work.  Judged on the whole run: a start-up transient (BDF2's
+      first steps damp what the initial state excites) is small against what a long run
+      exchanges, a dissipating integrator's residual grows with it.  A restarted run measures
+      the changes from its first output and counts the residual it starts with as exchanged (it
+      was judged before);
+    * at the start, fixed steps of a theta method with theta < :attr:`THETA_DAMPED` (implicit
+      midpoint, Crank-Nicolson) in a run that holds a climber's speed jump (the constant
+      profile's delayed start or arrival): the impulse leaves an error in the algebraic
+      variables (the material rates w, the drive forces) that the method multiplies by
+      -(1 - theta) / theta at each step, so it never decays at theta = 0.5 (the paper's Case 2
+      past its arrival gains 5.3 kJ, and its drive work reads -4.5 kJ, at every dt);
+    * a step that ``-snes_type ksponly`` did not solve (:meth:`tts_petsc.driver.Simulation.
+      unsolved`): its one linear solve left a residual above
+      :data:`tts_petsc.driver.UNSOLVED_FACTOR` times the SNES tolerance and above
+      :data:`tts_petsc.driver.UNSOLVED_FRACTION` of the residual it started from.
 
     The step is ``time.dt`` with fixed steps (checked at the start), and with error-controlled
     steps (``time.tolerance``) the steps taken: each one for the libration, the longest since the
@@ -295,12 +327,14 @@ class AccuracyWatch(Hook):
 
     LIBRATION_STEPS = 50
     ENERGY_FRACTION = 0.01
+    #: theta methods below this damp the error a speed jump leaves by less than half a step
+    THETA_DAMPED = 2.0 / 3.0
 
     def __init__(self):
         self.warnings = []
         self._said = set()
         self._scale = 0.0
-        self._forms_initial = None      # kinetic, strain and gravity energies at the first output, J
+        self._strain_initial = None     # strain energy at the first output, J
         self._residual = (0.0, 0.0, 0.0)  # largest balance residual, J: (residual, time s, round-off floor J)
         self._period = self._what = None
         self._longest = 0.0            # the longest step since the last output, s (adaptive)
@@ -325,8 +359,42 @@ class AccuracyWatch(Hook):
             self.warn(sim, "libration", f"time.dt = {scene.time.dt:g} s is above 1/{self.LIBRATION_STEPS} of "
                       f"{self._what} = {self._period:.4g} s: the implicit steps damp and slow the libration; "
                       f"time.dt <= {limit:.3g} s resolves it")
+        self._undamped_jump(sim)
+
+    def _undamped_jump(self, sim):
+        """The theta-method warning (class doc)."""
+        from .physics.profiles import jump_in_step, velocity_jumps
+        ts = sim.ts
+        if sim.adaptive or ts.getType() not in ("theta", "cn"):
+            return
+        theta = float(ts.getTheta())
+        if theta >= self.THETA_DAMPED:
+            return
+        t, end = sim.state.time, sim.scene.time.end
+        for j, climber in enumerate(sim.scene.climbers):
+            for tj, dv, side in velocity_jumps(climber):
+                if jump_in_step(tj, side, t, end):
+                    what = "starts" if side == "right" else "stops"
+                    method = "implicit midpoint" if ts.getType() == "theta" and not ts.getThetaEndpoint() \
+                        else "the theta method" if ts.getType() == "theta" else "Crank-Nicolson"
+                    self.warn(sim, "jump", f"climber {j} {what} abruptly at t = {tj:g} s ({abs(dv):g} m/s, the "
+                              f"constant profile) and {method} (theta = {theta:g}) does not damp what the "
+                              f"jump leaves in the material rates and drive forces: the energy balance and "
+                              f"the drive work after it are wrong at every time.dt; use BDF2 (-ts_type bdf "
+                              f"-ts_bdf_order 2, which takes the jump's step by backward Euler), "
+                              f"error-controlled steps (time.tolerance, e.g. 1e-3), or the start-stop profile")
+                    return
 
     def step(self, sim):
+        unsolved = sim.unsolved
+        if unsolved is not None and "unsolved" not in self._said:
+            t, residual, start, tolerance = unsolved
+            self.warn(sim, "unsolved", f"-snes_type ksponly: the step ending at t = {t:g} s is not solved: the "
+                      f"residual after its one linear solve is {residual:.3g}, {residual / start:.2g} times the "
+                      f"{start:.3g} it started from and {residual / tolerance:.2g} times the tolerance "
+                      f"max(snes_atol, snes_rtol |F0|) = {tolerance:.3g} (the equations are far from linear "
+                      f"over the step: a speed jump, a slack or taut change); the answer is not the model's: "
+                      f"use Newton (-snes_type newtonls, the default), which iterates to the tolerance")
         if not sim.adaptive:
             return
         self._longest = max(self._longest, sim.last_dt)
@@ -362,14 +430,12 @@ class AccuracyWatch(Hook):
                           f"steps damp that oscillation instead of following it{why}")
         if sim.prescribed_body_moves() or sim.state.energy_initial is None:
             return
-        forms = np.array([frame["energy/kinetic"], frame["energy/strain"], frame["energy/gravity"]], dtype=float)
         residual = abs(frame["energy/total"] - sim.state.energy_initial - frame["energy/drive_work"])
-        if self._forms_initial is None:
-            self._forms_initial = forms
+        if self._strain_initial is None:
+            self._strain_initial = float(frame["energy/strain"])
             if sim.state.outputs > 0:                    # a restart: judged before it
                 self._scale = residual / self.ENERGY_FRACTION
-        change = float(np.abs(forms - self._forms_initial).max())
-        self._scale = max(self._scale, change, abs(frame["energy/drive_work"]))
+        self._scale = max(self._scale, visible_energy(frame, self._strain_initial))
         if residual > self._residual[0]:
             self._residual = (residual, sim.state.time, 1e-12 * abs(frame["energy/total"]))
 
@@ -416,13 +482,17 @@ class AccuracyWatch(Hook):
         if residual > max(self.ENERGY_FRACTION * self._scale, floor):
             hint = ("the unresolved whirl warned about above; a smaller time.dt makes the drive work larger, "
                     "not the balance better") if "whirl" in self._said else (
+                    "the theta method's undamped speed jump warned about above" if "jump" in self._said else
+                    "the unsolved steps warned about above" if "unsolved" in self._said else
                     "the integrator dissipates or the steps are too long; a smaller time.tolerance reduces it"
                     if sim.adaptive else
-                    "the integrator dissipates or the steps are too long; a smaller time.dt or "
-                    "-ts_type bdf -ts_bdf_order 2 reduces it")
+                    "the integrator dissipates or the steps are too long (a speed jump excites oscillations "
+                    "a long step damps instead of following); error-controlled steps (time.tolerance, e.g. "
+                    "1e-3), a smaller time.dt or -ts_type bdf -ts_bdf_order 2 reduce it")
             self.warn(sim, "energy", f"the energy balance is off by up to {residual:.3g} J (at t = {time:g} s), "
-                      f"over {100 * self.ENERGY_FRACTION:g} % of the energy exchanged ({self._scale:.3g} J): "
-                      f"{hint}")
+                      f"over {100 * self.ENERGY_FRACTION:g} % of the energy that moves ({self._scale:.3g} J: "
+                      f"the largest drive work, kinetic energy relative to the orbiting frame and strain "
+                      f"energy change): {hint}")
         result.warnings = list(self.warnings)
 
 
