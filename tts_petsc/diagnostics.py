@@ -89,6 +89,9 @@ class Diagnostics:
         q = element_arrays(state)[0] if local is None else local
         tension = el.tension(self.EA, q)
         kinetic, strain, gravity = self.energies(state, local)
+        #: the last frame's kinetic energy relative to the orbiting frame, J (not an output of the
+        #: files: the energy-balance warning's scale, monitors.visible_energy)
+        self.kinetic_orbiting = self.orbiting_kinetic_energy(state, r_cm, v_cm)
         cn = self.climber_nodes
         return {
             "libration/alpha": alpha, "libration/beta": beta,
@@ -100,7 +103,6 @@ class Diagnostics:
             "cm/position_inertial": r_cm, "cm/radius": np.linalg.norm(r_cm),
             "energy/kinetic": kinetic, "energy/strain": strain, "energy/gravity": gravity,
             "energy/total": kinetic + strain + gravity,
-            "energy/kinetic_orbiting": self.orbiting_kinetic_energy(state, r_cm, v_cm),
             "angular_momentum": self.angular_momentum(state),
             "tether/position_inertial": X, "tether/position_orbital": X_orb,
             "tether/velocity_inertial": state[:, V_DOFS], "tether/material_coordinate": state[:, P_DOF],

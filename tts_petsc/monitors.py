@@ -234,9 +234,10 @@ class RemeshPlanner(Hook):
                                          sim.scene.remesh, sim.scene.climbers)
 
 
-def visible_energy(frame, strain_initial):
+def visible_energy(sim, frame, strain_initial):
     """The energy a run's user sees move at an output, J: the largest of the drive work |W|, the
-    kinetic energy relative to the orbiting frame (``energy/kinetic_orbiting``: the climbers',
+    kinetic energy relative to the orbiting frame (``sim.diagnostics.kinetic_orbiting``, of the
+    frame: :meth:`tts_petsc.diagnostics.Diagnostics.orbiting_kinetic_energy`; the climbers',
     the tether's and the satellites' motion about the centre of mass, with the rigid turning at
     the orbital rate left out) and the change of the strain energy since ``strain_initial`` (J).
 
@@ -247,7 +248,7 @@ def visible_energy(frame, strain_initial):
     which hid residuals of the size of all the drive work.  The libration's gravity-gradient
     energy and the pendulum's potential energy under uniform gravity are exchanged with this
     kinetic energy, so they are of its size."""
-    return max(abs(float(frame["energy/drive_work"])), float(frame["energy/kinetic_orbiting"]),
+    return max(abs(float(frame["energy/drive_work"])), float(sim.diagnostics.kinetic_orbiting),
                abs(float(frame["energy/strain"]) - strain_initial))
 
 
@@ -274,7 +275,7 @@ class EnergyBalance(Hook):
             self._strain_initial = float(frame["energy/strain"])
         residual = frame["energy/total"] - state.energy_initial - frame["energy/drive_work"]
         self.residual_max = max(self.residual_max, abs(float(residual)))
-        self.scale = max(self.scale, visible_energy(frame, self._strain_initial))
+        self.scale = max(self.scale, visible_energy(sim, frame, self._strain_initial))
 
     def finish(self, sim, result):
         result.figures["energy_residual_max"] = float("nan") if sim.prescribed_body_moves() else self.residual_max
@@ -435,7 +436,7 @@ class AccuracyWatch(Hook):
             self._strain_initial = float(frame["energy/strain"])
             if sim.state.outputs > 0:                    # a restart: judged before it
                 self._scale = residual / self.ENERGY_FRACTION
-        self._scale = max(self._scale, visible_energy(frame, self._strain_initial))
+        self._scale = max(self._scale, visible_energy(sim, frame, self._strain_initial))
         if residual > self._residual[0]:
             self._residual = (residual, sim.state.time, 1e-12 * abs(frame["energy/total"]))
 
