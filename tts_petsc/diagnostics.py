@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .layout import LAMBDA_DOF, P_DOF, V_DOFS, X_DOFS, element_arrays, precise_element_coordinates
+from .layout import LAMBDA_DOF, P_DOF, V_DOFS, W_DOF, X_DOFS, element_arrays, precise_element_coordinates
 from .physics import element as el
 from .physics.gravity import model_for
 from .physics.orbital import libration_angles
@@ -47,13 +47,19 @@ class Diagnostics:
         frame: König's split), keeping the libration, the vibration and the climbers' motion
         along the tether.  Exact for the elements' linear fields, as :meth:`energies`: the
         subtracted field is linear in x."""
-        X = state[:, X_DOFS]
-        omega = cross(r_cm, v_cm) / float(r_cm @ r_cm) if self.gravity_model.orbiting else np.zeros(3)
-        relative = state.copy()
-        relative[:, V_DOFS] -= v_cm + cross(omega, X - r_cm)
-        q, v = element_arrays(relative)
-        U = relative[:, V_DOFS]
-        return float(el.kinetic_energy(self.mu_l, q, v).sum() + 0.5 * (self.mass * (U * U).sum(1)).sum())
+        X, p, w = state[:, X_DOFS], state[:, P_DOF], state[:, W_DOF]
+        u = state[:, V_DOFS] - v_cm
+        if self.gravity_model.orbiting:
+            (rx, ry, rz), (vx, vy, vz) = r_cm, v_cm
+            ox, oy, oz = np.array([ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx]) / float(r_cm @ r_cm)
+            u -= (X - r_cm) @ np.array([[0.0, oz, -oy], [-oz, 0.0, ox], [oy, -ox, 0.0]])   # Omega x (x - r_cm)
+        # the elements' material velocities at their nodes (physics.element.kinetic_energy), in few
+        # whole-array operations: this runs at every output
+        l = p[1:] - p[:-1]
+        e = (X[1:] - X[:-1]) / l[:, None]
+        ua, ub = u[:-1] - w[:-1, None] * e, u[1:] - w[1:, None] * e
+        tether = self.mu_l / 6.0 * float(l @ (ua * (ua + ub) + ub * ub).sum(1))
+        return tether + 0.5 * float(self.mass @ (u * u).sum(1))
 
     def angular_momentum(self, state):
         q, v = element_arrays(state)
