@@ -36,7 +36,8 @@ def test_an_abrupt_10_m_s_stop_at_dt_1_s_is_warned():
     residual, scale = result.figures["energy_residual_max"], result.figures["energy_scale"]
     assert 2000.0 < residual and 4500.0 < scale < 6000.0, (residual, scale)
     (warning,) = energy_warnings(result)
-    assert "time.tolerance" in warning, warning
+    assert "abrupt speed change at t = 50 s" in warning and "time.tolerance" in warning, warning
+    assert "-ts_type bdf" not in warning                          # BDF2 is what ran
     closed = simulate(load_scene(CASE2, stop + ["time.tolerance=1e-3"]))
     assert closed.figures["energy_residual_max"] < 1.0 and not energy_warnings(closed), closed.warnings
 

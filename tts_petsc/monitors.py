@@ -339,6 +339,7 @@ class AccuracyWatch(Hook):
         self._residual = (0.0, 0.0, 0.0)  # largest balance residual, J: (residual, time s, round-off floor J)
         self._period = self._what = None
         self._longest = 0.0            # the longest step since the last output, s (adaptive)
+        self._time_start = 0.0         # the run's (or restarted segment's) first time, s
 
     def warn(self, sim, kind, text):
         if kind in self._said:
@@ -349,6 +350,7 @@ class AccuracyWatch(Hook):
 
     def start(self, sim):
         scene = sim.scene
+        self._time_start = sim.state.time
         if sim.gravity.orbiting:
             self._period = 2.0 * np.pi / (np.sqrt(3.0) * sim.state.omega)
             self._what = "the in-plane libration period 2 pi / (sqrt(3) omega)"
@@ -440,6 +442,24 @@ class AccuracyWatch(Hook):
         if residual > self._residual[0]:
             self._residual = (residual, sim.state.time, 1e-12 * abs(frame["energy/total"]))
 
+    def _fixed_step_hint(self, sim):
+        """What to do about a fixed-step run's energy balance: the speed jumps the run crossed (an
+        abrupt start or stop excites oscillations of the short segments that a step of time.dt
+        damps instead of following), error-controlled steps, a smaller time.dt, BDF2."""
+        from .physics.profiles import velocity_jumps
+        start, end = self._time_start, sim.state.time
+        jumps = sorted(tj for c in sim.scene.climbers for tj, _, _ in velocity_jumps(c) if start <= tj < end)
+        where = ""
+        if jumps:
+            listed = ", ".join(f"{tj:g}" for tj in jumps[:3]) + (" ..." if len(jumps) > 3 else "")
+            where = (f" (the abrupt speed change at t = {listed} s excites oscillations that steps of "
+                     f"time.dt = {sim.scene.time.dt:g} s damp instead of following)")
+        remedies = ["error-controlled steps (time.tolerance, e.g. 1e-3)", "a smaller time.dt"]
+        if sim.ts.getType() != "bdf":
+            remedies.append("-ts_type bdf -ts_bdf_order 2")
+        return (f"the integrator dissipates or the steps are too long{where}; "
+                f"{', '.join(remedies[:-1])} or {remedies[-1]} reduce it")
+
     def _whirl(self, sim, frame, step):
         """The whirl warning (class doc), for each moving climber whose node ahead is a satellite,
         against steps of ``step`` s.  h = |d x v| with d, v the climber's inertial position and
@@ -487,9 +507,7 @@ class AccuracyWatch(Hook):
                     "the unsolved steps warned about above" if "unsolved" in self._said else
                     "the integrator dissipates or the steps are too long; a smaller time.tolerance reduces it"
                     if sim.adaptive else
-                    "the integrator dissipates or the steps are too long (a speed jump excites oscillations "
-                    "a long step damps instead of following); error-controlled steps (time.tolerance, e.g. "
-                    "1e-3), a smaller time.dt or -ts_type bdf -ts_bdf_order 2 reduce it")
+                    self._fixed_step_hint(sim))
             self.warn(sim, "energy", f"the energy balance is off by up to {residual:.3g} J (at t = {time:g} s), "
                       f"over {100 * self.ENERGY_FRACTION:g} % of the energy that moves ({self._scale:.3g} J: "
                       f"the largest drive work, kinetic energy relative to the orbiting frame and strain "
