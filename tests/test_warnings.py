@@ -107,3 +107,18 @@ def test_newton_stopped_by_step_size_with_its_residual_untouched_fails_on_both_r
     assert done.returncode == 3, done.stderr[-3000:]
     (error,) = our_errors(done.stderr, 2)
     assert "CONVERGED_SNORM_RELATIVE" in error and "(10 halvings)" in error and "PC mg" in error, error
+
+
+def test_a_falling_tether_under_uniform_gravity_is_not_warned():
+    """Nothing fixed under uniform gravity: the whole system falls (990 kJ of kinetic energy in
+    30 s), which the user sees; its kinetic energy is in the scale there (no orbit to take out),
+    so backward Euler's 3.3 kJ lag of the fall is 0.3 % of it, not a false alarm against the ~0 J
+    of motion about the centre of mass."""
+    from tts_petsc import scene_from_dict
+    from test_extremes import SWING
+    scene = scene_from_dict(dict(SWING, main={"mass": 10.0}, initial={"state": "unstretched"},
+                                 tether={"length": 1000.0, "elements": 20}, petsc={"ts_type": "beuler"},
+                                 time={"end": 30.0, "dt": 0.1, "output": 0.5}))
+    result = simulate(scene)
+    assert 9e5 < result.figures["energy_scale"] < 1.1e6, result.figures
+    assert not energy_warnings(result), result.warnings

@@ -42,17 +42,18 @@ class Diagnostics:
         """Kinetic energy relative to the orbiting frame, J: of the velocities
         v - v_cm - Omega x (x - r_cm), where r_cm, v_cm are the centre of mass's position and
         velocity (:meth:`centre_of_mass`) and Omega = r_cm x v_cm / |r_cm|^2 is the rate of its
-        orbital frame (zero under uniform gravity).  It leaves out what the orbit carries (the
-        centre of mass's motion, and the rigid turning of the whole system with its orbital
-        frame: König's split), keeping the libration, the vibration and the climbers' motion
-        along the tether.  Exact for the elements' linear fields, as :meth:`energies`: the
-        subtracted field is linear in x."""
+        orbital frame.  It leaves out what the orbit carries (the centre of mass's motion, and
+        the rigid turning of the whole system with its orbital frame: König's split), keeping the
+        libration, the vibration and the climbers' motion along the tether.  Under uniform
+        gravity there is no orbit: the kinetic energy in the inertial (the ground's) frame, where
+        a falling system's motion is seen.  Exact for the elements' linear fields, as
+        :meth:`energies`: the subtracted field is linear in x."""
         X, p, w = state[:, X_DOFS], state[:, P_DOF], state[:, W_DOF]
-        u = state[:, V_DOFS] - v_cm
+        u = state[:, V_DOFS]
         if self.gravity_model.orbiting:
             (rx, ry, rz), (vx, vy, vz) = r_cm, v_cm
             ox, oy, oz = np.array([ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx]) / float(r_cm @ r_cm)
-            u -= (X - r_cm) @ np.array([[0.0, oz, -oy], [-oz, 0.0, ox], [oy, -ox, 0.0]])   # Omega x (x - r_cm)
+            u = u - v_cm - (X - r_cm) @ np.array([[0.0, oz, -oy], [-oz, 0.0, ox], [oy, -ox, 0.0]])   # Omega x (x - r_cm)
         # the elements' material velocities at their nodes (physics.element.kinetic_energy), in few
         # whole-array operations: this runs at every output
         l = p[1:] - p[:-1]

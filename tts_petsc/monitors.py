@@ -239,7 +239,8 @@ def visible_energy(sim, frame, strain_initial):
     kinetic energy relative to the orbiting frame (``sim.diagnostics.kinetic_orbiting``, of the
     frame: :meth:`tts_petsc.diagnostics.Diagnostics.orbiting_kinetic_energy`; the climbers',
     the tether's and the satellites' motion about the centre of mass, with the rigid turning at
-    the orbital rate left out) and the change of the strain energy since ``strain_initial`` (J).
+    the orbital rate left out; under uniform gravity the kinetic energy in the inertial frame) and
+    the change of the strain energy since ``strain_initial`` (J).
 
     The scale the energy balance residual is judged on (:class:`EnergyBalance`,
     :class:`AccuracyWatch`).  Not the inertial kinetic and gravity energies: in orbit they swing
