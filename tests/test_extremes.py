@@ -48,7 +48,7 @@ def test_steps_too_long_for_the_libration_are_warned_about():
 def test_a_dissipating_integrator_is_warned_about():
     """The swinging tether, 30 s at dt = 0.1 s, exchanges ~112 kJ between gravity and kinetic
     energy: backward Euler loses 8 % of it (warned), BDF2 at the same step 0.4 % (not warned:
-    the rule is 1 % of the energy exchanged)."""
+    the rule is 1 % of the energy that moves: here the kinetic energy, ~106 kJ)."""
     warned = {}
     for petsc in ({"ts_type": "beuler"}, {"ts_type": "bdf", "ts_bdf_order": 2}):
         scene = scene_from_dict(dict(SWING, tether={"length": 1000.0, "elements": 20}, petsc=petsc,

@@ -56,11 +56,12 @@ MAX_HALVINGS = 10
 #: up to 11 |F0|.
 UNSOLVED_FACTOR = 1e3
 UNSOLVED_FRACTION = 0.1
-#: Preconditioners that solve the Newton system directly (with -ksp_type preonly): a Newton solve
+#: Preconditioners that solve the Newton system directly (with -ksp_type preonly; also through
+#: -pc_type redundant, the parallel default, with -redundant_pc_type one of them): a Newton solve
 #: through them that stops by step size is at its floor (a climber whirling 1 m from a satellite
 #: stops at 0.73 of its starting residual), not stalled by the linear solver; it is accepted, as
 #: before, and the energy balance judges the run.
-DIRECT_PCS = ("lu", "cholesky", "redundant")
+DIRECT_PCS = ("lu", "cholesky")
 
 
 class SolverError(RuntimeError):
@@ -405,14 +406,16 @@ class Simulation:
         (stol), so such a solve never met the residual tolerance; one whose updates are zero
         (a preconditioner that does not solve) ends with the residual it started from.  Such a
         step is failed: rejected and retried shorter, as when Newton diverges.  Not with a direct
-        solve (:data:`DIRECT_PCS`).  Costs one reason
-        query a step (the norms are PETSc's own)."""
+        solve (:data:`DIRECT_PCS`).  Costs one reason query a step (the norms are PETSc's own)."""
         snes = self.ts.getSNES()
         self._stall = None
         if snes.getConvergedReason() != PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE:
             return False
         ksp = snes.getKSP()
-        if ksp.getType() == PETSc.KSP.Type.PREONLY and ksp.getPC().getType() in DIRECT_PCS:
+        pc = ksp.getPC().getType()
+        if pc == "redundant":          # the parallel default: LU of the whole matrix on every rank
+            pc = str(self.options.get("redundant_pc_type", "lu"))
+        if ksp.getType() == PETSc.KSP.Type.PREONLY and pc in DIRECT_PCS:
             return False               # a direct solve: Newton at its floor on an ill-conditioned step
         history = snes.getConvergenceHistory()[0]
         if len(history) == 0:
