@@ -53,7 +53,8 @@ class Diagnostics:
         if self.gravity_model.orbiting:
             (rx, ry, rz), (vx, vy, vz) = r_cm, v_cm
             ox, oy, oz = np.array([ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx]) / float(r_cm @ r_cm)
-            u = u - v_cm - (X - r_cm) @ np.array([[0.0, oz, -oy], [-oz, 0.0, ox], [oy, -ox, 0.0]])   # Omega x (x - r_cm)
+            rotation = np.array([[0.0, oz, -oy], [-oz, 0.0, ox], [oy, -ox, 0.0]])   # rho @ it = Omega x rho
+            u = u - v_cm - (X - r_cm) @ rotation
         # the elements' material velocities at their nodes (physics.element.kinetic_energy), in few
         # whole-array operations: this runs at every output
         l = p[1:] - p[:-1]

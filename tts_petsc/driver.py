@@ -316,9 +316,10 @@ class Simulation:
             if ts.getConvergedReason() < 0 or stalled:
                 snes = ts.getSNES()
                 if halvings == MAX_HALVINGS:
-                    raise self._step_failure(t, h, f" after {snes.getIterationNumber()} Newton iterations, also at dt = "
-                                                f"{h:.3g} s ({MAX_HALVINGS} halvings); try a smaller time.dt, "
-                                                f"-snes_max_it 50, or -snes_monitor to see the residuals")
+                    raise self._step_failure(t, h, f" after {snes.getIterationNumber()} Newton iterations, "
+                                                   f"also at dt = {h:.3g} s ({MAX_HALVINGS} halvings); try a "
+                                                   f"smaller time.dt, -snes_max_it 50, or -snes_monitor to see "
+                                                   f"the residuals")
                 ts.setConvergedReason(PETSc.TS.ConvergedReason.ITERATING)
                 self._last_good.copy(self.U)           # reject: back to the last accepted state
                 ts.setTime(t)
