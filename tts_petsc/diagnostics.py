@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .layout import LAMBDA_DOF, P_DOF, V_DOFS, X_DOFS, element_arrays, precise_element_coordinates
+from .layout import LAMBDA_DOF, P_DOF, V_DOFS, W_DOF, X_DOFS, element_arrays, precise_element_coordinates
 from .physics import element as el
 from .physics.gravity import model_for
 from .physics.orbital import libration_angles
@@ -37,6 +37,31 @@ class Diagnostics:
         gravity = el.gravity(self.mu_l, self.field, q, self.scene.gravity.quadrature, hessian=False)[0].sum() \
             + (self.mass * self.field.potential(X)).sum()
         return kinetic, strain, gravity
+
+    def orbiting_kinetic_energy(self, state, r_cm, v_cm):
+        """Kinetic energy relative to the orbiting frame, J: of the velocities
+        v - v_cm - Omega x (x - r_cm), where r_cm, v_cm are the centre of mass's position and
+        velocity (:meth:`centre_of_mass`) and Omega = r_cm x v_cm / |r_cm|^2 is the rate of its
+        orbital frame.  It leaves out what the orbit carries (the centre of mass's motion, and
+        the rigid turning of the whole system with its orbital frame: König's split), keeping the
+        libration, the vibration and the climbers' motion along the tether.  Under uniform
+        gravity there is no orbit: the kinetic energy in the inertial (the ground's) frame, where
+        a falling system's motion is seen.  Exact for the elements' linear fields, as
+        :meth:`energies`: the subtracted field is linear in x."""
+        X, p, w = state[:, X_DOFS], state[:, P_DOF], state[:, W_DOF]
+        u = state[:, V_DOFS]
+        if self.gravity_model.orbiting:
+            (rx, ry, rz), (vx, vy, vz) = r_cm, v_cm
+            ox, oy, oz = np.array([ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx]) / float(r_cm @ r_cm)
+            rotation = np.array([[0.0, oz, -oy], [-oz, 0.0, ox], [oy, -ox, 0.0]])   # rho @ it = Omega x rho
+            u = u - v_cm - (X - r_cm) @ rotation
+        # the elements' material velocities at their nodes (physics.element.kinetic_energy), in few
+        # whole-array operations: this runs at every output
+        l = p[1:] - p[:-1]
+        e = (X[1:] - X[:-1]) / l[:, None]
+        ua, ub = u[:-1] - w[:-1, None] * e, u[1:] - w[1:, None] * e
+        tether = self.mu_l / 6.0 * float(l @ (ua * (ua + ub) + ub * ub).sum(1))
+        return tether + 0.5 * float(self.mass @ (u * u).sum(1))
 
     def angular_momentum(self, state):
         q, v = element_arrays(state)
@@ -72,6 +97,9 @@ class Diagnostics:
         q = element_arrays(state)[0] if local is None else local
         tension = el.tension(self.EA, q)
         kinetic, strain, gravity = self.energies(state, local)
+        #: the last frame's kinetic energy relative to the orbiting frame, J (not an output of the
+        #: files: the energy-balance warning's scale, monitors.visible_energy)
+        self.kinetic_orbiting = self.orbiting_kinetic_energy(state, r_cm, v_cm)
         cn = self.climber_nodes
         return {
             "libration/alpha": alpha, "libration/beta": beta,
