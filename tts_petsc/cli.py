@@ -23,9 +23,14 @@ import sys
 import traceback
 from pathlib import Path
 
+from .io.ownership import busy_message, shown
 from .scene import SceneError, load_scene
 
-RESULT_FILES = ("result.h5", "tether.xdmf", "tether_xdmf2.xdmf", "tether.h5")
+RESULT_FILES = ("result.h5", "tether.xdmf", "tether_xdmf2.xdmf", "tether.h5", "checkpoint.h5")
+#: What ``--force`` removes besides :data:`RESULT_FILES`: the temporary files of an earlier run's
+#: atomic writes (a run killed while it wrote one leaves it behind).
+LEFTOVERS = ("checkpoint.h5.tmp", "result.h5.tmp", "result.h5.recover", "tether.h5.tmp", "tether.xdmf.tmp",
+             "tether_xdmf2.xdmf.tmp")
 
 
 class _Refusal(Exception):
@@ -182,7 +187,7 @@ def _agree(world, check):
 # ---------------------------------------------------------------------------------------------
 
 
-def _check_output(text: str, force: bool) -> Path:
+def _check_output(text: str, force: bool, locked=False) -> Path:
     """The output directory, if a run may write its results there; raises `_Refusal` otherwise.
 
     Creates and changes nothing.  Refused: an empty name; a path that exists and is not a
@@ -193,6 +198,7 @@ def _check_output(text: str, force: bool) -> Path:
     """
     if not text.strip():
         raise _Refusal(f"-o {text!r}: the output directory name is empty")
+    _check_name("-o", text)
     directory = Path(text)
     if directory.is_symlink() and not directory.exists():
         raise _Refusal(f"-o {directory}: a dangling symbolic link (to {os.readlink(directory)})")
@@ -201,6 +207,9 @@ def _check_output(text: str, force: bool) -> Path:
             raise _Refusal(f"-o {directory}: exists and is not a directory; choose a directory")
         if not os.access(directory, os.W_OK | os.X_OK):
             raise _Refusal(f"-o {directory}: the directory is not writable")
+        busy = None if locked else busy_message(directory)
+        if busy is not None:
+            raise _Refusal(f"-o {busy}")
         for name in RESULT_FILES:
             path = directory / name
             if path.is_symlink():
@@ -229,12 +238,91 @@ def _check_output(text: str, force: bool) -> Path:
     return directory
 
 
-def _create_output(directory: Path) -> None:
+def _check_name(option, text) -> None:
+    """Refuse a directory name that is not UTF-8 (its bytes reach the program as surrogates,
+    which cannot be printed, nor stored in the HDF5 attributes and JSON that name it)."""
+    try:
+        str(text).encode("utf-8")
+    except UnicodeEncodeError:
+        raise _Refusal(f"{option} {shown(text)}: the name is not valid UTF-8 (bytes shown as \\xNN); "
+                       f"choose a UTF-8 name") from None
+
+
+#: Undo what the program did to the output directory before the run started (a refusal or an
+#: interrupt at that point leaves the directory as it was, or removes it if it made it).
+_undo = []
+
+
+def _undo_setup():
+    while _undo:
+        try:
+            _undo.pop()()
+        except OSError:
+            pass
+
+
+def _take_output(directory: Path, force: bool) -> None:
+    """Create ``directory`` (parents too), take its lock (:mod:`tts_petsc.io.ownership`), check it
+    again under the lock (another run may have written it since the first check) and, with
+    ``force``, remove the earlier run's files, checkpoint included.  Rank 0, before the run."""
+    made = []
+    for path in [directory, *directory.absolute().parents]:
+        if path.exists():
+            break
+        made.append(path)
     try:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise _Refusal(f"-o {directory}: cannot create the output directory "
                        f"({error.strerror})") from None
+
+    def remove_made():
+        for path in made:
+            path.rmdir()
+    _undo.append(remove_made)
+    lock = _lock(directory, "-o ")
+    _undo.append(lambda: lock.release(remove=bool(made)))
+    _check_output(str(directory), force, locked=True)
+    if force:
+        for name in RESULT_FILES + LEFTOVERS:
+            path = directory / name
+            if path.is_file() or path.is_symlink():
+                try:
+                    path.unlink()
+                except OSError as error:
+                    raise _Refusal(f"--force: cannot remove {path} ({error.strerror})") from None
+
+
+#: The locks this process holds (released by the kernel when it ends).
+_locks = []
+
+
+def _lock(directory, prefix, verb="is being written"):
+    from .io.ownership import DirectoryBusy, DirectoryLock
+    try:
+        lock = DirectoryLock(directory, verb)
+    except DirectoryBusy as error:
+        raise _Refusal(prefix + str(error)) from None
+    except OSError as error:
+        raise _Refusal(f"{prefix}{shown(directory)}: cannot lock the directory ({error.strerror})") from None
+    _locks.append(lock)
+    return lock
+
+
+def _check_restart_dir(text) -> Path:
+    """The directory of ``--restart``, locked (rank 0): refused if it is not a directory or a
+    live run owns it.  Its files are checked by :func:`tts_petsc.driver.restart`."""
+    _check_name("--restart", text)
+    directory = Path(text)
+    if not text.strip():
+        raise _Refusal(f"--restart {text!r}: the directory name is empty")
+    if not directory.is_dir():
+        what = "does not exist" if not directory.exists() else "is not a directory"
+        raise _Refusal(f"--restart {shown(directory)}: {what}; give the output directory of the run to continue")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise _Refusal(f"--restart {shown(directory)}: the directory is not writable")
+    _lock(directory, "--restart ")
+    return directory
 
 
 # ---------------------------------------------------------------------------------------------
@@ -303,18 +391,46 @@ class _captured_stderr:
 def main(argv=None) -> None:
     """Entry point of the ``tts-petsc`` program."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    world = _World()
+    _interrupt_during_setup()
+    world = None
     try:
+        world = _World()
         _main(world, argv)
-    except (SystemExit, KeyboardInterrupt):
+    except KeyboardInterrupt:
+        # Ctrl-C or SIGTERM before the run started (the run's own handlers stop it between steps).
+        _undo_setup()
+        message = "tts-petsc: error: interrupted before the run started; nothing was written"
+        if world is not None and world.size > 1:
+            print(message + f" (rank {world.rank})", file=sys.stderr, flush=True)
+            world.abort(130)
+        print(message, file=sys.stderr, flush=True)
+        try:
+            sys.stdout.flush()
+        except Exception:
+            pass
+        os._exit(130)               # no PETSc finalisation reports, no exit handlers to interrupt
+    except SystemExit:
+        _undo_setup()
         raise
     except BaseException:
+        _undo_setup()
         # An unexpected error on one rank must not leave the others waiting in a collective.
-        if world.size > 1:
+        if world is not None and world.size > 1:
             traceback.print_exc()
             sys.stderr.flush()
             world.abort(1)
         raise
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _interrupt_during_setup():
+    """SIGINT and SIGTERM raise KeyboardInterrupt until the run installs its own handlers
+    (:func:`_stop_on_signals`): the set-up stops where it is, with one line and exit 130."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _raise_interrupt)
 
 
 def _main(world, argv):
@@ -341,12 +457,13 @@ def _main(world, argv):
         return
     restart = args.restart is not None
     if restart:
-        output = Path(args.restart)
+        output = _agree(world, lambda: _check_restart_dir(args.restart) if world.rank == 0 else Path(args.restart))
     else:
         scene = _agree(world, lambda: load_scene(args.scene, list(args.overrides) + extra))
         output = _agree(world, lambda: _check_output(args.output, args.force)
                         if world.rank == 0 else Path(args.output))
     _agree(world, lambda: _init_petsc(petsc_args, args.allow_unused_options))
+    _interrupt_during_setup()                    # again: PETSc's start-up may have set its own
     from petsc4py import PETSc
     from .driver import SolverError, Simulation, restart as restart_from
     from .io.results import OutputError
@@ -355,12 +472,13 @@ def _main(world, argv):
         scene = sim.scene
     else:
         sim = _agree(world, lambda: Simulation(scene))
-        _agree(world, lambda: _create_output(output) if world.rank == 0 else None)
+        _agree(world, lambda: _take_output(output, args.force) if world.rank == 0 else None)
     start = f"t = {sim.state.time:g} (restart)" if restart else "t = 0"
     PETSc.Sys.Print(f"tts-petsc: {scene.name}: {sim.state.nodes.count - 1} elements, {len(scene.climbers)} "
                     f"climber(s), {start} .. {scene.time.end:g} s, {_steps_text(scene.time, sim)}, "
                     f"{PETSc.COMM_WORLD.size} rank(s), TS {sim.ts.getType()}")
     _stop_on_signals(sim)
+    _undo.clear()                                # from here on the run owns what it wrote
     try:
         result = sim.run(output, progress=not args.quiet, resume=restart,
                          checkpoint_seconds=args.checkpoint_every if args.checkpoint_every > 0 else float("inf"))
@@ -379,7 +497,7 @@ def _sweep(world, args, extra, petsc_args):
     member runs; then the members (tts_petsc/sweep/schedule.py); exit 0 all completed, 3 a member
     failed (the others ran), 4 the summary cannot be written, 130 interrupted."""
     from .sweep import load_sweep
-    from .sweep.summary import check_directory, listing
+    from .sweep.summary import listing
     sweep = _agree(world, lambda: load_sweep(args.sweep_file, list(args.overrides) + extra))
     if args.list:
         text = _agree(world, lambda: listing(sweep, args.output) if world.rank == 0 else "")
@@ -408,7 +526,7 @@ def _sweep(world, args, extra, petsc_args):
         return size, limit
 
     group_size, limit = _agree(world, check_arguments)
-    directory = _agree(world, lambda: check_directory(args.output, sweep, args.force)
+    directory = _agree(world, lambda: _own_sweep_directory(args.output, sweep, args.force)
                        if world.rank == 0 else Path(args.output))
     _agree(world, lambda: _init_petsc(petsc_args, args.allow_unused_options))
     from .sweep.schedule import SweepRun
@@ -424,13 +542,38 @@ def _sweep(world, args, extra, petsc_args):
             signal.signal(sig, signal.SIG_IGN)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, handler)
+    _undo.clear()
     code, message = runner.run()
     if code:
         _fail(world, message, code)
 
 
+def _own_sweep_directory(text, sweep, force) -> Path:
+    """The sweep's directory, checked (:func:`~tts_petsc.sweep.summary.check_directory`), created
+    and locked: one sweep (or run) writes there at a time (rank 0)."""
+    from .sweep.summary import check_directory
+    _check_name("-o", text)
+    busy = busy_message(text) if os.path.isdir(text) else None
+    if busy is not None:
+        raise _Refusal(f"-o {busy}")
+    directory = check_directory(text, sweep, force)
+    made = not directory.exists()
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise _Refusal(f"-o {directory}: cannot create the output directory ({error.strerror})") from None
+    lock = _lock(directory, "-o ")
+    if made:
+        _undo.append(lambda: (lock.release(remove=True), directory.rmdir()))
+    return check_directory(text, sweep, force)        # again, under the lock
+
+
 def _check_run_arguments(args, extra):
     """``run SCENE -o DIR ...`` or ``run --restart DIR [time.end=T]``."""
+    every = args.checkpoint_every
+    if not (every >= 0 and every == every):                  # negative, NaN
+        raise _Refusal(f"--checkpoint-every {every:g}: must be 0 (a checkpoint only at the end and on an "
+                       f"interrupt) or a positive number of seconds of wall time")
     if args.restart is None:
         if args.scene is None or args.output is None:
             raise _Refusal("run needs a scene file and -o/--output DIR (or --restart DIR to continue a run)")
@@ -460,9 +603,12 @@ def _end_time(overrides):
     for text in overrides:
         value = text.partition("=")[2]
         try:
-            return float(value)
+            end = float(value)
         except ValueError:
-            raise SceneError(f"time.end = {value!r}: must be a number (s)") from None
+            end = float("nan")
+        if not (end > 0 and end < float("inf")):
+            raise SceneError(f"time.end = {value!r}: must be a positive number of seconds") from None
+        return end
     return None
 
 

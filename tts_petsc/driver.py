@@ -540,19 +540,65 @@ class Simulation:
 
 def restart(directory, end_time=None, comm=None, options=None) -> Simulation:
     """A :class:`Simulation` continued from ``directory/checkpoint.h5`` (io/checkpoint.py): the
-    checkpoint's scene, with ``time.end`` replaced by ``end_time`` if given (to extend a run).
-    Run it with ``sim.run(directory, resume=True)`` to append to the same files."""
-    from .io.checkpoint import CheckpointError, read_checkpoint
+    checkpoint's scene, with ``time.end`` replaced by ``end_time`` if given (to extend a run),
+    and the run's own PETSc options (its command line's and ``options=``).
+    Run it with ``sim.run(directory, resume=True)`` to append to the same files.
+
+    Everything is checked before anything is changed, and refused with a
+    :class:`~tts_petsc.io.checkpoint.CheckpointError` naming the file and the reason: the
+    checkpoint's checksums and digest (a damaged or edited checkpoint), ``result.h5`` and
+    ``tether.h5`` present, readable, of the same run (``run_id``) and holding every output the
+    checkpoint counts with the last output's time and energy it recorded, the restored state's
+    energy against the one recorded with it, a PETSc option of the restart's own (the command
+    line's, or ``options``) that differs from the run's (except monitors and views), and a run
+    that is already completed.  A checkpoint at ``time.end`` of a run whose ``result.h5`` does
+    not say completed (killed after its last step) gives a simulation with no step left: running
+    it finishes the files' bookkeeping."""
+    from .io.checkpoint import CheckpointError, check_restart_files, read_checkpoint, restart_options
+    from .io.ownership import shown
     from .scene import scene_from_dict
     state, attrs = read_checkpoint(directory)
+    status = check_restart_files(directory, state, attrs)
     data = json.loads(attrs["scene"])
-    if end_time is not None:
-        data["time"]["end"] = end_time
-    scene = scene_from_dict(data, source=str(attrs.get("source", "")))
-    if state.time >= scene.time.end - 1e-9 * scene.time.dt:
-        raise CheckpointError(f"--restart {directory}: the checkpoint is at t = {state.time:g} s, the end "
-                              f"of the run (time.end = {scene.time.end:g} s); give a later time.end to extend it")
-    return Simulation(scene, comm, options, run_state=state)
+    extended = end_time is not None
+    if extended:
+        try:
+            data["time"]["end"] = end_time
+        except (KeyError, TypeError):
+            raise CheckpointError(f"--restart {shown(directory)}: the checkpoint's scene has no time table") from None
+    try:
+        scene = scene_from_dict(data, source=str(attrs.get("source", "")))
+    except SceneError as error:
+        raise CheckpointError(f"--restart {shown(directory)}: the checkpoint's scene is refused: "
+                              f"{' '.join(str(error).split())}") from None
+    at_end = state.time >= scene.time.end - 1e-9 * scene.time.dt
+    if state.time > scene.time.end + 1e-9 * scene.time.dt:
+        raise CheckpointError(f"--restart {shown(directory)}: the checkpoint is at t = {state.time:g} s, after "
+                              f"time.end = {scene.time.end:g} s; give a later time.end to extend the run")
+    if at_end and status == "completed":
+        raise CheckpointError(f"--restart {shown(directory)}: the run is completed (t = {state.time:g} s, time.end = "
+                              f"{scene.time.end:g} s); give a later time.end to extend it")
+    if status == "completed" and not extended:
+        raise CheckpointError(f"--restart {shown(directory)}: result.h5 says the run is completed, its checkpoint "
+                              f"is at t = {state.time:g} s; give a later time.end to extend it")
+    if len(scene.climbers) != int(np.sum(state.nodes.kind == CLIMBER)) or \
+            not np.all(np.isin(state.nodes.climber[state.nodes.kind == CLIMBER], np.arange(len(scene.climbers)))):
+        raise CheckpointError(f"--restart {shown(directory)}: the checkpoint's state has "
+                              f"{int(np.sum(state.nodes.kind == CLIMBER))} climber nodes for {len(scene.climbers)} climbers")
+    original = json.loads(attrs.get("command_options", "{}"))
+    given = dict(PETSc.Options().getAll())
+    given.update({k.lstrip("-"): v for k, v in (options or {}).items()})
+    run_options = restart_options(original, given, directory)
+    sim = Simulation(scene, comm, run_options, run_state=state)
+    sim.run_id, sim.command_options = attrs["run_id"], original
+    restored = float(sum(sim.diagnostics.energies(sim.absolute_state())))
+    recorded = float(attrs.get("energy", np.nan))
+    # The state goes through the rotating frame and back: round-off of the positions (~1e-16 of
+    # the orbit radius) in the energies, which the total's magnitude bounds.
+    if not abs(restored - recorded) <= 1e-9 * max(abs(recorded), 1.0):
+        raise CheckpointError(f"--restart {shown(directory)}: the restored state's energy {restored:.12g} J differs "
+                              f"from the {recorded:.12g} J recorded with it; the checkpoint cannot be trusted")
+    return sim
 
 
 def simulate(scene, output_dir=None, hooks=(), options=None, comm=None, progress=False, keep_frames=False,

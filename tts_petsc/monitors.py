@@ -476,6 +476,8 @@ class OutputFiles(Hook):
         self.resume = resume
         self.writer = self.xdmf = None
         self._failure = None            # an error of a write between collective points (rank 0)
+        self.checkpoints = None         #: the run's Checkpoints, whose last one precedes the status
+        self.last_output = (None, None)  #: (time s, total energy J) of the last output (rank 0)
 
     def _on_rank0(self, sim, action):
         """Run ``action`` on rank 0 and share its failure: a file that cannot be written ends
@@ -501,7 +503,7 @@ class OutputFiles(Hook):
     def _open(self, sim):
         from .io.results import ResultWriter, recover_result
         from .io.xdmf import TetherXdmfWriter
-        provenance = sim.provenance()
+        provenance = run_provenance(sim)
         self.directory.mkdir(parents=True, exist_ok=True)
         path = self.directory / "result.h5"
         if self.resume:
@@ -542,6 +544,9 @@ class OutputFiles(Hook):
             self.writer.write_remesh(sim.state.remesh_events)
 
     def output(self, sim, frame):
+        if frame is not None:
+            self.last_output = (float(sim.state.time), float(frame["energy/total"]))
+
         def write():
             # Each file checks the free space before it commits a batch; the last output commits
             # both files here, where a failure is reported (finish only sets the status).
@@ -558,6 +563,10 @@ class OutputFiles(Hook):
         self._on_rank0(sim, write)
 
     def finish(self, sim, result):
+        if self.checkpoints is not None:
+            # The last checkpoint before the status: a run killed between the two is finished
+            # by --restart (collective).
+            self.checkpoints.finish(sim, result)
         if self.writer is None:
             return
         state = sim.state
@@ -575,14 +584,16 @@ class OutputFiles(Hook):
                 # (a margin, not the attributes' few kB: another process, a sweep's other member,
                 # may be writing to the same disk; HDF5 that meets a full disk may crash on close)
                 check_free_space(writer.path, 0, "")
-                for key, value in attributes.items():
-                    writer.file.attrs[key] = value
-                writer.file.flush()
+                if writer.file is not None:
+                    for key, value in attributes.items():
+                        writer.file.attrs[key] = value
+                    writer.file.flush()
         except (OSError, RuntimeError):   # h5py reports some I/O failures as RuntimeError
             pass          # the disk is full or failing: what was committed stays, and was said
         finally:
             try:
-                writer.file.close()
+                if writer.file is not None:
+                    writer.file.close()
             except Exception:
                 pass
             try:
@@ -592,35 +603,72 @@ class OutputFiles(Hook):
 
 
 class Checkpoints(Hook):
-    """Writes the run state to ``directory/checkpoint.h5`` every ``seconds`` of wall time (after
-    the step's outputs, with ``files`` flushed first so that ``result.h5`` holds every output the
-    checkpoint counts), at the end of a completed run, and when the run is interrupted between
-    steps.  Not after a failed step: the last checkpoint before it stays."""
+    """Writes the run state to ``directory/checkpoint.h5`` after the first step (so that a run
+    that meets a full disk or a kill at any later time can be continued), every ``seconds`` of
+    wall time (after the step's outputs, with ``files`` flushed first so that ``result.h5`` holds
+    every output the checkpoint counts), at the end of a completed run (before ``result.h5``'s
+    status is set: a run killed in between is finished by ``--restart``), and when the run is
+    interrupted between steps.  Not after a failed step: the last checkpoint before it stays."""
 
     def __init__(self, directory, files: OutputFiles, seconds=60.0):
         self.directory = Path(directory)
         self.files = files
         self.seconds = seconds
         self._last = wallclock.perf_counter()
+        self._written = False
+        self._finished = False
+        files.checkpoints = self
 
     def start(self, sim):
         self._last = wallclock.perf_counter()
 
     def after_step(self, sim):
-        if wallclock.perf_counter() - self._last > self.seconds:
+        if not self._written or wallclock.perf_counter() - self._last > self.seconds:
             self.write(sim)
 
     def write(self, sim):
         from .io.checkpoint import write_checkpoint
         self.files.flush(sim)
         state = sim.run_state()                       # collective: every rank gathers
-        self.files._on_rank0(sim, lambda: write_checkpoint(self.directory, state, sim.provenance()))
+
+        def write():
+            attributes = run_provenance(sim)
+            attributes["energy"] = float(sum(sim.diagnostics.energies(state.state)))
+            attributes["last_output_time"], attributes["last_output_energy"] = self.files.last_output
+            write_checkpoint(self.directory, state, attributes)
+        self.files._on_rank0(sim, write)
         self._last = wallclock.perf_counter()
+        self._written = True
 
     def finish(self, sim, result):
+        if self._finished:
+            return
+        self._finished = True
         if self.files._failure is None and (
                 result.status == "completed" or (result.status == "interrupted" and not sim.in_step)):
             self.write(sim)
+
+
+def run_provenance(sim) -> dict:
+    """:func:`provenance` of a run with its identity: ``run_id`` (a new one for a new run, the
+    checkpoint's for a restart) and ``command_options``, the PETSc options of the command line
+    and of the Python call (``options=``), which a restart applies again (JSON)."""
+    import uuid
+    from petsc4py import PETSc
+    if getattr(sim, "run_id", None) is None:
+        sim.run_id = uuid.uuid4().hex
+    if getattr(sim, "command_options", None) is None:
+        # Between set-ups the database holds the command line's options only (the scene's and
+        # the defaults are inserted for a set-up and removed after it).
+        options = dict(PETSc.Options().getAll())
+        options.update({k.lstrip("-"): ("" if v is True else str(v)) for k, v in sim.run_options.items()})
+        if "tts_kernels" in sim.options:
+            options.setdefault("tts_kernels", sim.options["tts_kernels"])
+        sim.command_options = options
+    out = sim.provenance()
+    out["run_id"] = sim.run_id
+    out["command_options"] = json.dumps(sim.command_options, sort_keys=True)
+    return out
 
 
 def provenance(scene, options, version, git_revision, mpi_size) -> dict:

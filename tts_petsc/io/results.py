@@ -8,9 +8,11 @@ with remeshing are stored ragged, with ``/tether/node_offset`` and ``/tether/ele
 
 Crash safety (README "What survives a fault"):
 
-* The file is created with its provenance and ``status = "running"`` at the first output (right
-  after set-up), with every dataset, and from then on it is in HDF5's single-writer/
-  multiple-reader (SWMR) mode, whose ordered metadata flushes keep it readable whenever the
+* The file is created complete at the first output (right after set-up): its provenance,
+  ``status = "running"`` and every dataset are written to ``result.h5.tmp``, which is closed,
+  fsynced and renamed to ``result.h5`` (so there is no moment at which a ``result.h5`` exists
+  that cannot be read), then opened directly as an SWMR writer; from then on it is in HDF5's
+  single-writer/multiple-reader (SWMR) mode, whose ordered metadata flushes keep it readable whenever the
   writer dies (h5py documentation, "Single Writer Multiple Reader"), and which lets h5py read
   it while the run goes on.  A file whose writer died opens with ``h5py.File(path, "r",
   swmr=True)`` (a plain open says "file is already open for write"): :func:`open_result`.
@@ -135,13 +137,9 @@ class ResultWriter:
         self._events = []
         self._last_flush = wallclock.perf_counter()
         self._sim_time = 0.0
+        self._provenance = dict(provenance)
         if resume is None:
-            self.file = h5py.File(self.path, "w", libver="latest")
-            for key, value in provenance.items():
-                self.file.attrs[key] = _attribute(value)
-            self.file.attrs["status"] = "running"
-            self.file.create_dataset("heartbeat", data=np.array([wallclock.time(), 0.0]))
-            self.file.flush()
+            self.file = None            # created complete at the first flush (:meth:`_create_file`)
             self.outputs = self.node_rows = self.element_rows = self.step_rows = self.event_rows = 0
         else:
             self.file = h5py.File(self.path, "r+", libver="latest")
@@ -153,9 +151,41 @@ class ResultWriter:
             self.file.flush()
 
     # -- layout --------------------------------------------------------------------------------
-    def _create(self, frame):
-        """Every dataset, empty, from the first output's frame; then SWMR mode."""
-        f = self.file
+    def _create_file(self, frame):
+        """``result.h5`` complete (provenance, status, heartbeat and, from the first output's
+        ``frame``, every dataset, empty) under a temporary name, fsynced and renamed into place,
+        then opened as an SWMR writer (module doc).  Without a frame (a run that ends before its
+        first output) the file has the attributes only and is opened as a plain writer."""
+        tmp = self.path + ".tmp"
+        with h5py.File(tmp, "w", libver="latest") as f:
+            for key, value in self._provenance.items():
+                f.attrs[key] = _attribute(value)
+            f.attrs["status"] = "running"
+            f.create_dataset("heartbeat", data=np.array([wallclock.time(), 0.0]))
+            if frame is not None:
+                self._create(f, frame)
+        with open(tmp, "rb+") as stream:
+            os.fsync(stream.fileno())
+        os.replace(tmp, self.path)
+        try:
+            fd = os.open(os.path.dirname(os.path.abspath(self.path)), os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        except OSError:
+            pass
+        if frame is None:
+            self.file = h5py.File(self.path, "r+", libver="latest")
+            return
+        fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+        fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+        self.file = h5py.File(h5py.h5f.open(os.fsencode(self.path), h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE,
+                                            fapl=fapl))
+
+    @staticmethod
+    def _create(f, frame):
+        """Every dataset of ``f``, empty, from the first output's frame."""
 
         def extendible(name, row_shape, dtype=float):
             row_shape = tuple(row_shape)
@@ -178,7 +208,6 @@ class ResultWriter:
         for name in REMESH_NUMBERS:
             extendible(f"remesh/{name}", ())
         extendible("remesh/kind", (), dtype=h5py.string_dtype())
-        f.swmr_mode = True
 
     def _truncate(self, outputs, steps, events):
         """Cut every dataset back to ``outputs`` outputs, ``steps`` steps, ``events`` events."""
@@ -222,8 +251,8 @@ class ResultWriter:
         self._buffer_bytes += 8 * (1 + sum(np.size(value) for value in frame.values()))
         self._sim_time = time
         # The first output creates the datasets and turns SWMR on at once.
-        if len(self._buffer) >= self.flush_every or self.flush_due() or "time" not in self.file \
-                or self._buffer_bytes > FLUSH_BYTES:
+        if len(self._buffer) >= self.flush_every or self.flush_due() or self.file is None \
+                or "time" not in self.file or self._buffer_bytes > FLUSH_BYTES:
             self.flush()
 
     def write_steps(self, steps: dict):
@@ -267,10 +296,13 @@ class ResultWriter:
         self._last_flush = wallclock.perf_counter()
 
     def _write_batch(self):
-        f = self.file
         frames = [frame for _, frame in self._buffer]
-        if frames and "time" not in f:
-            self._create(frames[0])
+        if self.file is None:
+            self._create_file(frames[0] if frames else None)
+        f = self.file
+        if frames and "time" not in f:                  # created before the first output
+            self._create(f, frames[0])
+            f.swmr_mode = True
         if frames:
             for name in frames[0]:
                 if name in RAGGED_NODE or name in RAGGED_ELEMENT:
@@ -313,9 +345,10 @@ class ResultWriter:
         self.file.flush()
 
     def close(self):
-        if self.file:
+        if self.file is None or self.file:
             try:
                 self.flush()
             finally:
-                self.file.close()
+                if self.file is not None:
+                    self.file.close()
                 self.file = None

@@ -53,7 +53,9 @@ from .summary import (MANIFEST, RECORD, member_dir, read_record, write_json, wri
                       write_summary)
 
 #: Files of a member's folder removed before it runs (the run writes them anew).
-MEMBER_FILES = ("result.h5", "tether.h5", "tether.xdmf", "tether_xdmf2.xdmf", "checkpoint.h5", RECORD)
+MEMBER_FILES = ("result.h5", "tether.h5", "tether.xdmf", "tether_xdmf2.xdmf", "checkpoint.h5", RECORD,
+                "checkpoint.h5.tmp", "result.h5.tmp", "result.h5.recover", "tether.h5.tmp", "tether.xdmf.tmp",
+                "tether_xdmf2.xdmf.tmp")
 REQUEST, ASSIGN = 7101, 7102
 #: Seconds between polls of a waiting rank.
 POLL_SECONDS = 0.002
@@ -150,6 +152,7 @@ class SweepRun:
         self.group = world.Split(world.rank // group_size, world.rank)
         self.groups = -(-world.size // group_size)
         self.stop_requested = False     #: a signal reached this rank
+        self._member_lock = None        #: the lock of the running member's folder (group leader)
         self.current = None             #: the Simulation running on this rank
         # World rank 0's state: the queue, the rows, the other groups still working.
         self.queue, self.rows, self.fatal = [], {}, None
@@ -347,13 +350,20 @@ class SweepRun:
 
     # -- one member (every rank of its group) --------------------------------------------------------
     def _prepare_folder(self, folder: Path):
-        """Remove the earlier run's files (the sweep owns the folder); a refusal message or None."""
+        """Lock the member's folder (:mod:`tts_petsc.io.ownership`: a ``tts-petsc run`` into it,
+        or a ``--restart`` of it, is refused while the member runs, and the member is refused
+        while one of those runs) and remove the earlier run's files; a refusal message or None."""
+        from ..io.ownership import DirectoryBusy, DirectoryLock
         if folder.is_symlink():
             return f"{folder} is a symbolic link; results are not written through links: remove it"
         if folder.exists() and not folder.is_dir():
             return f"{folder} exists and is not a directory: remove it"
         try:
             folder.mkdir(parents=True, exist_ok=True)
+            try:
+                self._member_lock = DirectoryLock(folder)
+            except DirectoryBusy as error:
+                return str(error)
             for name in MEMBER_FILES:
                 path = folder / name
                 if path.is_symlink() or (path.exists() and not path.is_file()):
@@ -401,6 +411,9 @@ class SweepRun:
             except OSError as error:
                 print(f"tts-petsc: warning: {folder}/{RECORD} not written ({_one_line(error)})",
                       file=sys.stderr, flush=True)
+            if self._member_lock is not None:
+                self._member_lock.release()
+                self._member_lock = None
         gc.collect()                 # the member's PETSc objects, at the same point on every rank
         return row if leader else None
 
