@@ -63,6 +63,17 @@ def kill_everything_writing(proc, out):
     raise AssertionError(f"processes writing {out} survived SIGKILL")
 
 
+def wait_for_file(path, proc, timeout=TIMEOUT):
+    """Wait (an event, not a guess) until ``path`` exists; fails if ``proc`` ends first."""
+    deadline = time.monotonic() + timeout
+    while not Path(path).exists():
+        if proc.poll() is not None:
+            pytest.fail(f"the run ended before {path} appeared")
+        if time.monotonic() > deadline:
+            pytest.fail(f"{path} did not appear in {timeout} s")
+        time.sleep(0.01)
+
+
 def check_consistent(path, climbers=True):
     """Readable; every per-output dataset holds at least len(/time) rows, /time strictly
     increasing and finite (no garbage rows), the committed rows finite.  Returns (file attrs, time)."""
@@ -82,14 +93,18 @@ def test_kill_9_at_random_times_leaves_readable_files_and_restart_completes(tmp_
     rng = random.Random(20261215)
     for trial in range(4):
         out = tmp_path / f"run{trial}"
-        proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.output=1", "--checkpoint-every", "0.5"),
+        proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.output=1", "--checkpoint-every", "0.5",
+                                        "time.dt=0.5"),
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        time.sleep(rng.uniform(1.0, 4.0))
-        if proc.poll() is not None:
-            pytest.fail(f"the run ended before the kill: {proc.stderr.read()}")
+        # result.h5 is renamed into place complete: a kill at any moment after it appears
+        # leaves it readable (the random delay is the trial, not a wait for the run).
+        wait_for_file(out / "result.h5", proc)
+        time.sleep(rng.uniform(0.0, 2.0))
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
         attrs, t, heartbeat = check_consistent(out / "result.h5")
+        if attrs["status"] == "completed":                          # the run ended before the kill
+            continue
         assert attrs["status"] == "running" and heartbeat[1] <= t[-1] + 1.0
         done = subprocess.run(program("--restart", out, "--quiet"), capture_output=True, text=True, timeout=TIMEOUT)
         if not (out / "checkpoint.h5").exists():                   # killed before the first one
@@ -109,7 +124,7 @@ def test_a_live_run_beats_and_a_killed_one_does_not(tmp_path):
     proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.dt=0.02", "time.output=500"),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        time.sleep(2.0)
+        wait_for_file(out / "result.h5", proc)
         first = check_consistent(out / "result.h5")[2]
         time.sleep(6.0)                                       # more than the 5 s flush cadence
         second = check_consistent(out / "result.h5")[2]
@@ -127,7 +142,7 @@ def test_repeated_signals_leave_a_consistent_interrupted_result(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.output=1"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.5)
+    wait_for_file(out / "result.h5", proc)                    # the run has started (set-up is over)
     for _ in range(5):                                        # an impatient user, or a batch system
         proc.send_signal(signal.SIGTERM)
         time.sleep(0.02)
@@ -212,8 +227,7 @@ def test_sigterm_to_an_mpi_job_stops_both_ranks_after_the_same_step(tmp_path):
                                                              "time.dt=0.25")],          # ~39,000 steps: still running at 4 s
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=mpi_env(),
                             start_new_session=True)
-    time.sleep(4.0)
-    assert proc.poll() is None, proc.stderr.read()
+    wait_for_file(out / "result.h5", proc)                    # the run has started on both ranks
     # SIGTERM to the ranks, as a batch system signals its tasks (signalling mpiexec too lets Open
     # MPI SIGKILL ranks that are still finishing their step).
     ranks = [int(pid) for pid in subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "--", f"-o {out}"],
@@ -242,7 +256,7 @@ def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
                                                              "time.dt=0.25")],          # ~39,000 steps: still running at 4 s
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=mpi_env(),
                             start_new_session=True)
-    time.sleep(3.5)
+    wait_for_file(out / "checkpoint.h5", proc)       # after the first step: both files hold an output
     kill_everything_writing(proc, out)
     _, t, _ = check_consistent(out / "result.h5")
     recover(out)

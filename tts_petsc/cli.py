@@ -14,6 +14,13 @@ Under MPI every rank takes the same decision at each check (`_agree`): the comma
 and the PETSc options are checked on every rank, the output directory on rank 0, and the verdicts
 are shared before the program goes on, so that a refusal on any rank ends every rank with the same
 exit code and is printed once (by rank 0).  Nothing is written before every check has passed.
+
+One owner per directory (:mod:`tts_petsc.io.ownership`): rank 0 takes the output directory's lock
+before it creates, truncates or removes anything there (a run: after the set-up, then checks the
+directory again under the lock; ``--restart``: first of all; a sweep: before its plan), and holds
+it until the process ends; a directory a live process owns is refused.  SIGINT and SIGTERM during
+the set-up end the program with one line and exit 130, an output directory it had just made
+removed again (:func:`main`).
 """
 
 import argparse
@@ -190,11 +197,13 @@ def _agree(world, check):
 def _check_output(text: str, force: bool, locked=False) -> Path:
     """The output directory, if a run may write its results there; raises `_Refusal` otherwise.
 
-    Creates and changes nothing.  Refused: an empty name; a path that exists and is not a
-    directory (or a dangling link); a directory, or the nearest existing ancestor of a new one,
-    that is not writable (``os.access``: as root only a read-only file system is); result files
-    that exist without ``--force``, or that are not regular files (a directory, a symbolic link,
-    even with ``--force``: the run must not write elsewhere through it).
+    Creates and changes nothing.  Refused: an empty name, a name that is not UTF-8; a path that
+    exists and is not a directory (or a dangling link); a directory, or the nearest existing
+    ancestor of a new one, that is not writable (``os.access``: as root only a read-only file
+    system is); a directory whose lock a live process holds (unless ``locked``: this process
+    holds it); result files that exist without ``--force``, or that are not regular files (a
+    directory, a symbolic link, even with ``--force``: the run must not write elsewhere through
+    it).
     """
     if not text.strip():
         raise _Refusal(f"-o {text!r}: the output directory name is empty")

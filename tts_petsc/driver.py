@@ -595,9 +595,15 @@ def restart(directory, end_time=None, comm=None, options=None) -> Simulation:
     recorded = float(attrs.get("energy", np.nan))
     # The state goes through the rotating frame and back: round-off of the positions (~1e-16 of
     # the orbit radius) in the energies, which the total's magnitude bounds.
-    if not abs(restored - recorded) <= 1e-9 * max(abs(recorded), 1.0):
+    if not abs(restored - recorded) <= 1e-11 * max(abs(recorded), 1.0):          # measured 4e-16
         raise CheckpointError(f"--restart {shown(directory)}: the restored state's energy {restored:.12g} J differs "
                               f"from the {recorded:.12g} J recorded with it; the checkpoint cannot be trusted")
+    last_time, last_energy = attrs.get("last_output_time"), attrs.get("last_output_energy")
+    if last_time is not None and float(last_time) == state.time and \
+            not abs(restored - float(last_energy)) <= 1e-11 * max(abs(float(last_energy)), 1.0):
+        raise CheckpointError(f"--restart {shown(directory)}: the restored state's energy {restored:.12g} J differs "
+                              f"from the {float(last_energy):.12g} J of result.h5's output at the same time, "
+                              f"t = {state.time:g} s; the checkpoint and result.h5 do not agree")
     return sim
 
 
