@@ -75,6 +75,9 @@ def wait_for(condition, proc=None, what="", timeout=TIMEOUT):
         if proc is not None and proc.poll() is not None:
             pytest.fail(f"the process ended before {what}: {proc.stderr.read() if proc.stderr else ''}")
         if time.monotonic() > deadline:
+            if proc is not None:
+                proc.kill()
+                proc.wait(timeout=30)
             pytest.fail(f"timed out waiting for {what}")
         time.sleep(0.01)
 
@@ -486,15 +489,46 @@ def test_a_signal_during_set_up_is_one_line_exit_130_and_leaves_nothing(tmp_path
     out = tmp_path / "run"
     proc = subprocess.Popen(program(LIBRATION, "-o", out, "tether.elements=100000", "time.end=2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
-    wait_for(lambda: signal_handler_installed(proc.pid, signal.SIGTERM), proc, "the signal handler")
-    if phase == "set-up":
-        wait_for(lambda: numba_loaded(proc.pid), proc, "the element kernels")
-    proc.send_signal(signal.SIGSTOP)
-    assert not out.exists(), "the set-up ended before the signal: use a larger tether.elements"
-    proc.send_signal(sig)
-    proc.send_signal(signal.SIGCONT)
+    try:
+        wait_for(lambda: signal_handler_installed(proc.pid, signal.SIGTERM), proc, "the signal handler")
+        if phase == "set-up":
+            wait_for(lambda: numba_loaded(proc.pid), proc, "the element kernels")
+        proc.send_signal(signal.SIGSTOP)
+        assert not out.exists(), "the set-up ended before the signal: use a larger tether.elements"
+        proc.send_signal(sig)
+    finally:
+        proc.send_signal(signal.SIGCONT)
+        if sys.exc_info()[0] is not None:
+            proc.kill()
     stdout, stderr = proc.communicate(timeout=TIMEOUT)
     assert proc.returncode == 130, stderr[-3000:]
     assert stderr.splitlines() == ["tts-petsc: error: interrupted before the run started; nothing was written"], \
         stderr[-3000:]
     assert not out.exists()
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
+@pytest.mark.parametrize("case", ["bit-flip-state", "edited-scene", "foreign-checkpoint", "no-result", "garbage-result",
+                                  "other-ts-type"])
+def test_restart_refusals_end_both_ranks_with_one_line(base_runs, tmp_path, case):
+    setup, extra, fragment = CORPUS[case]
+    out = tmp_path / "run"
+    shutil.copytree(base_runs / "case2", out, symlinks=True)
+    setup(out, base_runs / "other")
+    before = snapshot(out)
+    line = one_line(run("--restart", out, "--quiet", *extra, ranks=2), ranks=2)
+    assert fragment in line, line
+    assert snapshot(out) == before
+
+
+def test_a_leftover_temporary_checkpoint_does_not_stop_a_restart(base_runs, tmp_path):
+    """A run killed while it wrote a checkpoint leaves checkpoint.h5.tmp (half written): the
+    restart goes on from checkpoint.h5 and overwrites it."""
+    out = tmp_path / "run"
+    shutil.copytree(base_runs / "case2", out)
+    (out / "checkpoint.h5.tmp").write_bytes(b"\x89HDF\r\n\x1a\n" + os.urandom(1000))
+    done = run("--restart", out, "--quiet", "time.end=300")
+    assert done.returncode == 0, done.stderr
+    with h5py.File(out / "result.h5", "r") as f:
+        assert f.attrs["status"] == "completed" and f["time"][-1] == 300.0
