@@ -532,3 +532,18 @@ def test_a_leftover_temporary_checkpoint_does_not_stop_a_restart(base_runs, tmp_
     assert done.returncode == 0, done.stderr
     with h5py.File(out / "result.h5", "r") as f:
         assert f.attrs["status"] == "completed" and f["time"][-1] == 300.0
+
+
+def test_a_scene_file_whose_name_is_not_utf8_runs_and_restarts(tmp_path):
+    """Its name (the provenance's ``source``, the scene name from the stem) is stored with the
+    bytes that are not UTF-8 shown as \\xNN (HDF5 cannot store the surrogates Python reads them as)."""
+    scene = os.fsencode(tmp_path) + b"/scene\xff.toml"
+    with open(scene, "wb") as stream:
+        stream.write(Path(LIBRATION).read_bytes().replace(b'name = "libration_4el"', b""))
+    out = tmp_path / "run"
+    done = run(scene, "-o", out, "--quiet", "time.end=20")
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr[-3000:]
+    done = run("--restart", out, "--quiet", "time.end=40")
+    assert done.returncode == 0, done.stderr[-3000:]
+    with h5py.File(out / "result.h5", "r") as f:
+        assert f.attrs["status"] == "completed" and f.attrs["source"].endswith("scene\\xff.toml")

@@ -483,7 +483,7 @@ def _main(world, argv):
         sim = _agree(world, lambda: Simulation(scene))
         _agree(world, lambda: _take_output(output, args.force) if world.rank == 0 else None)
     start = f"t = {sim.state.time:g} (restart)" if restart else "t = 0"
-    PETSc.Sys.Print(f"tts-petsc: {scene.name}: {sim.state.nodes.count - 1} elements, {len(scene.climbers)} "
+    PETSc.Sys.Print(f"tts-petsc: {shown(scene.name)}: {sim.state.nodes.count - 1} elements, {len(scene.climbers)} "
                     f"climber(s), {start} .. {scene.time.end:g} s, {_steps_text(scene.time, sim)}, "
                     f"{PETSc.COMM_WORLD.size} rank(s), TS {sim.ts.getType()}")
     _stop_on_signals(sim)

@@ -673,6 +673,8 @@ def run_provenance(sim) -> dict:
 
 def provenance(scene, options, version, git_revision, mpi_size) -> dict:
     """Root attributes shared by ``result.h5`` and ``tether.h5``."""
+    # (a file name that is not UTF-8 reaches Python with surrogates, which HDF5 cannot store)
+    source = str(scene.source).encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
     return {"scene": json.dumps(scene.to_dict()), "petsc_options": json.dumps(options),
             "version": version, "git_revision": git_revision, "mpi_size": mpi_size,
-            "source": scene.source}
+            "source": source}
