@@ -93,6 +93,15 @@ def recover_result(path):
     os.replace(tmp, path)
 
 
+def _open_swmr_writer(path) -> h5py.File:
+    """``path`` opened for writing directly in SWMR mode (``h5py.File(path, "r+")`` followed by
+    ``swmr_mode = True`` leaves a moment in which a kill leaves a file marked as open by an
+    ordinary writer, which neither a plain nor an SWMR reader opens)."""
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+    return h5py.File(h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE, fapl=fapl))
+
+
 class OutputError(OSError):
     """An output file cannot be written (full disk, I/O error); the message says what is kept."""
 
@@ -142,12 +151,13 @@ class ResultWriter:
             self.file = None            # created complete at the first flush (:meth:`_create_file`)
             self.outputs = self.node_rows = self.element_rows = self.step_rows = self.event_rows = 0
         else:
-            self.file = h5py.File(self.path, "r+", libver="latest")
+            # Opened as an SWMR writer at once (HDF5 can shrink datasets there): an ordinary
+            # writer killed before it switched to SWMR would leave a file nothing can open.
+            self.file = _open_swmr_writer(self.path)
             self._truncate(*resume)
             for key, value in provenance.items():
                 self.file.attrs[key] = _attribute(value)
             self.file.attrs["status"] = "running"
-            self.file.swmr_mode = True
             self.file.flush()
 
     # -- layout --------------------------------------------------------------------------------
@@ -178,10 +188,7 @@ class ResultWriter:
         if frame is None:
             self.file = h5py.File(self.path, "r+", libver="latest")
             return
-        fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
-        fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
-        self.file = h5py.File(h5py.h5f.open(os.fsencode(self.path), h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE,
-                                            fapl=fapl))
+        self.file = _open_swmr_writer(self.path)
 
     @staticmethod
     def _create(f, frame):
