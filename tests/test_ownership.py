@@ -25,7 +25,6 @@ REPO = Path(__file__).resolve().parents[1]
 CASE2 = str(REPO / "runs" / "paper" / "case2_up.toml")
 LIBRATION = str(REPO / "tests" / "data" / "libration_4el.toml")
 TIMEOUT = 180
-needs_mpi = [pytest.mark.mpi, pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")]
 
 
 def program(*args, command="run"):
@@ -214,7 +213,6 @@ def test_restart_of_a_live_run_is_refused_and_changes_nothing(tmp_path):
         resume_and_end(proc)
 
 
-@pytest.mark.usefixtures()
 @pytest.mark.mpi
 @pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 def test_a_refused_second_owner_ends_both_ranks_with_one_line(tmp_path):
