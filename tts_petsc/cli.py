@@ -61,8 +61,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="continue the run in DIR from its checkpoint.h5, appending to its files "
                           "(only time.end=T may be overridden, to extend the run)")
     run.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
-                     help="wall time between checkpoints (default 60; 0: only at the end and on "
-                          "an interrupt)")
+                     help="wall time between checkpoints (default 60; 0: none in between: only after "
+                          "the first step, at the end and on an interrupt)")
     run.add_argument("--force", action="store_true", help="overwrite an existing result")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.add_argument("--allow-unused-options", action="store_true",
@@ -581,8 +581,8 @@ def _check_run_arguments(args, extra):
     """``run SCENE -o DIR ...`` or ``run --restart DIR [time.end=T]``."""
     every = args.checkpoint_every
     if not (every >= 0 and every == every):                  # negative, NaN
-        raise _Refusal(f"--checkpoint-every {every:g}: must be 0 (a checkpoint only at the end and on an "
-                       f"interrupt) or a positive number of seconds of wall time")
+        raise _Refusal(f"--checkpoint-every {every:g}: must be 0 (checkpoints only after the first step, at "
+                       f"the end and on an interrupt) or a positive number of seconds of wall time")
     if args.restart is None:
         if args.scene is None or args.output is None:
             raise _Refusal("run needs a scene file and -o/--output DIR (or --restart DIR to continue a run)")
