@@ -545,3 +545,22 @@ def test_a_scene_file_whose_name_is_not_utf8_runs_and_restarts(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     with h5py.File(out / "result.h5", "r") as f:
         assert f.attrs["status"] == "completed" and f.attrs["source"].endswith("scene\\xff.toml")
+
+
+@pytest.mark.parametrize("kind", ["symlink", "directory"])
+@pytest.mark.parametrize("command", ["run", "restart"])
+def test_a_lock_file_that_is_not_a_regular_file_is_refused_and_not_written_through(base_runs, tmp_path, kind, command):
+    out = tmp_path / "run"
+    shutil.copytree(base_runs / "case2", out)
+    (out / ".lock").unlink()
+    target = tmp_path / "precious"
+    target.write_text("keep me\n")
+    if kind == "symlink":
+        (out / ".lock").symlink_to(target)
+    else:
+        (out / ".lock").mkdir()
+    before = snapshot(out)
+    args = ["--restart", out, "time.end=300"] if command == "restart" else [CASE2, "-o", out, "--force", "time.end=2"]
+    line = one_line(run(*args, "--quiet"))
+    assert ".lock is not a regular file" in line, line
+    assert target.read_text() == "keep me\n" and snapshot(out) == before

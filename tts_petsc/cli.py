@@ -313,7 +313,8 @@ def _lock(directory, prefix, verb="is being written"):
     except DirectoryBusy as error:
         raise _Refusal(prefix + str(error)) from None
     except OSError as error:
-        raise _Refusal(f"{prefix}{shown(directory)}: cannot lock the directory ({error.strerror})") from None
+        raise _Refusal(f"{prefix}{shown(directory)}: cannot lock the directory "
+                       f"({error.strerror or error})") from None
     _locks.append(lock)
     return lock
 

@@ -42,7 +42,7 @@ def busy_message(directory, verb="is being written") -> str | None:
     if not path.is_file():
         return None
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | os.O_NOFOLLOW)
     except OSError:
         return None
     try:
@@ -76,7 +76,10 @@ class DirectoryLock:
     def __init__(self, directory, verb="is being written"):
         self.directory = Path(directory)
         self.path = self.directory / NAME
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
+            # (never written through a link: it could point at any file)
+            raise OSError(f"{shown(self.path)} is not a regular file: remove it")
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
