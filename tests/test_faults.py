@@ -264,3 +264,23 @@ def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
         steps = len(f["time"])
     grids = (out / "tether.xdmf").read_text().count('GridType="Uniform"')
     assert steps >= 1 and grids == steps and steps >= len(t) - 1
+
+
+def test_full_disk_then_free_space_then_restart_completes(small_disk):
+    """The disk fills within seconds (long before the 60 s checkpoint interval): the checkpoint
+    written after the first step is there, so freeing space (here: a larger tmpfs) and
+    --restart finishes the run with every output once."""
+    out = small_disk / "run"
+    scene = str(REPO / "tests" / "data" / "libration_4el.toml")
+    common = ["time.output=1", "tether.elements=400"]
+    done = subprocess.run(program(scene, "-o", out, "--quiet", *common), capture_output=True, text=True,
+                          timeout=TIMEOUT)
+    assert done.returncode == 4, done.stderr[-2000:]
+    assert (out / "checkpoint.h5").exists()
+    grown = subprocess.run(["mount", "-o", "remount,size=256m", str(small_disk)], capture_output=True, text=True)
+    assert grown.returncode == 0, grown.stderr
+    done = subprocess.run(program("--restart", out, "--quiet"), capture_output=True, text=True, timeout=TIMEOUT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    attrs, t, _ = check_consistent(out / "result.h5", climbers=False)
+    assert attrs["status"] == "completed"
+    np.testing.assert_array_equal(t, np.arange(201.0))
