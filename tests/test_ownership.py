@@ -564,3 +564,39 @@ def test_a_lock_file_that_is_not_a_regular_file_is_refused_and_not_written_throu
     line = one_line(run(*args, "--quiet"))
     assert ".lock is not a regular file" in line, line
     assert target.read_text() == "keep me\n" and snapshot(out) == before
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
+def test_sigterm_to_both_ranks_during_set_up_is_one_line_exit_130(tmp_path):
+    """As a batch system signals its tasks: both ranks, stopped in set-up and signalled there,
+    end with one line of ours (and Open MPI's MPI_ABORT banner), nothing written."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(LIBRATION, "-o", out, "tether.elements=100000",
+                                                             "time.end=2")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=mpi_env(),
+                            start_new_session=True)
+    ranks = []
+    try:
+        def both_ready():
+            ranks[:] = [int(pid) for pid in subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "--", f"-o {out}"],
+                                                           capture_output=True, text=True).stdout.split()]
+            return len(ranks) == 2 and all(signal_handler_installed(pid, signal.SIGTERM) and numba_loaded(pid)
+                                           for pid in ranks)
+        wait_for(both_ready, proc, "both ranks in set-up")
+        for pid in ranks:
+            os.kill(pid, signal.SIGSTOP)
+        assert not out.exists(), "the set-up ended before the signal: use a larger tether.elements"
+        for pid in ranks:
+            os.kill(pid, signal.SIGTERM)
+    finally:
+        for pid in ranks:
+            os.kill(pid, signal.SIGCONT)
+        if sys.exc_info()[0] is not None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 130, stderr[-3000:]
+    assert "Traceback" not in stderr, stderr[-3000:]
+    ours = [line for line in stderr.splitlines() if line.startswith("tts-petsc:")]
+    assert ours == ["tts-petsc: error: interrupted before the run started; nothing was written"], stderr[-3000:]
+    assert not out.exists()

@@ -408,10 +408,17 @@ def main(argv=None) -> None:
         _main(world, argv)
     except KeyboardInterrupt:
         # Ctrl-C or SIGTERM before the run started (the run's own handlers stop it between steps).
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_DFL)         # a further one (MPI_Abort's) ends it quietly
         _undo_setup()
         message = "tts-petsc: error: interrupted before the run started; nothing was written"
         if world is not None and world.size > 1:
-            print(message + f" (rank {world.rank})", file=sys.stderr, flush=True)
+            # Every rank is signalled (mpiexec forwards the signal): rank 0 says it and ends the
+            # job; another rank waits for that, and says it itself only if it came alone.
+            if world.rank != 0:
+                import time
+                time.sleep(2.0)
+            print(message, file=sys.stderr, flush=True)
             world.abort(130)
         print(message, file=sys.stderr, flush=True)
         try:
