@@ -477,14 +477,14 @@ def numba_loaded(pid):
         return False
 
 
-@pytest.mark.parametrize("phase", ["set-up"])
+@pytest.mark.parametrize("phase", ["start", "set-up"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_set_up_is_one_line_exit_130_and_leaves_nothing(tmp_path, sig, phase):
-    """The program catches SIGTERM from its first line on.  It is stopped once it has started
-    MPI and PETSc and imports the element kernels (``set-up``), and found still in set-up (its
-    output directory not yet made: that happens once the 1e5-element tether's equilibrium is
-    solved), then signalled and let go on.  (A signal at the very start, inside MPI_Init, also
-    gives the line and exit 130, but once in ~50 trials under load it did not: not tested.)"""
+    """The program catches SIGTERM from its first line on.  It is stopped as soon as it does
+    (``start``: MPI is starting, when 4 of 40 signals were lost before they were held back
+    during MPI_Init), or once it has started MPI and PETSc and imports the element kernels
+    (``set-up``), and found still in set-up (its output directory not yet made: that happens
+    once the 1e5-element tether's equilibrium is solved), then signalled and let go on."""
     out = tmp_path / "run"
     proc = subprocess.Popen(program(LIBRATION, "-o", out, "tether.elements=100000", "time.end=2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)

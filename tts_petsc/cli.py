@@ -354,7 +354,7 @@ def _init_petsc(petsc_args, allow_unused=False):
             if not os.path.isfile(path):
                 raise _Refusal(f"-options_file {path}: no such file".replace("  ", " "))
     import petsc4py
-    with _captured_stderr() as captured:
+    with _captured_stderr() as captured, _signals_held():
         try:
             petsc4py.init([sys.argv[0]] + args)
             from petsc4py import PETSc  # noqa: F401  (PETSc starts here)
@@ -404,7 +404,8 @@ def main(argv=None) -> None:
     _interrupt_during_setup()
     world = None
     try:
-        world = _World()
+        with _signals_held():
+            world = _World()
         _main(world, argv)
     except KeyboardInterrupt:
         # Ctrl-C or SIGTERM before the run started (the run's own handlers stop it between steps).
@@ -437,6 +438,22 @@ def main(argv=None) -> None:
             sys.stderr.flush()
             world.abort(1)
         raise
+
+
+class _signals_held:
+    """SIGINT and SIGTERM blocked while MPI or PETSc starts (and the threads they start inherit
+    the mask): a signal that arrives then is delivered when the block ends, to this thread's
+    handler; without it, one in ~10 was lost during MPI_Init."""
+
+    _SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+    def __enter__(self):
+        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, self._SIGNALS)
+        return self
+
+    def __exit__(self, *exc):
+        signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
+        return False
 
 
 def _raise_interrupt(signum, frame):
