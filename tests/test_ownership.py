@@ -595,6 +595,11 @@ def test_sigterm_to_both_ranks_during_set_up_is_one_line_exit_130(tmp_path):
             os.kill(pid, signal.SIGCONT)
         if sys.exc_info()[0] is not None:
             os.killpg(proc.pid, signal.SIGKILL)
+            for pid in ranks:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
     _, stderr = proc.communicate(timeout=TIMEOUT)
     assert proc.returncode == 130, stderr[-3000:]
     assert "Traceback" not in stderr, stderr[-3000:]
