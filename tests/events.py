@@ -6,6 +6,7 @@ a safety net against a hang (generous, so that a loaded machine passes); the run
 ending first fails the test with its standard error.
 """
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -38,6 +39,11 @@ def wait_until(predicate, what, proc=None, limit=WAIT_LIMIT):
         if time.monotonic() > deadline:
             raise AssertionError(f"waited {limit:g} s for {what}")
         time.sleep(POLL)
+
+
+def wait_for_file(path, proc, limit=WAIT_LIMIT):
+    """Wait until ``path`` exists."""
+    return wait_until(lambda: True if Path(path).exists() else None, f"{path} to appear", proc, limit)
 
 
 def committed(path):

@@ -17,7 +17,7 @@ import pytest
 
 from tts_petsc.io.results import open_result
 
-from events import wait_for_heartbeat_after, wait_for_outputs, wait_until
+from events import wait_for_file, wait_for_heartbeat_after, wait_for_outputs, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 CASE2 = str(REPO / "runs" / "paper" / "case2_up.toml")
@@ -95,6 +95,8 @@ def test_kill_9_at_random_times_leaves_readable_files_and_restart_completes(tmp_
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
         attrs, t, heartbeat = check_consistent(out / "result.h5")
+        if attrs["status"] == "completed":                          # the run ended before the kill
+            continue
         assert attrs["status"] == "running" and heartbeat[1] <= t[-1] + 1.0
         done = subprocess.run(program("--restart", out, "--quiet"), capture_output=True, text=True, timeout=TIMEOUT)
         if not (out / "checkpoint.h5").exists():                   # killed before the first one
@@ -254,3 +256,23 @@ def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
         steps = len(f["time"])
     grids = (out / "tether.xdmf").read_text().count('GridType="Uniform"')
     assert steps >= 1 and grids == steps and steps >= len(t) - 1
+
+
+def test_full_disk_then_free_space_then_restart_completes(small_disk):
+    """The disk fills within seconds (long before the 60 s checkpoint interval): the checkpoint
+    written after the first step is there, so freeing space (here: a larger tmpfs) and
+    --restart finishes the run with every output once."""
+    out = small_disk / "run"
+    scene = str(REPO / "tests" / "data" / "libration_4el.toml")
+    common = ["time.output=1", "tether.elements=400"]
+    done = subprocess.run(program(scene, "-o", out, "--quiet", *common), capture_output=True, text=True,
+                          timeout=TIMEOUT)
+    assert done.returncode == 4, done.stderr[-2000:]
+    assert (out / "checkpoint.h5").exists()
+    grown = subprocess.run(["mount", "-o", "remount,size=256m", str(small_disk)], capture_output=True, text=True)
+    assert grown.returncode == 0, grown.stderr
+    done = subprocess.run(program("--restart", out, "--quiet"), capture_output=True, text=True, timeout=TIMEOUT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    attrs, t, _ = check_consistent(out / "result.h5", climbers=False)
+    assert attrs["status"] == "completed"
+    np.testing.assert_array_equal(t, np.arange(201.0))
