@@ -17,7 +17,7 @@ import pytest
 
 from tts_petsc.io.results import open_result
 
-from events import wait_for_file, wait_for_heartbeat_after, wait_for_outputs, wait_until
+from events import wait_for_heartbeat_after, wait_for_outputs, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 CASE2 = str(REPO / "runs" / "paper" / "case2_up.toml")
