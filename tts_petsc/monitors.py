@@ -574,12 +574,13 @@ class OutputFiles(Hook):
         every rank with the same OutputError, not rank 0 alone (the others would wait for it in
         the next collective)."""
         from .io.results import OutputError
+        from .io.swmr import FileBusyError
         message = self._failure
         if sim.comm.rank == 0 and message is None:
             try:
                 action()
             except (OSError, RuntimeError) as error:     # OutputError, or an I/O error from h5py
-                message = str(error) if isinstance(error, OutputError) else \
+                message = str(error) if isinstance(error, (OutputError, FileBusyError)) else \
                     f"{self.directory}: cannot write the outputs ({error})"
         if sim.comm.size > 1:
             message = sim.comm.tompi4py().bcast(message, root=0)

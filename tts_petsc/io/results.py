@@ -10,8 +10,9 @@ Crash safety (README "What survives a fault"):
 
 * The file is created complete at the first output (right after set-up): its provenance,
   ``status = "running"`` and every dataset are written to ``result.h5.tmp``, which is closed,
-  fsynced and renamed to ``result.h5`` (so there is no moment at which a ``result.h5`` exists
-  that cannot be read), then opened directly as an SWMR writer; from then on it is in HDF5's
+  fsynced, opened again directly as an SWMR writer and renamed, open, to ``result.h5`` (so there
+  is no moment at which a ``result.h5`` exists that cannot be read, nor one at which a reader's
+  lock could keep the writer out); from then on it is in HDF5's
   single-writer/multiple-reader (SWMR) mode, whose ordered metadata flushes keep it readable whenever the
   writer dies (h5py documentation, "Single Writer Multiple Reader"), and which lets h5py read
   it while the run goes on.  A file whose writer died opens with ``h5py.File(path, "r",
@@ -33,6 +34,8 @@ import time as wallclock
 
 import h5py
 import numpy as np
+
+from .swmr import open_swmr_writer
 
 RAGGED_NODE = ("tether/position_inertial", "tether/position_orbital", "tether/velocity_inertial",
                "tether/material_coordinate")
@@ -93,15 +96,6 @@ def recover_result(path):
     os.replace(tmp, path)
 
 
-def _open_swmr_writer(path) -> h5py.File:
-    """``path`` opened for writing directly in SWMR mode (``h5py.File(path, "r+")`` followed by
-    ``swmr_mode = True`` leaves a moment in which a kill leaves a file marked as open by an
-    ordinary writer, which neither a plain nor an SWMR reader opens)."""
-    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
-    fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
-    return h5py.File(h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE, fapl=fapl))
-
-
 class OutputError(OSError):
     """An output file cannot be written (full disk, I/O error); the message says what is kept."""
 
@@ -153,7 +147,7 @@ class ResultWriter:
         else:
             # Opened as an SWMR writer at once (HDF5 can shrink datasets there): an ordinary
             # writer killed before it switched to SWMR would leave a file nothing can open.
-            self.file = _open_swmr_writer(self.path)
+            self.file = open_swmr_writer(self.path)
             self._truncate(*resume)
             for key, value in provenance.items():
                 self.file.attrs[key] = _attribute(value)
@@ -163,8 +157,8 @@ class ResultWriter:
     # -- layout --------------------------------------------------------------------------------
     def _create_file(self, frame):
         """``result.h5`` complete (provenance, status, heartbeat and, from the first output's
-        ``frame``, every dataset, empty) under a temporary name, fsynced and renamed into place,
-        then opened as an SWMR writer (module doc).  Without a frame (a run that ends before its
+        ``frame``, every dataset, empty) under a temporary name, fsynced, opened as an SWMR
+        writer and renamed into place (module doc).  Without a frame (a run that ends before its
         first output) the file has the attributes only and is opened as a plain writer."""
         tmp = self.path + ".tmp"
         with h5py.File(tmp, "w", libver="latest") as f:
@@ -176,6 +170,9 @@ class ResultWriter:
                 self._create(f, frame)
         with open(tmp, "rb+") as stream:
             os.fsync(stream.fileno())
+        # Opened as the SWMR writer under its temporary name, where no reader can hold it, and
+        # renamed open: no reader's lock stands between the rename and the writer.
+        self.file = h5py.File(tmp, "r+", libver="latest") if frame is None else open_swmr_writer(tmp)
         os.replace(tmp, self.path)
         try:
             fd = os.open(os.path.dirname(os.path.abspath(self.path)), os.O_RDONLY)
@@ -185,10 +182,6 @@ class ResultWriter:
                 os.close(fd)
         except OSError:
             pass
-        if frame is None:
-            self.file = h5py.File(self.path, "r+", libver="latest")
-            return
-        self.file = _open_swmr_writer(self.path)
 
     @staticmethod
     def _create(f, frame):

@@ -62,8 +62,9 @@ Crash safety (``tests/test_xdmf_crash.py`` kills a writer with SIGKILL at random
   with the number of outputs written.
 * Between writes ``tether.h5`` is closed, so ParaView and a plain ``h5py.File(path, "r")`` can read
   a run in progress (HDF5 refuses to open a file that a writer holds open). Conversely, a
-  process that keeps ``tether.h5`` open, even in SWMR mode, makes the next write fail
-  ("unable to lock file"): open it to read and close it again.
+  process that has ``tether.h5`` open, even in SWMR mode, holds its lock: the next write waits
+  for it to close the file, up to :data:`tts_petsc.io.swmr.LOCK_WAIT` (then the run stops with a
+  message saying why): open it to read and close it again.
 * A writer killed during a write leaves ``tether.h5`` marked as open for writing: it opens with
   ``h5py.File(path, "r", swmr=True)`` but not with a plain ``h5py.File(path, "r")``, and no
   ParaView reader reads it: ``Xdmf3ReaderS`` and ``Xdmf3ReaderT`` abort pvbatch ("Number of
@@ -90,6 +91,8 @@ from xml.sax.saxutils import quoteattr
 
 import h5py
 import numpy as np
+
+from .swmr import open_swmr_writer
 
 __all__ = ["TetherXdmfWriter", "export_snapshot", "recover"]
 
@@ -324,17 +327,6 @@ def _new_file(path: Path, attributes: Mapping, point_sets=None, cell_sets=None) 
             group = h5.create_group(sub, track_order=True)
             for name, (dtype, row_shape) in sets.items():
                 _extendible(group, name, dtype, row_shape)
-
-
-def _open_swmr_writer(h5_path: Path) -> h5py.File:
-    """``tether.h5`` opened for writing in SWMR mode at once. ``h5py.File(path, "r+")`` followed
-    by ``swmr_mode = True`` leaves a moment in which the file is marked as open by an ordinary
-    writer: killed then, it cannot be opened even in SWMR mode ("file is not already open for
-    SWMR writing")."""
-    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
-    fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
-    flags = h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE
-    return h5py.File(h5py.h5f.open(os.fsencode(h5_path), flags, fapl=fapl))
 
 
 def _open_committed(h5_path: Path):
@@ -581,7 +573,7 @@ class TetherXdmfWriter:
         k, n0, c0 = self._n_steps, self._node_rows, self._cell_rows
         node_ends = n0 + np.cumsum([len(entry[1]) for entry in queue])
         cell_ends = c0 + np.cumsum([len(entry[2]) for entry in queue])
-        with _open_swmr_writer(self.h5_path) as h5:
+        with open_swmr_writer(self.h5_path) as h5:
             if h5["time"].shape[0] > k:
                 # Committed by a write whose index update failed (never in the index): uncommit
                 # it before its rows are overwritten.
