@@ -3,12 +3,15 @@
 A test that signals or kills a run waits for an event first: a file appearing, ``result.h5``
 committing its outputs up to a simulated time (its ``/heartbeat``).  A limit on the wait is only
 a safety net against a hang (generous, so that a loaded machine passes); the run being waited for
-ending first fails the test with its standard error.
+ending first fails the test with its standard error.  In-process runs stop at a simulated
+time with :class:`StopAt`.
 """
 import time
 from pathlib import Path
 
 import numpy as np
+
+from tts_petsc import Hook
 
 #: Seconds any single wait may take before the test fails (a hang, not a slow machine).
 WAIT_LIMIT = 300.0
@@ -83,3 +86,15 @@ def wait_for_heartbeat_after(path, proc, beat, limit=WAIT_LIMIT):
         new = state[0]
         return new if new[0] > beat[0] and new[1] > beat[1] else None
     return wait_until(moved, f"the heartbeat of {path} to advance", proc, limit)
+
+
+class StopAt(Hook):
+    """Ask the run to stop (as SIGTERM does: outputs flushed, a checkpoint) after the first step
+    that reaches simulated time ``t`` (s)."""
+
+    def __init__(self, t):
+        self.t = t
+
+    def step(self, sim):
+        if sim.state.time >= self.t:
+            sim.stop_requested = True

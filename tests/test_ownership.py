@@ -336,13 +336,19 @@ CORPUS = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(CORPUS))
-def test_restart_corpus_is_refused_with_one_line_and_nothing_changed(base_runs, tmp_path, case):
+def corpus_case(base_runs, tmp_path, case):
+    """A copy of the base run set up as the corpus ``case`` says: (directory, extra arguments,
+    the refusal's expected fragment, the directory's files before the restart)."""
     setup, extra, fragment = CORPUS[case]
     out = tmp_path / "run"
     shutil.copytree(base_runs / "case2", out, symlinks=True)
     setup(out, base_runs / "other")
-    before = snapshot(out)
+    return out, extra, fragment, snapshot(out)
+
+
+@pytest.mark.parametrize("case", sorted(CORPUS))
+def test_restart_corpus_is_refused_with_one_line_and_nothing_changed(base_runs, tmp_path, case):
+    out, extra, fragment, before = corpus_case(base_runs, tmp_path, case)
     line = one_line(run("--restart", out, "--quiet", *extra))
     assert fragment in line, line
     assert snapshot(out) == before
@@ -511,11 +517,7 @@ def test_a_signal_during_set_up_is_one_line_exit_130_and_leaves_nothing(tmp_path
 @pytest.mark.parametrize("case", ["bit-flip-state", "edited-scene", "foreign-checkpoint", "no-result", "garbage-result",
                                   "other-ts-type"])
 def test_restart_refusals_end_both_ranks_with_one_line(base_runs, tmp_path, case):
-    setup, extra, fragment = CORPUS[case]
-    out = tmp_path / "run"
-    shutil.copytree(base_runs / "case2", out, symlinks=True)
-    setup(out, base_runs / "other")
-    before = snapshot(out)
+    out, extra, fragment, before = corpus_case(base_runs, tmp_path, case)
     line = one_line(run("--restart", out, "--quiet", *extra, ranks=2), ranks=2)
     assert fragment in line, line
     assert snapshot(out) == before

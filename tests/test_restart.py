@@ -11,22 +11,15 @@ import h5py
 import numpy as np
 import pytest
 
-from tts_petsc import Hook, load_scene
+from tts_petsc import load_scene
 from tts_petsc.driver import Simulation, restart
 from tts_petsc.io.results import open_result
+
+from events import StopAt
 
 REPO = Path(__file__).resolve().parents[1]
 SCENE = REPO / "runs" / "paper" / "discretization_10.toml"     # remeshing: a merge at 435 s
 SPAN = ["time.end=600", "time.output=10"]
-
-
-class StopAt(Hook):
-    def __init__(self, t):
-        self.t = t
-
-    def step(self, sim):
-        if sim.state.time >= self.t:
-            sim.stop_requested = True
 
 
 def interrupted_then_restarted(tmp, overrides, stop_at, ranks_note=""):

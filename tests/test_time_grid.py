@@ -5,8 +5,9 @@ import h5py
 import numpy as np
 import pytest
 
-from tts_petsc import Hook, load_scene, simulate
+from tts_petsc import load_scene, simulate
 from tts_petsc.driver import Simulation, restart
+from events import StopAt
 from scenes import make_scene
 
 
@@ -81,15 +82,6 @@ def test_error_controlled_outputs_are_on_the_grid_to_the_bit():
                                     "time.output=0.7", "time.dt=0.3"])
     times = np.asarray(Simulation(scene).run(progress=False).times)
     np.testing.assert_array_equal(times, on_the_grid(0.7, 500.0))
-
-
-class StopAt(Hook):
-    def __init__(self, t):
-        self.t = t
-
-    def step(self, sim):
-        if sim.state.time >= self.t:
-            sim.stop_requested = True
 
 
 def test_a_restarted_run_goes_on_on_the_same_grid(tmp_path):
