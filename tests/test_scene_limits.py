@@ -1,5 +1,5 @@
 """Scenes that load but cannot run are refused at load, naming the key, the value and the bound
-(`tts_petsc.scene`, "Limits that keep a scene computable"); time.end need not be a multiple of
+(`tts_petsc.scene.limits`); time.end need not be a multiple of
 time.dt."""
 import copy
 import math
