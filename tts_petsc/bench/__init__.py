@@ -1,0 +1,66 @@
+"""Benchmarks: ``tts-petsc bench case2``, ``tradeoff``, ``sweep`` and ``scaling`` (README "Benchmarks").
+
+``case2``
+    The paper's Case 2 scene (``runs/paper/case2_up.toml``: BDF2, dt = 1 s, 9,800 s) without
+    outputs written: wall time, steps, Newton iterations, time per step, where the time goes
+    (PETSc log events, and the time outside ``TSStep``: monitors and outputs), and the libration
+    error against a converged run (dt = 0.25 s) per line, over the whole run and over t < 9000 s;
+    then the same scene with error-controlled steps (``time.tolerance`` = :data:`CASE2_TOLERANCE`)
+    beside it: steps, wall time, libration and position errors.
+
+``tradeoff``
+    Libration (and position) error against wall time over (a) the time step, fixed and
+    error-controlled (``time.tolerance``), (b) the integrator, (c) the element count (a tether
+    without climbers: a fixed mesh cannot let a climber cross a normal node).
+
+``sweep``
+    ``tts-petsc sweep`` of 8 Case 2 members of unequal cost on 1 and on 2 ranks (groups of 1):
+    wall times and the speed-up.
+
+``scaling``
+    Cost per time step, set-up time and peak memory from 1e2 to 1e5 elements on 1 and 2 ranks (a
+    Case 2 tether without climbers), each point a fresh process (``mpiexec -n 2`` for 2 ranks).
+
+The environment variable ``TTS_BENCH_SCALE`` (default 1) multiplies every simulated time span
+(and the steps of ``scaling``; the tests run a tiny version).  Output times are common to all runs of a study, so errors are
+differences at equal times.  PETSc options given on the command line apply to every run except
+the ones a study sets (the integrator).
+
+The pieces: :mod:`.runs` (one run in memory, its error measures), :mod:`.tables` (what is
+printed: machine lines, table rows), and one module a benchmark: :mod:`.case2_bench`,
+:mod:`.tradeoff_bench`, :mod:`.sweep_bench`, :mod:`.scaling_bench`.
+"""
+from __future__ import annotations
+
+import sys
+
+from .case2_bench import CASE2_NEAR_MAIN, CASE2_TOLERANCE, LOG_EVENTS, case2
+from .runs import (CASE2_SCENE, INTEGRATORS, SCALE_ENV, Run, alpha_error, position_error, run_scene,
+                   time_scale)
+from .scaling_bench import (SCALING_ELEMENTS, SCALING_EVENTS, SCALING_RANKS, run_scaling_point, scaling,
+                            scaling_point, scaling_steps)
+from .sweep_bench import SWEEP_DT, SWEEP_ENDS, sweep
+from .tables import ADAPT_COLUMNS, COLUMNS, adapt_header, adapt_row, machine_lines, table_header, table_row
+from .tradeoff_bench import ADAPT_DT_MAX, TRADEOFF_TOLERANCES, tradeoff
+
+__all__ = ["case2", "tradeoff", "sweep", "scaling", "main", "Run", "run_scene", "alpha_error",
+           "position_error", "time_scale", "machine_lines", "table_header", "table_row", "adapt_header",
+           "adapt_row", "scaling_point", "run_scaling_point", "scaling_steps", "SCALE_ENV", "CASE2_SCENE",
+           "INTEGRATORS", "COLUMNS", "ADAPT_COLUMNS", "LOG_EVENTS", "CASE2_NEAR_MAIN", "CASE2_TOLERANCE",
+           "TRADEOFF_TOLERANCES", "ADAPT_DT_MAX", "SWEEP_ENDS", "SWEEP_DT", "SCALING_ELEMENTS",
+           "SCALING_RANKS", "SCALING_EVENTS"]
+
+
+def main(which: str) -> None:
+    """Entry point of ``tts-petsc bench WHICH`` (PETSc already initialised)."""
+    if which == "case2":
+        case2()
+    elif which == "tradeoff":
+        tradeoff()
+    elif which == "sweep":
+        sweep()
+    elif which == "scaling":
+        scaling()
+    else:
+        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2, tradeoff, sweep or scaling")
+    sys.stdout.flush()
