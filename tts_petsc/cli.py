@@ -10,17 +10,18 @@ checkpoint that cannot be restarted), 3 solver failure, 4 an output file cannot 
 disk), 130 interrupted (SIGINT or SIGTERM: the run stops after the current step, flushes its
 outputs and writes a checkpoint; further signals are ignored while it does).  A refusal is one line on stderr, ``tts-petsc: error: ...``.
 
-Under MPI every rank takes the same decision at each check (`_agree`): the command line, the scene
-and the PETSc options are checked on every rank, the output directory on rank 0, and the verdicts
-are shared before the program goes on, so that a refusal on any rank ends every rank with the same
-exit code and is printed once (by rank 0).  Nothing is written before every check has passed.
+Under MPI every rank takes the same decision at each check (:func:`tts_petsc.cli_agree.agree`):
+the command line, the scene and the PETSc options are checked on every rank, the output directory
+on rank 0, and the verdicts are shared before the program goes on, so that a refusal on any rank
+ends every rank with the same exit code and is printed once (by rank 0).  Nothing is written
+before every check has passed.
 
-One owner per directory (:mod:`tts_petsc.io.ownership`): rank 0 takes the output directory's lock
-before it creates, truncates or removes anything there (a run: after the set-up, then checks the
-directory again under the lock; ``--restart``: first of all; a sweep: before its plan), and holds
-it until the process ends; a directory a live process owns is refused.  SIGINT and SIGTERM during
-the set-up end the program with one line and exit 130, an output directory it had just made
-removed again (:func:`main`).
+One owner per directory (:mod:`tts_petsc.io.ownership`; the checks in :mod:`tts_petsc.cli_output`):
+rank 0 takes the output directory's lock before it creates, truncates or removes anything there (a
+run: after the set-up, then checks the directory again under the lock; ``--restart``: first of
+all; a sweep: before its plan), and holds it until the process ends; a directory a live process
+owns is refused.  SIGINT and SIGTERM during the set-up end the program with one line and exit 130,
+an output directory it had just made removed again (:func:`main`).
 """
 
 import argparse
@@ -30,25 +31,18 @@ import sys
 import traceback
 from pathlib import Path
 
-from .io.ownership import busy_message, shown
+from .cli_agree import Refusal, World, agree, fail, one_line
+from .cli_output import (check_output, check_restart_directory, clear_undo, own_sweep_directory,
+                         take_output, undo_setup)
+from .io.ownership import shown
 from .scene import SceneError, load_scene
-
-RESULT_FILES = ("result.h5", "tether.xdmf", "tether_xdmf2.xdmf", "tether.h5", "checkpoint.h5")
-#: What ``--force`` removes besides :data:`RESULT_FILES`: the temporary files of an earlier run's
-#: atomic writes (a run killed while it wrote one leaves it behind).
-LEFTOVERS = ("checkpoint.h5.tmp", "result.h5.tmp", "result.h5.recover", "tether.h5.tmp", "tether.xdmf.tmp",
-             "tether_xdmf2.xdmf.tmp")
-
-
-class _Refusal(Exception):
-    """Bad input found by this module (command line, output directory): a one-line message."""
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors that `_agree` prints once (not usage text and an exit)."""
+    """argparse with one-line errors that `agree` prints once (not usage text and an exit)."""
 
     def error(self, message):
-        raise _Refusal(f"{message} (see {self.prog} --help)")
+        raise Refusal(f"{message} (see {self.prog} --help)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -122,226 +116,12 @@ def _is_number(text):
 
 
 # ---------------------------------------------------------------------------------------------
-# Every rank, one verdict
-# ---------------------------------------------------------------------------------------------
-
-
-class _World:
-    """MPI_COMM_WORLD (mpi4py), or a stand-in for one process when mpi4py is missing."""
-
-    def __init__(self):
-        try:
-            from mpi4py import MPI
-        except ImportError:
-            self.comm, self.rank, self.size = None, 0, 1
-        else:
-            self.comm = MPI.COMM_WORLD
-            self.rank, self.size = self.comm.rank, self.comm.size
-
-    def first_refusal(self, refusal):
-        """The lowest rank's refusal (or None), on every rank."""
-        if self.size == 1:
-            return refusal
-        return next((r for r in self.comm.allgather(refusal) if r is not None), None)
-
-    def abort(self, code):
-        if self.comm is not None and self.size > 1:
-            self.comm.Abort(code)
-
-
-def _one_line(text) -> str:
-    return " ".join(str(text).split("\n")).strip()
-
-
-#: Options PETSc acts on at exit (PetscFinalize): a refused run does not print their reports.
-_AT_EXIT = ("log_view", "log_view_memory", "log_view_gpu_time", "log_summary", "log_all",
-            "options_left", "options_view", "malloc_dump", "malloc_view", "memory_view",
-            "objects_dump", "citations", "get_total_flops")
-
-
-def _fail(world, message, code):
-    """Print the error once (rank 0) and exit with ``code`` (every rank calls it).  A refusal
-    (code 2) also drops the options PETSc would act on at exit: a run that did not start has
-    nothing to report, and a bad value there (-log_view :/no/such/dir/f) would print PETSc's
-    error stack after this message."""
-    petsc = sys.modules.get("petsc4py.PETSc")
-    if code == 2 and petsc is not None and petsc.Sys.isInitialized():
-        options = petsc.Options()
-        for name in _AT_EXIT:
-            options.delValue(name)
-    if world.rank == 0:
-        print("tts-petsc: error: " + _one_line(message), file=sys.stderr)
-        sys.stderr.flush()
-    sys.exit(code)
-
-
-def _agree(world, check):
-    """Run ``check()`` on every rank and share the verdicts: if it refused the input on any rank
-    (SceneError, OptionsError, _Refusal), every rank exits with code 2 and rank 0 prints the
-    lowest rank's message.  Returns what ``check`` returned."""
-    try:
-        value, refusal = check(), None
-    except (SceneError, _Refusal) as error:
-        value, refusal = None, _one_line(error)
-    refusal = world.first_refusal(refusal)
-    if refusal is not None:
-        _fail(world, refusal, 2)
-    return value
-
-
-# ---------------------------------------------------------------------------------------------
-# The output directory
-# ---------------------------------------------------------------------------------------------
-
-
-def _check_output(text: str, force: bool, locked=False) -> Path:
-    """The output directory, if a run may write its results there; raises `_Refusal` otherwise.
-
-    Creates and changes nothing.  Refused: an empty name, a name that is not UTF-8; a path that
-    exists and is not a directory (or a dangling link); a directory, or the nearest existing
-    ancestor of a new one, that is not writable (``os.access``: as root only a read-only file
-    system is); a directory whose lock a live process holds (unless ``locked``: this process
-    holds it); result files that exist without ``--force``, or that are not regular files (a
-    directory, a symbolic link, even with ``--force``: the run must not write elsewhere through
-    it).
-    """
-    if not text.strip():
-        raise _Refusal(f"-o {text!r}: the output directory name is empty")
-    _check_name("-o", text)
-    directory = Path(text)
-    if directory.is_symlink() and not directory.exists():
-        raise _Refusal(f"-o {directory}: a dangling symbolic link (to {os.readlink(directory)})")
-    if directory.exists():
-        if not directory.is_dir():
-            raise _Refusal(f"-o {directory}: exists and is not a directory; choose a directory")
-        if not os.access(directory, os.W_OK | os.X_OK):
-            raise _Refusal(f"-o {directory}: the directory is not writable")
-        busy = None if locked else busy_message(directory)
-        if busy is not None:
-            raise _Refusal(f"-o {busy}")
-        for name in RESULT_FILES:
-            path = directory / name
-            if path.is_symlink():
-                dangling = "" if path.exists() else "dangling "
-                raise _Refusal(f"{path} is a {dangling}symbolic link (to {os.readlink(path)}); "
-                               f"results are not written through links: remove it or choose "
-                               f"another -o directory")
-            if not path.exists():
-                continue
-            if not path.is_file():
-                raise _Refusal(f"{path} exists and is not a regular file: remove it or choose "
-                               f"another -o directory")
-            if not force:
-                raise _Refusal(f"{path} exists: choose another -o directory, or add --force to "
-                               f"overwrite it")
-            if not os.access(path, os.W_OK):
-                raise _Refusal(f"{path} exists and is not writable")
-        return directory
-    ancestor = next(p for p in directory.absolute().parents if p.exists())
-    if not ancestor.is_dir():
-        raise _Refusal(f"-o {directory}: cannot create the output directory: {ancestor} is not "
-                       f"a directory")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise _Refusal(f"-o {directory}: cannot create the output directory: {ancestor} is not "
-                       f"writable")
-    return directory
-
-
-def _check_name(option, text) -> None:
-    """Refuse a directory name that is not UTF-8 (its bytes reach the program as surrogates,
-    which cannot be printed, nor stored in the HDF5 attributes and JSON that name it)."""
-    try:
-        str(text).encode("utf-8")
-    except UnicodeEncodeError:
-        raise _Refusal(f"{option} {shown(text)}: the name is not valid UTF-8 (bytes shown as \\xNN); "
-                       f"choose a UTF-8 name") from None
-
-
-#: Undo what the program did to the output directory before the run started (a refusal or an
-#: interrupt at that point leaves the directory as it was, or removes it if it made it).
-_undo = []
-
-
-def _undo_setup():
-    while _undo:
-        try:
-            _undo.pop()()
-        except OSError:
-            pass
-
-
-def _take_output(directory: Path, force: bool) -> None:
-    """Create ``directory`` (parents too), take its lock (:mod:`tts_petsc.io.ownership`), check it
-    again under the lock (another run may have written it since the first check) and, with
-    ``force``, remove the earlier run's files, checkpoint included.  Rank 0, before the run."""
-    made = []
-    for path in [directory, *directory.absolute().parents]:
-        if path.exists():
-            break
-        made.append(path)
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise _Refusal(f"-o {directory}: cannot create the output directory "
-                       f"({error.strerror})") from None
-
-    def remove_made():
-        for path in made:
-            path.rmdir()
-    _undo.append(remove_made)
-    lock = _lock(directory, "-o ")
-    _undo.append(lambda: lock.release(remove=bool(made)))
-    _check_output(str(directory), force, locked=True)
-    if force:
-        for name in RESULT_FILES + LEFTOVERS:
-            path = directory / name
-            if path.is_file() or path.is_symlink():
-                try:
-                    path.unlink()
-                except OSError as error:
-                    raise _Refusal(f"--force: cannot remove {path} ({error.strerror})") from None
-
-
-#: The locks this process holds (released by the kernel when it ends).
-_locks = []
-
-
-def _lock(directory, prefix, verb="is being written"):
-    from .io.ownership import DirectoryBusy, DirectoryLock
-    try:
-        lock = DirectoryLock(directory, verb)
-    except DirectoryBusy as error:
-        raise _Refusal(prefix + str(error)) from None
-    except OSError as error:
-        raise _Refusal(f"{prefix}{shown(directory)}: cannot lock the directory "
-                       f"({error.strerror or error})") from None
-    _locks.append(lock)
-    return lock
-
-
-def _check_restart_dir(text) -> Path:
-    """The directory of ``--restart``, locked (rank 0): refused if it is not a directory or a
-    live run owns it.  Its files are checked by :func:`tts_petsc.driver.restart`."""
-    _check_name("--restart", text)
-    directory = Path(text)
-    if not text.strip():
-        raise _Refusal(f"--restart {text!r}: the directory name is empty")
-    if not directory.is_dir():
-        what = "does not exist" if not directory.exists() else "is not a directory"
-        raise _Refusal(f"--restart {shown(directory)}: {what}; give the output directory of the run to continue")
-    if not os.access(directory, os.W_OK | os.X_OK):
-        raise _Refusal(f"--restart {shown(directory)}: the directory is not writable")
-    _lock(directory, "--restart ")
-    return directory
-
-
-# ---------------------------------------------------------------------------------------------
 # PETSc
 # ---------------------------------------------------------------------------------------------
 
 
 def _init_petsc(petsc_args, allow_unused=False):
-    """Initialise PETSc with the command line's options; a start-up failure is a `_Refusal`.
+    """Initialise PETSc with the command line's options; a start-up failure is a `Refusal`.
 
     PETSc prints its own error stack for a bad start-up option (before petsc4py's error handler
     is in place): standard error is captured during start-up, replayed if it succeeds, and
@@ -352,7 +132,7 @@ def _init_petsc(petsc_args, allow_unused=False):
         if arg == "-options_file":
             path = args[i + 1] if i + 1 < len(args) else ""
             if not os.path.isfile(path):
-                raise _Refusal(f"-options_file {path}: no such file".replace("  ", " "))
+                raise Refusal(f"-options_file {path}: no such file".replace("  ", " "))
     import petsc4py
     with _captured_stderr() as captured, _signals_held():
         try:
@@ -367,8 +147,8 @@ def _init_petsc(petsc_args, allow_unused=False):
     lines = [line.split("PETSC ERROR:", 1)[1].strip() for line in captured.text.splitlines()
              if "PETSC ERROR:" in line]
     reasons = [line for line in lines[1:3] if line and not line.startswith("See ")]
-    reason = reasons[-1] if reasons else _one_line(failure)
-    raise _Refusal(f"PETSc could not start with the options {' '.join(petsc_args)}: {reason}")
+    reason = reasons[-1] if reasons else one_line(failure)
+    raise Refusal(f"PETSc could not start with the options {' '.join(petsc_args)}: {reason}")
 
 
 class _captured_stderr:
@@ -405,13 +185,13 @@ def main(argv=None) -> None:
     world = None
     try:
         with _signals_held():
-            world = _World()
+            world = World()
         _main(world, argv)
     except KeyboardInterrupt:
         # Ctrl-C or SIGTERM before the run started (the run's own handlers stop it between steps).
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_DFL)         # a further one (MPI_Abort's) ends it quietly
-        _undo_setup()
+        undo_setup()
         message = "tts-petsc: error: interrupted before the run started; nothing was written"
         if world is not None and world.size > 1:
             # Every rank is signalled (mpiexec forwards the signal): rank 0 says it and ends the
@@ -428,10 +208,10 @@ def main(argv=None) -> None:
             pass
         os._exit(130)               # no PETSc finalisation reports, no exit handlers to interrupt
     except SystemExit:
-        _undo_setup()
+        undo_setup()
         raise
     except BaseException:
-        _undo_setup()
+        undo_setup()
         # An unexpected error on one rank must not leave the others waiting in a collective.
         if world is not None and world.size > 1:
             traceback.print_exc()
@@ -456,7 +236,7 @@ class _signals_held:
         return False
 
 
-def _raise_interrupt(signum, frame):
+def _raise_interrupt(signum, _stack_frame):
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
@@ -478,50 +258,50 @@ def _main(world, argv):
             parser.error("unrecognized arguments: " + " ".join(unknown))
         return args, extra
 
-    args, extra = _agree(world, parse)
+    args, extra = agree(world, parse)
     if args.command == "sweep":
         _sweep(world, args, extra, petsc_args)
         return
     if args.command == "run":
-        _agree(world, lambda: _check_run_arguments(args, extra))
+        agree(world, lambda: _check_run_arguments(args, extra))
     if args.command == "bench":
-        _agree(world, lambda: _init_petsc(petsc_args))
+        agree(world, lambda: _init_petsc(petsc_args))
         from . import bench
-        _agree(world, lambda: bench.main(args.which))     # an OptionsError ends it with exit 2
+        agree(world, lambda: bench.main(args.which))     # an OptionsError ends it with exit 2
         return
     restart = args.restart is not None
     if restart:
-        output = _agree(world, lambda: _check_restart_dir(args.restart) if world.rank == 0 else Path(args.restart))
+        output = agree(world, lambda: check_restart_directory(args.restart) if world.rank == 0 else Path(args.restart))
     else:
-        scene = _agree(world, lambda: load_scene(args.scene, list(args.overrides) + extra))
-        output = _agree(world, lambda: _check_output(args.output, args.force)
+        scene = agree(world, lambda: load_scene(args.scene, list(args.overrides) + extra))
+        output = agree(world, lambda: check_output(args.output, args.force)
                         if world.rank == 0 else Path(args.output))
-    _agree(world, lambda: _init_petsc(petsc_args, args.allow_unused_options))
+    agree(world, lambda: _init_petsc(petsc_args, args.allow_unused_options))
     _interrupt_during_setup()                    # again: PETSc's start-up may have set its own
     from petsc4py import PETSc
     from .driver import SolverError, Simulation, restart as restart_from
     from .io.results import OutputError
     if restart:
-        sim = _agree(world, lambda: restart_from(output, _end_time(args.overrides + extra)))
+        sim = agree(world, lambda: restart_from(output, _end_time(args.overrides + extra)))
         scene = sim.scene
     else:
-        sim = _agree(world, lambda: Simulation(scene))
-        _agree(world, lambda: _take_output(output, args.force) if world.rank == 0 else None)
+        sim = agree(world, lambda: Simulation(scene))
+        agree(world, lambda: take_output(output, args.force) if world.rank == 0 else None)
     start = f"t = {sim.state.time:g} (restart)" if restart else "t = 0"
     PETSc.Sys.Print(f"tts-petsc: {shown(scene.name)}: {sim.state.nodes.count - 1} elements, {len(scene.climbers)} "
                     f"climber(s), {start} .. {scene.time.end:g} s, {_steps_text(scene.time, sim)}, "
                     f"{PETSc.COMM_WORLD.size} rank(s), TS {sim.ts.getType()}")
     _stop_on_signals(sim)
-    _undo.clear()                                # from here on the run owns what it wrote
+    clear_undo()                                # from here on the run owns what it wrote
     try:
         result = sim.run(output, progress=not args.quiet, resume=restart,
                          checkpoint_seconds=args.checkpoint_every if args.checkpoint_every > 0 else float("inf"))
     except SolverError as error:
-        _fail(world, str(error).splitlines()[0], 3)
+        fail(world, str(error).splitlines()[0], 3)
     except OutputError as error:
-        _fail(world, str(error), 4)
+        fail(world, str(error), 4)
     except KeyboardInterrupt:
-        _fail(world, f"interrupted at t = {sim.state.time:g} s; {output}/result.h5 holds the outputs so far; "
+        fail(world, f"interrupted at t = {sim.state.time:g} s; {output}/result.h5 holds the outputs so far; "
                      f"continue with: tts-petsc run --restart {output}", 130)
     PETSc.Sys.Print(f"tts-petsc: {result.summary()}; outputs in {output}/")
 
@@ -532,9 +312,9 @@ def _sweep(world, args, extra, petsc_args):
     failed (the others ran), 4 the summary cannot be written, 130 interrupted."""
     from .sweep import load_sweep
     from .sweep.summary import listing
-    sweep = _agree(world, lambda: load_sweep(args.sweep_file, list(args.overrides) + extra))
+    sweep = agree(world, lambda: load_sweep(args.sweep_file, list(args.overrides) + extra))
     if args.list:
-        text = _agree(world, lambda: listing(sweep, args.output) if world.rank == 0 else "")
+        text = agree(world, lambda: listing(sweep, args.output) if world.rank == 0 else "")
         if world.rank == 0:
             try:
                 print(text, flush=True)
@@ -544,84 +324,64 @@ def _sweep(world, args, extra, petsc_args):
 
     def check_arguments():
         if args.output is None:
-            raise _Refusal("sweep needs -o/--output DIR (or --list to print the members)")
+            raise Refusal("sweep needs -o/--output DIR (or --list to print the members)")
         if world.comm is None:
-            raise _Refusal("sweep needs mpi4py (apt-get install python3-mpi4py, or pip install mpi4py)")
+            raise Refusal("sweep needs mpi4py (apt-get install python3-mpi4py, or pip install mpi4py)")
         size = args.group_size if args.group_size is not None else sweep.group_size or 1
         where = "--group-size" if args.group_size is not None else "group_size"
         if size < 1:
-            raise _Refusal(f"{where} {size}: must be at least 1 (MPI ranks per member)")
+            raise Refusal(f"{where} {size}: must be at least 1 (MPI ranks per member)")
         if size > world.size:
-            raise _Refusal(f"{where} {size}: the job has {world.size} MPI rank(s); choose at most {world.size} "
+            raise Refusal(f"{where} {size}: the job has {world.size} MPI rank(s); choose at most {world.size} "
                            f"or run on more ranks (mpiexec -n {size} ...)")
         limit = args.member_time_limit if args.member_time_limit is not None else sweep.member_time_limit
         if limit is not None and not limit > 0:
-            raise _Refusal(f"--member-time-limit {limit:g}: must be a positive number of seconds")
+            raise Refusal(f"--member-time-limit {limit:g}: must be a positive number of seconds")
         return size, limit
 
-    group_size, limit = _agree(world, check_arguments)
-    directory = _agree(world, lambda: _own_sweep_directory(args.output, sweep, args.force)
+    group_size, limit = agree(world, check_arguments)
+    directory = agree(world, lambda: own_sweep_directory(args.output, sweep, args.force)
                        if world.rank == 0 else Path(args.output))
-    _agree(world, lambda: _init_petsc(petsc_args, args.allow_unused_options))
+    agree(world, lambda: _init_petsc(petsc_args, args.allow_unused_options))
     from .sweep.schedule import SweepRun
     runner = SweepRun(sweep, directory, world.comm, group_size=group_size, member_time_limit=limit,
                       retry_failed=args.retry_failed, force=args.force, progress=not args.quiet)
-    start = _agree(world, lambda: runner.plan() if world.rank == 0 else "")
+    start = agree(world, lambda: runner.plan() if world.rank == 0 else "")
     if world.rank == 0 and not args.quiet:
         print(start, flush=True)
 
-    def handler(signum, frame):
+    def handler(signum, _stack_frame):
         runner.request_stop()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, handler)
-    _undo.clear()
+    clear_undo()
     code, message = runner.run()
     if code:
-        _fail(world, message, code)
-
-
-def _own_sweep_directory(text, sweep, force) -> Path:
-    """The sweep's directory, checked (:func:`~tts_petsc.sweep.summary.check_directory`), created
-    and locked: one sweep (or run) writes there at a time (rank 0)."""
-    from .sweep.summary import check_directory
-    _check_name("-o", text)
-    busy = busy_message(text) if os.path.isdir(text) else None
-    if busy is not None:
-        raise _Refusal(f"-o {busy}")
-    directory = check_directory(text, sweep, force)
-    made = not directory.exists()
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise _Refusal(f"-o {directory}: cannot create the output directory ({error.strerror})") from None
-    lock = _lock(directory, "-o ")
-    if made:
-        _undo.append(lambda: (lock.release(remove=True), directory.rmdir()))
-    return check_directory(text, sweep, force)        # again, under the lock
+        fail(world, message, code)
 
 
 def _check_run_arguments(args, extra):
     """``run SCENE -o DIR ...`` or ``run --restart DIR [time.end=T]``."""
     every = args.checkpoint_every
     if not (every >= 0 and every == every):                  # negative, NaN
-        raise _Refusal(f"--checkpoint-every {every:g}: must be 0 (checkpoints only after the first step, at "
+        raise Refusal(f"--checkpoint-every {every:g}: must be 0 (checkpoints only after the first step, at "
                        f"the end and on an interrupt) or a positive number of seconds of wall time")
     if args.restart is None:
         if args.scene is None or args.output is None:
-            raise _Refusal("run needs a scene file and -o/--output DIR (or --restart DIR to continue a run)")
+            raise Refusal("run needs a scene file and -o/--output DIR (or --restart DIR to continue a run)")
         return
     if args.scene is not None and "=" in args.scene:          # an override, not a scene file
         args.overrides.insert(0, args.scene)
         args.scene = None
     if args.scene is not None:
-        raise _Refusal(f"--restart {args.restart}: the scene comes from the checkpoint; drop {args.scene}")
+        raise Refusal(f"--restart {args.restart}: the scene comes from the checkpoint; drop {args.scene}")
     if args.output is not None and Path(args.output).resolve() != Path(args.restart).resolve():
-        raise _Refusal(f"--restart {args.restart} writes to the same directory; drop -o {args.output}")
+        raise Refusal(f"--restart {args.restart} writes to the same directory; drop -o {args.output}")
     for text in args.overrides + extra:
         if not text.startswith("time.end="):
-            raise _Refusal(f"--restart: {text!r}: only time.end=T may be overridden when a run continues")
+            raise Refusal(f"--restart: {text!r}: only time.end=T may be overridden when a run continues")
 
 
 def _steps_text(time, sim):
@@ -650,7 +410,7 @@ def _stop_on_signals(sim):
     """SIGINT and SIGTERM (a batch system's time limit) stop the run after the current step:
     outputs flushed, a checkpoint written, status "interrupted".  Later signals are ignored, so
     that a second Ctrl-C cannot break the final flush (kill -9 still ends it; files survive)."""
-    def handler(signum, frame):
+    def handler(signum, _stack_frame):
         sim.stop_requested = True
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
