@@ -78,6 +78,9 @@ Crash safety (``tests/test_xdmf_crash.py`` kills a writer with SIGKILL at random
 
 :func:`export_snapshot` writes a single tether state with :func:`meshio.write` (for a script that
 wants one configuration as its own file; the run itself writes the temporal collection above).
+
+The pieces: the index text in :mod:`tts_petsc.io.xdmf_index`, the heavy-data file and its
+recovery in :mod:`tts_petsc.io.tether_h5`; this module holds the writer and its array checks.
 """
 
 from __future__ import annotations
@@ -87,42 +90,17 @@ import re
 import time as wallclock
 from collections.abc import Mapping
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 import h5py
 import numpy as np
 
 from .swmr import open_swmr_writer
+from .tether_h5 import new_file, recover, replace_file, rewrite, write_text
+from .xdmf_index import HEAD, TAIL, dataset_layout, grid_xml, index_paths
 
 __all__ = ["TetherXdmfWriter", "export_snapshot", "recover"]
 
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-_LAYOUT = ("tts-petsc tether mesh, ragged: output k owns rows node_offset[k]:node_offset[k+1] of "
-           "/geometry and /point/*, cell_offset[k]:cell_offset[k+1] of /topology and /cell/*; "
-           "len(/time) outputs are complete")
-#: Bytes per HDF5 chunk: a 10,000-node output spans a few chunks, a 20-node one shares one.
-_CHUNK_BYTES = 1 << 16
-#: Rows copied at a time by :func:`recover`.
-_COPY_BYTES = 64 << 20
-
-#: The two indexes over the same heavy data, by the XDMF library of the reader (module doc).
-_INDEXES = {"xdmf3": "{}.xdmf", "xdmf2": "{}_xdmf2.xdmf"}
-
-_HEAD = (
-    '<?xml version="1.0" encoding="utf-8"?>\n'
-    '<Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude">\n'
-    "  <Domain>\n"
-    '    <Grid Name="{name}" GridType="Collection" CollectionType="Temporal">\n'
-)
-_TAIL = "    </Grid>\n  </Domain>\n</Xdmf>\n"
-
-
-def _xdmf_number_type(dtype: np.dtype) -> tuple[str, int]:
-    if dtype.kind == "f":
-        return "Float", dtype.itemsize
-    if dtype.kind == "i":
-        return "Int", dtype.itemsize
-    raise TypeError(f"no XDMF number type for dtype {dtype}")  # _as_stored_array prevents this
 
 
 def _as_stored_array(name: str, values, n_rows: int, what: str) -> np.ndarray:
@@ -189,235 +167,6 @@ def _conform(arrays: dict, datasets: dict, what: str) -> dict:
     return out
 
 
-# -- the index -------------------------------------------------------------------------------------
-
-def _slab_item(form, h5_name, path, dtype, row_shape, start, count, rows, indent) -> str:
-    """A DataItem for rows ``start:start+count`` of dataset ``path``, which then has ``rows``
-    rows, in the index ``form`` (module doc)."""
-    number_type, precision = _xdmf_number_type(np.dtype(dtype))
-    number = f'NumberType="{number_type}" Precision="{precision}"'
-    dims = (count,) + tuple(row_shape)
-    dataspace = (rows,) + tuple(row_shape)
-    starts = (start,) + (0,) * len(row_shape)
-    strides = (1,) * len(dims)
-
-    def join(values):
-        return " ".join(str(v) for v in values)
-
-    if form == "xdmf3":
-        selection = ":".join(join(part) for part in (starts, strides, dims, dataspace))
-        return (f'{indent}<DataItem Dimensions="{join(dims)}" {number} Format="HDF">'
-                f"{h5_name}:{path}|{selection}</DataItem>\n")
-    return (
-        f'{indent}<DataItem ItemType="HyperSlab" Dimensions="{join(dims)}" {number}>\n'
-        f'{indent}  <DataItem Dimensions="3 {len(dims)}" NumberType="Int" Format="XML">'
-        f"{join(starts + strides + dims)}</DataItem>\n"
-        f'{indent}  <DataItem Dimensions="{join(dataspace)}" {number} Format="HDF">'
-        f"{h5_name}:{path}</DataItem>\n"
-        f"{indent}</DataItem>\n"
-    )
-
-
-def _grid_xml(form, h5_name, k, time, nodes, cells, point_sets, cell_sets) -> str:
-    """Grid of output ``k`` in the index ``form``: ``nodes`` and ``cells`` are its (start, stop)
-    rows; ``*_sets`` map attribute names to (dtype, row shape)."""
-    (n0, n1), (c0, c1) = nodes, cells
-    i4, i5 = " " * 8, " " * 10
-    lines = [
-        f'      <Grid Name="step_{k:06d}" GridType="Uniform">\n',
-        f'{i4}<Time Value="{time!r}"/>\n',
-        f'{i4}<Topology TopologyType="Polyline" NodesPerElement="2" '
-        f'NumberOfElements="{c1 - c0}">\n',
-        _slab_item(form, h5_name, "/topology", np.int64, (2,), c0, c1 - c0, c1, i5),
-        f"{i4}</Topology>\n",
-        f'{i4}<Geometry GeometryType="XYZ">\n',
-        _slab_item(form, h5_name, "/geometry", np.float64, (3,), n0, n1 - n0, n1, i5),
-        f"{i4}</Geometry>\n",
-    ]
-    for sub, center, sets, (start, stop) in (("point", "Node", point_sets, nodes),
-                                             ("cell", "Cell", cell_sets, cells)):
-        for name, (dtype, row_shape) in sets.items():
-            kind = "Scalar" if not row_shape else "Vector"
-            lines.append(f'{i4}<Attribute Name={quoteattr(name)} AttributeType="{kind}" '
-                         f'Center="{center}">\n')
-            lines.append(_slab_item(form, h5_name, f"/{sub}/{name}", dtype, row_shape, start,
-                                    stop - start, stop, i5))
-            lines.append(f"{i4}</Attribute>\n")
-    lines.append("      </Grid>\n")
-    return "".join(lines)
-
-
-def _datasets(h5, sub) -> dict:
-    """{name: (dtype, row shape)} of the attribute datasets under ``/sub``, in creation order."""
-    return {name: (ds.dtype, ds.shape[1:]) for name, ds in h5[sub].items()} if sub in h5 else {}
-
-
-def _index_texts(h5, basename: str, h5_name: str, n_steps: int) -> dict:
-    """{form: whole index} of the first ``n_steps`` outputs of an open ``tether.h5``."""
-    grids = {form: [] for form in _INDEXES}
-    if n_steps:
-        times = h5["time"][:n_steps]
-        node_offset = h5["node_offset"][:n_steps + 1]
-        cell_offset = h5["cell_offset"][:n_steps + 1]
-        point_sets, cell_sets = _datasets(h5, "point"), _datasets(h5, "cell")
-        for k in range(n_steps):
-            for form in _INDEXES:
-                grids[form].append(_grid_xml(form, h5_name, k, float(times[k]),
-                                             (int(node_offset[k]), int(node_offset[k + 1])),
-                                             (int(cell_offset[k]), int(cell_offset[k + 1])),
-                                             point_sets, cell_sets))
-    return {form: _HEAD.format(name=basename) + "".join(grids[form]) + _TAIL for form in _INDEXES}
-
-
-def _index_paths(directory: Path, basename: str) -> dict:
-    return {form: directory / pattern.format(basename) for form, pattern in _INDEXES.items()}
-
-
-# -- files -----------------------------------------------------------------------------------------
-
-def _fsync_path(path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _replace(tmp: Path, target: Path) -> None:
-    """Move the finished file ``tmp`` onto ``target`` so that either the old or the new one is
-    there whenever the process dies (and, with the fsyncs, whenever the machine does)."""
-    _fsync_path(tmp)
-    os.replace(tmp, target)
-    _fsync_path(target.parent)
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    _replace(tmp, path)
-
-
-def _extendible(h5, name, dtype, row_shape, data=None):
-    row_shape = tuple(row_shape)
-    row_bytes = np.dtype(dtype).itemsize * int(np.prod(row_shape, dtype=np.int64))
-    chunk_rows = max(64, _CHUNK_BYTES // row_bytes)
-    rows = 0 if data is None else len(data)
-    ds = h5.create_dataset(name, shape=(rows,) + row_shape, maxshape=(None,) + row_shape,
-                           dtype=dtype, chunks=(chunk_rows,) + row_shape)
-    if data is not None:
-        ds[:] = data
-    return ds
-
-
-def _new_file(path: Path, attributes: Mapping, point_sets=None, cell_sets=None) -> None:
-    """A closed ``tether.h5`` at ``path`` with root ``attributes`` and, when ``point_sets`` is
-    given, every dataset of the layout, empty (``/node_offset = /cell_offset = [0]``)."""
-    with h5py.File(path, "w", libver="latest") as h5:
-        for key, value in attributes.items():
-            h5.attrs[key] = value
-        h5.attrs["layout"] = _LAYOUT
-        if point_sets is None:
-            return
-        _extendible(h5, "time", np.float64, ())
-        _extendible(h5, "node_offset", np.int64, (), data=np.zeros(1, np.int64))
-        _extendible(h5, "cell_offset", np.int64, (), data=np.zeros(1, np.int64))
-        _extendible(h5, "geometry", np.float64, (3,))
-        _extendible(h5, "topology", np.int64, (2,))
-        for sub, sets in (("point", point_sets), ("cell", cell_sets)):
-            group = h5.create_group(sub, track_order=True)
-            for name, (dtype, row_shape) in sets.items():
-                _extendible(group, name, dtype, row_shape)
-
-
-def _open_committed(h5_path: Path):
-    """``tether.h5`` opened read-only, whether its writer closed it or died (SWMR read)."""
-    try:
-        return h5py.File(h5_path, "r", swmr=True)
-    except FileNotFoundError:
-        raise
-    except OSError as error:
-        raise OSError(f"{h5_path} cannot be opened even in SWMR mode ({error}); it was not "
-                      "written by a TetherXdmfWriter, or is damaged") from error
-
-
-def _rewrite(directory, basename: str, keep: int | None, attributes: Mapping | None) -> int:
-    """Rewrite ``basename.h5`` as a clean closed file holding its first ``keep`` complete outputs
-    (all of them when None), and both indexes to reference exactly those; return the count."""
-    directory = Path(directory)
-    h5_path = directory / f"{basename}.h5"
-    tmp = h5_path.with_name(h5_path.name + ".tmp")
-    with _open_committed(h5_path) as src:
-        if any(name.startswith("step_") for name in src):
-            raise ValueError(f"{h5_path} has the old layout (one group step_NNNNNN per output); "
-                             "it is readable as it is and cannot be resumed")
-        complete = src["time"].shape[0] if "time" in src else 0
-        keep = complete if keep is None else int(keep)
-        if not 0 <= keep <= complete:
-            raise ValueError(f"cannot keep {keep} outputs of {h5_path}: it holds {complete} "
-                             "complete outputs")
-        merged = dict(src.attrs)
-        merged.update(attributes or {})
-        merged.pop("layout", None)
-        indexes = _index_texts(src, basename, h5_path.name, keep)
-        has_datasets = "time" in src
-        point_sets, cell_sets = _datasets(src, "point"), _datasets(src, "cell")
-        _new_file(tmp, merged, point_sets if has_datasets else None, cell_sets)
-        if has_datasets:
-            nodes, cells = int(src["node_offset"][keep]), int(src["cell_offset"][keep])
-            rows = {"time": keep, "node_offset": keep + 1, "cell_offset": keep + 1,
-                    "geometry": nodes, "topology": cells}
-            rows.update({f"point/{name}": nodes for name in point_sets})
-            rows.update({f"cell/{name}": cells for name in cell_sets})
-            with h5py.File(tmp, "r+", libver="latest") as dst:
-                for name, n in rows.items():
-                    _copy_rows(src[name], dst[name], n)
-    # Indexes first: until the new tether.h5 is in place, they reference rows the old one has.
-    for form, path in _index_paths(directory, basename).items():
-        _write_text(path, indexes[form])
-    _replace(tmp, h5_path)
-    return keep
-
-
-def _copy_rows(src: h5py.Dataset, dst: h5py.Dataset, n: int) -> None:
-    dst.resize(n, axis=0)
-    row_bytes = src.dtype.itemsize * int(np.prod(src.shape[1:], dtype=np.int64))
-    block = max(1, _COPY_BYTES // row_bytes)
-    for start in range(0, n, block):
-        stop = min(n, start + block)
-        dst[start:stop] = src[start:stop]
-
-
-def recover(directory, basename: str = "tether") -> int:
-    """Make the files that a killed :class:`TetherXdmfWriter` left readable by every reader,
-    keeping their complete outputs.
-
-    A writer killed in the middle of :meth:`TetherXdmfWriter.write` leaves ``tether.h5`` valid
-    but marked as open for writing (SWMR): ``h5py.File(path, "r", swmr=True)`` reads it, a plain
-    ``h5py.File(path, "r")`` does not, and all three of ParaView's readers need this function
-    first: ``Xdmf3ReaderS`` and ``Xdmf3ReaderT`` abort, ``XDMFReader`` returns garbage (module
-    doc). This rewrites ``tether.h5`` into a clean closed file (temporary name, fsync,
-    :func:`os.replace`) with the outputs counted by ``/time`` and the same root attributes, and
-    rewrites ``tether.xdmf`` and ``tether_xdmf2.xdmf`` to reference exactly those (an output
-    whose heavy data was committed just before the kill, and so is missing from an index, is
-    added back). On files that need nothing it rewrites the same content. A restarted run gets
-    the same through ``TetherXdmfWriter(..., resume_steps=k)``; call it by hand after a crash to
-    look at the run in ParaView.
-
-    Parameters
-    ----------
-    directory : str or path-like
-        The run directory holding ``<basename>.h5`` and the two indexes.
-    basename : str
-        Stem of the file names.
-
-    Returns
-    -------
-    int
-        The number of output times kept.
-    """
-    return _rewrite(directory, basename, None, None)
-
-
 class TetherXdmfWriter:
     """Temporal XDMF output of the tether polyline, one topology per output time.
 
@@ -464,7 +213,7 @@ class TetherXdmfWriter:
             raise ValueError(f"basename {basename!r} is not allowed: use letters, digits and '_'")
         self.directory = Path(directory)
         self.h5_path = self.directory / f"{basename}.h5"
-        self._index_paths = _index_paths(self.directory, basename)
+        self._index_paths = index_paths(self.directory, basename)
         self.xdmf_path = self._index_paths["xdmf3"]
         self.xdmf2_path = self._index_paths["xdmf2"]
         self._closed = False
@@ -476,23 +225,23 @@ class TetherXdmfWriter:
             self.directory.mkdir(parents=True, exist_ok=True)
             # Indexes first: an old index must not outlive the old tether.h5.
             for path in self._index_paths.values():
-                _write_text(path, _HEAD.format(name=basename) + _TAIL)
+                write_text(path, HEAD.format(name=basename) + TAIL)
             tmp = self.h5_path.with_name(self.h5_path.name + ".tmp")
-            _new_file(tmp, attributes or {})
-            _replace(tmp, self.h5_path)
+            new_file(tmp, attributes or {})
+            replace_file(tmp, self.h5_path)
         else:
             if not self.h5_path.exists():
                 raise FileNotFoundError(f"cannot resume: {self.h5_path} does not exist")
-            _rewrite(self.directory, basename, resume_steps, attributes)
+            rewrite(self.directory, basename, resume_steps, attributes)
         with h5py.File(self.h5_path, "r") as h5:
             self._n_steps = h5["time"].shape[0] if "time" in h5 else 0
             self._last_time = float(h5["time"][-1]) if self._n_steps else -np.inf
             self._committed_time = self._last_time
             self._node_rows = int(h5["node_offset"][-1]) if "time" in h5 else 0
             self._cell_rows = int(h5["cell_offset"][-1]) if "time" in h5 else 0
-            self._point_sets = _datasets(h5, "point") if "time" in h5 else None
-            self._cell_sets = _datasets(h5, "cell") if "time" in h5 else None
-        self._tail_offsets = {form: path.stat().st_size - len(_TAIL.encode("utf-8"))
+            self._point_sets = dataset_layout(h5, "point") if "time" in h5 else None
+            self._cell_sets = dataset_layout(h5, "cell") if "time" in h5 else None
+        self._tail_offsets = {form: path.stat().st_size - len(TAIL.encode("utf-8"))
                               for form, path in self._index_paths.items()}
 
     @property
@@ -594,7 +343,7 @@ class TetherXdmfWriter:
         starts_n, starts_c = np.concatenate([[n0], node_ends[:-1]]), np.concatenate([[c0], cell_ends[:-1]])
         for form, path in self._index_paths.items():
             grids = "".join(
-                _grid_xml(form, self.h5_path.name, k + j, entry[0], (int(starts_n[j]), int(node_ends[j])),
+                grid_xml(form, self.h5_path.name, k + j, entry[0], (int(starts_n[j]), int(node_ends[j])),
                           (int(starts_c[j]), int(cell_ends[j])), self._point_sets, self._cell_sets)
                 for j, entry in enumerate(queue)).encode("utf-8")
             _append_grid(path, self._tail_offsets[form], grids)
@@ -609,8 +358,8 @@ class TetherXdmfWriter:
         with h5py.File(self.h5_path, "r") as h5:
             attributes = dict(h5.attrs)
         tmp = self.h5_path.with_name(self.h5_path.name + ".tmp")
-        _new_file(tmp, attributes, point_sets, cell_sets)
-        _replace(tmp, self.h5_path)
+        new_file(tmp, attributes, point_sets, cell_sets)
+        replace_file(tmp, self.h5_path)
         self._point_sets, self._cell_sets = point_sets, cell_sets
 
     def close(self, commit: bool = True) -> None:
@@ -632,7 +381,7 @@ class TetherXdmfWriter:
 def _append_grid(path: Path, tail_offset: int, grid: bytes) -> None:
     """Overwrite the closing tags at ``tail_offset`` with ``grid`` and the closing tags, in one
     ``pwrite``: the index is a complete document before and after it."""
-    chunk = grid + _TAIL.encode("utf-8")
+    chunk = grid + TAIL.encode("utf-8")
     fd = os.open(path, os.O_WRONLY)
     try:
         written = os.pwrite(fd, chunk, tail_offset)
