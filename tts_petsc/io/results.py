@@ -155,10 +155,10 @@ class ResultWriter:
             self.file.flush()
 
     # -- layout --------------------------------------------------------------------------------
-    def _create_file(self, frame):
+    def _create_file(self, output_rows):
         """``result.h5`` complete (provenance, status, heartbeat and, from the first output's
-        ``frame``, every dataset, empty) under a temporary name, fsynced, opened as an SWMR
-        writer and renamed into place (module doc).  Without a frame (a run that ends before its
+        rows, every dataset, empty) under a temporary name, fsynced, opened as an SWMR
+        writer and renamed into place (module doc).  Without them (a run that ends before its
         first output) the file has the attributes only and is opened as a plain writer."""
         tmp = self.path + ".tmp"
         with h5py.File(tmp, "w", libver="latest") as f:
@@ -166,13 +166,13 @@ class ResultWriter:
                 f.attrs[key] = _attribute(value)
             f.attrs["status"] = "running"
             f.create_dataset("heartbeat", data=np.array([wallclock.time(), 0.0]))
-            if frame is not None:
-                self._create(f, frame)
+            if output_rows is not None:
+                self._create(f, output_rows)
         with open(tmp, "rb+") as stream:
             os.fsync(stream.fileno())
         # Opened as the SWMR writer under its temporary name, where no reader can hold it, and
         # renamed open: no reader's lock stands between the rename and the writer.
-        self.file = h5py.File(tmp, "r+", libver="latest") if frame is None else open_swmr_writer(tmp)
+        self.file = h5py.File(tmp, "r+", libver="latest") if output_rows is None else open_swmr_writer(tmp)
         os.replace(tmp, self.path)
         try:
             fd = os.open(os.path.dirname(os.path.abspath(self.path)), os.O_RDONLY)
@@ -184,21 +184,21 @@ class ResultWriter:
             pass
 
     @staticmethod
-    def _create(f, frame):
-        """Every dataset of ``f``, empty, from the first output's frame."""
+    def _create(f, output_rows):
+        """Every dataset of ``f``, empty, shaped after the first output's rows (name -> array)."""
 
         def extendible(name, row_shape, dtype=float):
             row_shape = tuple(row_shape)
-            rows = max(1, 4096 // max(1, int(np.prod(row_shape))))
+            chunk_rows = max(1, 4096 // max(1, int(np.prod(row_shape))))
             # HDF5 chunks must be positive and within fixed dimensions: a zero-size row (no
             # climbers) gets extendible dimensions of chunk 1.
             row_max = tuple(None if d == 0 else d for d in row_shape)
             row_chunk = tuple(1 if d == 0 else d for d in row_shape)
             f.create_dataset(name, shape=(0,) + row_shape, maxshape=(None,) + row_max, dtype=dtype,
-                             chunks=(rows,) + row_chunk)
+                             chunks=(chunk_rows,) + row_chunk)
 
         extendible("time", ())
-        for name, value in frame.items():
+        for name, value in output_rows.items():
             value = np.asarray(value, dtype=float)
             extendible(name, value.shape[1:] if name in RAGGED_NODE + RAGGED_ELEMENT else value.shape)
         for name in OFFSETS:
@@ -238,17 +238,18 @@ class ResultWriter:
         self.outputs, self.node_rows, self.element_rows = outputs, node_rows, element_rows
         self.step_rows, self.event_rows = steps, events
 
-    def _append(self, name, rows):
+    def _append(self, name, values):
         ds = self.file[name]
         n = ds.shape[0]
-        ds.resize(n + len(rows), axis=0)
-        ds[n:] = rows
+        ds.resize(n + len(values), axis=0)
+        ds[n:] = values
 
     # -- what the run calls -----------------------------------------------------------------------
-    def write_output(self, time, frame: dict):
-        """Queue one output time; written at the next flush."""
-        self._buffer.append((time, frame))
-        self._buffer_bytes += 8 * (1 + sum(np.size(value) for value in frame.values()))
+    def write_output(self, time, output_rows: dict):
+        """Queue one output time, its rows ``output_rows`` (name -> array); written at the next
+        flush."""
+        self._buffer.append((time, output_rows))
+        self._buffer_bytes += 8 * (1 + sum(np.size(value) for value in output_rows.values()))
         self._sim_time = time
         # The first output creates the datasets and turns SWMR on at once.
         if len(self._buffer) >= self.flush_every or self.flush_due() or self.file is None \
@@ -296,23 +297,23 @@ class ResultWriter:
         self._last_flush = wallclock.perf_counter()
 
     def _write_batch(self):
-        frames = [frame for _, frame in self._buffer]
+        queued_outputs = [output_rows for _, output_rows in self._buffer]
         if self.file is None:
-            self._create_file(frames[0] if frames else None)
+            self._create_file(queued_outputs[0] if queued_outputs else None)
         f = self.file
-        if frames and "time" not in f:                  # created before the first output
-            self._create(f, frames[0])
+        if queued_outputs and "time" not in f:          # created before the first output
+            self._create(f, queued_outputs[0])
             f.swmr_mode = True
-        if frames:
-            for name in frames[0]:
+        if queued_outputs:
+            for name in queued_outputs[0]:
                 if name in RAGGED_NODE or name in RAGGED_ELEMENT:
-                    self._append(name, np.concatenate([np.asarray(fr[name], float) for fr in frames]))
+                    self._append(name, np.concatenate([np.asarray(one[name], float) for one in queued_outputs]))
                 else:
-                    self._append(name, np.asarray([fr[name] for fr in frames], dtype=float))
+                    self._append(name, np.asarray([one[name] for one in queued_outputs], dtype=float))
             node_off, element_off = [], []
-            for fr in frames:
-                self.node_rows += len(fr["tether/material_coordinate"])
-                self.element_rows += len(fr["tether/element_tension"])
+            for one in queued_outputs:
+                self.node_rows += len(one["tether/material_coordinate"])
+                self.element_rows += len(one["tether/element_tension"])
                 node_off.append(self.node_rows)
                 element_off.append(self.element_rows)
             self._append("tether/node_offset", np.asarray(node_off, np.int64))
@@ -330,9 +331,9 @@ class ResultWriter:
             self.event_rows += len(self._events)
             self._events = []
         f.flush()
-        if frames:
+        if queued_outputs:
             self._append("time", np.asarray([t for t, _ in self._buffer], dtype=float))
-            self.outputs += len(frames)
+            self.outputs += len(queued_outputs)
             self._buffer.clear()
             self._buffer_bytes = 0
         f["heartbeat"][:] = [wallclock.time(), self._sim_time]
