@@ -203,8 +203,8 @@ def _show(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-class _File:
-    """Error messages that name the sweep file."""
+class _SweepFile:
+    """The sweep file being read, for error messages that name it."""
 
     def __init__(self, path: Path):
         self.path = path
@@ -216,7 +216,7 @@ class _File:
         return self.error(f"{key} = {_show(value)}: {allowed}")
 
 
-def _check_value(f: _File, key: str, value: Any) -> None:
+def _check_value(f: _SweepFile, key: str, value: Any) -> None:
     """Scene values are TOML scalars, arrays and inline tables; no dates."""
     if isinstance(value, (datetime.date, datetime.time)):
         raise f.bad(key, value, "dates and times are not scene values; write a number or a string")
@@ -228,7 +228,7 @@ def _check_value(f: _File, key: str, value: Any) -> None:
             _check_value(f, f"{key}.{k}", item)
 
 
-def _flatten(f: _File, table: dict, where: str, prefix: str = "") -> dict[str, Any]:
+def _flatten(f: _SweepFile, table: dict, where: str, prefix: str = "") -> dict[str, Any]:
     """Nested tables (TOML dotted keys) -> ``{"climbers.0.speed": value}``."""
     out = {}
     for key, value in table.items():
@@ -243,7 +243,7 @@ def _flatten(f: _File, table: dict, where: str, prefix: str = "") -> dict[str, A
     return out
 
 
-def _number(f: _File, key: str, value: Any, low: float, inclusive: bool, unit: str) -> float:
+def _number(f: _SweepFile, key: str, value: Any, low: float, inclusive: bool, unit: str) -> float:
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and \
         (value >= low if inclusive else value > low)
     if not ok:
@@ -251,14 +251,14 @@ def _number(f: _File, key: str, value: Any, low: float, inclusive: bool, unit: s
     return float(value)
 
 
-def _table(f: _File, data: dict, key: str) -> dict:
+def _table(f: _SweepFile, data: dict, key: str) -> dict:
     value = data.get(key, {})
     if not isinstance(value, dict):
         raise f.bad(key, value, f"must be a table ([{key}] with KEY = value lines)")
     return value
 
 
-def _arrays(f: _File, table: dict, where: str) -> dict[str, list]:
+def _arrays(f: _SweepFile, table: dict, where: str) -> dict[str, list]:
     """A ``[grid]`` or ``[[zip]]`` table: every key holds a non-empty array of values."""
     out = {}
     for key, values in _flatten(f, table, where).items():
@@ -272,7 +272,7 @@ def _arrays(f: _File, table: dict, where: str) -> dict[str, list]:
 
 
 def _read(path: Path) -> dict:
-    f = _File(path)
+    f = _SweepFile(path)
     try:
         with open(path, "rb") as stream:
             return tomllib.load(stream)
@@ -288,7 +288,7 @@ def _read(path: Path) -> dict:
         raise f.error("not valid TOML: the file is not UTF-8 text") from None
 
 
-def _scene_file(f: _File, key: str, value: Any, folder: Path) -> tuple[Path, str]:
+def _scene_file(f: _SweepFile, key: str, value: Any, folder: Path) -> tuple[Path, str]:
     """A base scene path (relative to the sweep file) and the sha256 of its content."""
     if not isinstance(value, str) or not value.strip():
         raise f.bad(key, value, "must be the path of a scene file (TOML), relative to the sweep file")
@@ -326,7 +326,7 @@ def _name_part(value: Any) -> str:
     return str(value)
 
 
-def _safe(text: str) -> str:
+def _safe_file_name(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._=+-]", "-", text)
 
 
@@ -339,7 +339,7 @@ class _Variant:
     keys: dict = field(default_factory=dict)
 
 
-def _settings(f: _File, data: dict, path: Path) -> dict:
+def _settings(f: _SweepFile, data: dict, path: Path) -> dict:
     """The top-level keys that are not tables, checked."""
     for key, value in data.items():
         if key not in TOP_LEVEL:
@@ -370,7 +370,7 @@ def _settings(f: _File, data: dict, path: Path) -> dict:
                 samples=samples)
 
 
-def _zip_groups(f: _File, data: dict) -> list[dict[str, list]]:
+def _zip_groups(f: _SweepFile, data: dict) -> list[dict[str, list]]:
     zips = data.get("zip", [])
     if isinstance(zips, dict):
         zips = [zips]
@@ -389,7 +389,7 @@ def _zip_groups(f: _File, data: dict) -> list[dict[str, list]]:
     return groups
 
 
-def _variants(f: _File, data: dict, folder: Path) -> list[_Variant]:
+def _variants(f: _SweepFile, data: dict, folder: Path) -> list[_Variant]:
     tables = data.get("variants", [])
     if not isinstance(tables, list) or not all(isinstance(v, dict) for v in tables):
         raise f.bad("variants", tables, "must be tables ([[variants]] with KEY = value lines)")
@@ -411,7 +411,7 @@ def _variants(f: _File, data: dict, folder: Path) -> list[_Variant]:
     return variants or [_Variant()]
 
 
-def _check_places(f: _File, common, overrides, grid, zip_groups, variants, after) -> set[str]:
+def _check_places(f: _SweepFile, common, overrides, grid, zip_groups, variants, after) -> set[str]:
     """Each key is set in one place only (a variant's keys may repeat across variants); returns
     the keys every member sets."""
     places: dict[str, str] = {}
@@ -473,7 +473,7 @@ def load_sweep(path, overrides=()) -> Sweep:
         array, zipped arrays of different lengths, a key set twice, a missing base scene, ...).
     """
     path = Path(path)
-    f = _File(path)
+    f = _SweepFile(path)
     data = _read(path)
     settings = _settings(f, data, path)
     for text in overrides:
@@ -501,7 +501,7 @@ def load_sweep(path, overrides=()) -> Sweep:
     for index, (variant, varied, parameters) in enumerate(drafts):
         words = [f"{short[key].removeprefix('label.')}="
                  f"{Path(value).stem if key == 'scene' else _name_part(value)}" for key, value in parameters.items()]
-        label = _safe("_".join(words))[:MAX_NAME]
+        label = _safe_file_name("_".join(words))[:MAX_NAME]
         member_name = f"{index:0{width}d}" + (f"_{label}" if label else "")
         texts = common_text + tuple(f"{k}={toml_value(v)}" for k, v in varied.items())
         if "name" not in everywhere and "name" not in varied:
