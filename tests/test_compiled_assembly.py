@@ -123,7 +123,7 @@ for name, (changes, t, h) in CASES.items():
     size = len(dofs)
     J = {}
     for kernels, sim in sims.items():
-        Jk = sim.mesh.create_matrix()
+        Jk = sim.problem.create_jacobian()
         sim.problem.ijacobian(ts, t, U, Ud, 2.5, Jk, Jk)
         J[kernels] = dense(Jk, size)
         J[kernels + "_nnz"] = Jk.getInfo(PETSc.Mat.InfoType.GLOBAL_SUM)["nz_used"]

@@ -36,7 +36,7 @@ def test_jacobian_matches_finite_differences(slack, damping):
     U, Ud = sim.U.duplicate(), sim.U.duplicate()
     U.setArray(u)
     Ud.setArray(ud)
-    J = sim.mesh.create_matrix()
+    J = sim.problem.create_jacobian()
     sim.problem.ijacobian(None, t, U, Ud, shift, J, J)
     Ja = dense(J)
     Jfd = np.zeros_like(Ja)

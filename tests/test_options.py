@@ -1,4 +1,4 @@
-"""PETSc options are as strict as scene keys (`tts_petsc.solver`): bad values, options no solver
+"""PETSc options are as strict as scene keys (`tts_petsc.options`): bad values, options no solver
 object reads, and options that contradict the scene raise `OptionsError` with one line naming the
 option, its value and what is allowed, before a run starts; the command line turns that into exit
 code 2 without PETSc's error stack."""
@@ -11,9 +11,9 @@ import pytest
 from petsc4py import PETSc
 
 from scenes import CASE2, make_scene
-from tts_petsc import solver
+from tts_petsc import options as petsc_options, options_unused
 from tts_petsc.driver import Simulation
-from tts_petsc.solver import OptionsError
+from tts_petsc.options import OptionsError
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -149,11 +149,11 @@ def test_all_unused_options_are_named(options):
 
 
 def test_allow_unused_options_switches_the_check_off(options):
-    assert_accepted(options, {"ts_typo": "bdf", solver.ALLOW_UNUSED: None})
+    assert_accepted(options, {"ts_typo": "bdf", petsc_options.ALLOW_UNUSED: None})
 
 
 def test_scene_option_of_a_type_the_command_line_replaced_is_a_note(options, capfd):
-    solver._noted.clear()              # printed once per process: earlier tests may have seen it
+    options_unused._noted.clear()              # printed once per process: earlier tests may have seen it
     assert_accepted(options, {"ts_type": "beuler"}, with_petsc(ts_type="bdf", ts_bdf_order=2))
     out, _ = capfd.readouterr()
     assert "note: petsc.ts_bdf_order = '2' (the scene's [petsc] table)" in out
@@ -171,9 +171,9 @@ def test_options_read_outside_the_set_up_are_not_refused(names):
     # test (read during or after the solve): the allow-list.  (In-process they would change
     # what later tests print, so the list is checked, not the database.)
     for name in names:
-        assert solver._READ_ELSEWHERE.search(name), name
+        assert options_unused.read_elsewhere(name), name
     for typo in ("ts_vieww", "log_veiw", "malloc_debg", "snes_monitr", "ts_typo", "on_error"):
-        assert not solver._READ_ELSEWHERE.search(typo), typo
+        assert not options_unused.read_elsewhere(typo), typo
 
 
 def test_types_petsc4py_does_not_list_are_left_to_petsc(options):
@@ -223,10 +223,10 @@ def test_stand_in_set_up_changes_no_number(options):
 
 
 def test_suggestions():
-    assert solver._suggest("ts_typo", {"ts_type", "ts_dt"}) == "ts_type"
+    assert options_unused._suggest("ts_typo", {"ts_type", "ts_dt"}) == "ts_type"
     sub = {"redundant_": ("ksp_", "pc_")}
-    assert solver._suggest("redundant_pc_typo", {"pc_type"}, sub) == "redundant_pc_type"
-    assert solver._suggest("zzzz", {"pc_type"}) is None
+    assert options_unused._suggest("redundant_pc_typo", {"pc_type"}, sub) == "redundant_pc_type"
+    assert options_unused._suggest("zzzz", {"pc_type"}) is None
 
 
 @pytest.mark.parametrize("typo, made_up", [("mat_typ", "mat_ts_type"), ("dm_vec_tpye", "dm_vec_ts_type"),
@@ -239,7 +239,7 @@ def test_suggestions_are_real_option_names(options, typo, made_up):
     assert made_up not in message, message
     if "did you mean" in message:
         suggested = message.split("did you mean -")[1].split("?")[0]
-        real = solver._help_option_names() | set(solver.DEFAULTS) | set(solver.SERIAL_DEFAULTS)
+        real = options_unused._help_option_names() | set(petsc_options.DEFAULTS) | set(petsc_options.SERIAL_DEFAULTS)
         assert suggested in real, suggested
 
 

@@ -311,6 +311,13 @@ class TetherProblem:
             J.assemble()
         return True
 
+    def create_jacobian(self):
+        """A matrix for :meth:`ijacobian`: of the compiled assembly's own pattern
+        (:meth:`tts_petsc.compiled_assembly.CompiledAssembly.create_jacobian`), else the mesh's."""
+        if self._assembly is not None:
+            return self._assembly.create_jacobian()
+        return self.mesh.create_matrix()
+
     # -- consistent initial values -------------------------------------------------------------------
     def consistent_initial_rates(self, t, U):
         """Make the multipliers of U consistent at time t and return a consistent dU/dt.
@@ -336,8 +343,8 @@ class TetherProblem:
         U0.getArray().reshape(-1, DOFS_PER_NODE)[:, LAMBDA_DOF] = 0.0
         F = U.duplicate()
         self.ifunction(None, t, U0, Udot, F)
-        J_u = m.create_matrix()
-        J_1 = m.create_matrix()
+        J_u = self.create_jacobian()
+        J_1 = self.create_jacobian()
         self.ijacobian(None, t, U0, Udot, 0.0, J_u, J_u)
         self.ijacobian(None, t, U0, Udot, 1.0, J_1, J_1)
         same = PETSc.Mat.Structure.SAME_NONZERO_PATTERN         # both from the DM: one pattern

@@ -502,10 +502,10 @@ def _main(world, argv):
     from .driver import SolverError, Simulation, restart as restart_from
     from .io.results import OutputError
     if restart:
-        sim = _agree(world, lambda: restart_from(output, _end_time(args.overrides + extra)))
+        sim = _agree(world, lambda: restart_from(output, _end_time(args.overrides + extra), prefix=""))
         scene = sim.scene
     else:
-        sim = _agree(world, lambda: Simulation(scene))
+        sim = _agree(world, lambda: Simulation(scene, prefix=""))       # no options prefix: the process is the run's
         _agree(world, lambda: _take_output(output, args.force) if world.rank == 0 else None)
     start = f"t = {sim.state.time:g} (restart)" if restart else "t = 0"
     PETSc.Sys.Print(f"tts-petsc: {shown(scene.name)}: {sim.state.nodes.count - 1} elements, {len(scene.climbers)} "

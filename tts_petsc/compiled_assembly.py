@@ -21,7 +21,8 @@ of the rank, or on one rank the global vector itself, whose layout is then the s
 pass writes (after zeroing) a value buffer through per-mesh positions: the entries of every
 element (8 rows x 16 columns) and of every owned vertex (:data:`NODE_ENTRIES`), the matrix's
 pattern being exactly these entries (:func:`jacobian_csr`, registered with
-:meth:`tts_petsc.mesh.TetherMesh.use_jacobian_pattern`: ~105 entries a node, where the DM's
+:meth:`tts_petsc.mesh.TetherMesh.jacobian_layout`, the matrices made by
+:meth:`CompiledAssembly.create_jacobian`: ~105 entries a node, where the DM's
 pattern has 243).  The buffer is the matrix's own value arrays (a matrix of
 :meth:`~tts_petsc.mesh.TetherMesh.create_matrix`: sequential AIJ, or MPI AIJ over split
 diagonal/off-diagonal arrays), so no PETSc call sets values, except one ``setValuesIJV`` with
@@ -384,7 +385,8 @@ class CompiledAssembly:
     def _jacobian_layout(self, problem):
         """Global rows and columns of every entry the Jacobian pass writes (elements: (nc, 8, 16);
         owned vertices: the :data:`NODE_ENTRIES` of their 9 x 9 blocks), registered with the mesh
-        (its matrices get exactly these entries), and their positions in the value array."""
+        (:attr:`layout`: the matrices of :meth:`create_jacobian` get exactly these entries), and
+        their positions in the value array."""
         PETSc = self._PETSc
         m = self.mesh
         nc, nv = len(self.cells), len(self.vert_i)
@@ -402,7 +404,7 @@ class CompiledAssembly:
                                                                          mask_c, n_global)
         if len(indices) >= 2 ** 31:
             raise ValueError("compiled assembly: more than 2^31 matrix entries on one rank")
-        layout, position = m.use_jacobian_pattern(row_ids, indptr, indices)
+        layout, position = m.jacobian_layout(row_ids, indptr, indices)
         self.layout = layout
         if layout.size >= 2 ** 31:
             raise ValueError("compiled assembly: more than 2^31 matrix entries on one rank")
@@ -418,6 +420,11 @@ class CompiledAssembly:
             a.flags.writeable = False
         self._values = None                           # for a matrix of another layout (setValuesIJV)
         self.ghost_values = slice(layout.n_diag + layout.n_off, layout.size)
+
+    def create_jacobian(self):
+        """A matrix of exactly the entries the Jacobian pass writes, over value arrays the pass
+        writes in place (:meth:`tts_petsc.mesh.TetherMesh.create_matrix` with :attr:`layout`)."""
+        return self.mesh.create_matrix(self.layout)
 
     # -- callbacks ------------------------------------------------------------------------------
     def _arrays(self, U, Udot):

@@ -21,6 +21,7 @@ import json
 import math
 import subprocess
 import time as wallclock
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -40,8 +41,10 @@ from .physics.gravity import field_for, model_for
 from .result import Result
 from .run_state import RunState, output_due
 from .scene import SceneError
-from .solver import (adaptive_defaults, bdf_order, create_ts, effective_options, error_tolerance_vector,
-                     remove_options, set_always_accept, set_bdf_order)
+from . import options as petsc_options
+from .options import adaptive_defaults, effective_options, remove_options
+from .petsc_shim import bdf_order, set_always_accept, set_bdf_order
+from .solver import create_ts, error_tolerance_vector, read_back
 
 
 #: Halvings of a time step whose Newton solve fails before the run gives up (dt / 1024).
@@ -89,7 +92,7 @@ def element_kernels(requested=None):
     not installed or ``NUMBA_DISABLE_JIT`` is set (the numba kernels would run as Python, ~11x
     slower than numpy's: the provenance must say what ran); it prints numba's cache note
     (:data:`tts_petsc.physics.compiled.CACHE_NOTE`) once, on rank 0."""
-    from .solver import OptionsError
+    from .options import OptionsError
     name = requested or PETSc.Options().getString("tts_kernels", "compiled")
     if name not in ("compiled", "numpy"):
         raise OptionsError(f"-tts_kernels {name}: must be 'compiled' (numba) or 'numpy' (the reference)",
@@ -135,11 +138,18 @@ class Simulation:
         ``[petsc]`` table and the command line while this run's solvers are configured.
     run_state : RunState, optional
         Continue from this state (a checkpoint) instead of the scene's initial state.
+    prefix : str, optional
+        The options prefix of this run's solvers (:mod:`tts_petsc.options`); default a new
+        ``tts<N>_``, so that runs in one process do not see each other's options.  ``""``: none
+        (``tts-petsc run``, whose process is its own).
     """
 
-    def __init__(self, scene, comm=None, options=None, run_state=None):
+    def __init__(self, scene, comm=None, options=None, run_state=None, prefix=None):
         self.scene = scene
         self.comm = PETSc.COMM_WORLD if comm is None else comm
+        self.options_prefix = petsc_options.new_prefix(self.comm) if prefix is None else prefix
+        if self.options_prefix:
+            weakref.finalize(self, petsc_options.release, self.options_prefix)
         self.run_options = dict(options or {})
         self.gravity = model_for(scene.gravity.model)
         self.field = field_for(scene.gravity, scene.orbit)
@@ -220,12 +230,13 @@ class Simulation:
         # Consistent multipliers in U (one linear solve); the TS computes its own rates.
         self.problem.consistent_initial_rates(t, self.U).destroy()
         self.options, inserted = effective_options(scene.petsc_options(), comm, self.run_options,
-                                                   adaptive_defaults(scene.time))
+                                                   adaptive_defaults(scene.time), self.options_prefix)
         self.options["tts_kernels"] = self.kernels          # provenance: which kernels ran
         try:
-            self.ts = create_ts(self.problem, self.mesh, scene, comm)
+            self.ts = create_ts(self.problem, self.mesh, scene, comm, self.problem.create_jacobian())
         finally:
             remove_options(inserted)
+        self.options.update(read_back(self.ts, scene))
         if scene.time.tolerance is not None:
             self._atol = error_tolerance_vector(self.ts, self.mesh, prescribed)
             self._atol_unit = self._atol.getArray(readonly=True).copy()
@@ -702,7 +713,7 @@ class Simulation:
             hook.finish(self, result)
 
 
-def restart(directory, end_time=None, comm=None, options=None) -> Simulation:
+def restart(directory, end_time=None, comm=None, options=None, prefix=None) -> Simulation:
     """A :class:`Simulation` continued from ``directory/checkpoint.h5`` (io/checkpoint.py): the
     checkpoint's scene, with ``time.end`` replaced by ``end_time`` if given (to extend a run),
     and the run's own PETSc options (its command line's and ``options=``).
@@ -750,10 +761,10 @@ def restart(directory, end_time=None, comm=None, options=None) -> Simulation:
         raise CheckpointError(f"--restart {shown(directory)}: the checkpoint's state has "
                               f"{int(np.sum(state.nodes.kind == CLIMBER))} climber nodes for {len(scene.climbers)} climbers")
     original = json.loads(attrs.get("command_options", "{}"))
-    given = dict(PETSc.Options().getAll())
+    given = petsc_options.command_line()
     given.update({k.lstrip("-"): v for k, v in (options or {}).items()})
     run_options = restart_options(original, given, directory)
-    sim = Simulation(scene, comm, run_options, run_state=state)
+    sim = Simulation(scene, comm, run_options, run_state=state, prefix=prefix)
     sim.run_id, sim.command_options = attrs["run_id"], original
     restored = float(sum(sim.diagnostics.energies(sim.absolute_state())))
     recorded = float(attrs.get("energy", np.nan))

@@ -62,7 +62,6 @@ class TetherMesh:
         partitioner.setFromOptions()
         migration = dm.distribute() if comm.size > 1 else None
         self.dm = dm
-        self.matrix_layout = None          #: MatrixLayout, after use_jacobian_pattern
         self._build_section()
         self._build_maps(self._original_points(migration))
 
@@ -143,16 +142,16 @@ class TetherMesh:
     def create_local_vector(self):
         return self.dm.createLocalVector()
 
-    def create_matrix(self):
+    def create_matrix(self, layout=None):
         """A preallocated matrix for the Jacobian, new entries refused.
 
         Its nonzero pattern is the DM's (every dof of a vertex coupled to every dof of itself and
-        of its neighbours) unless :meth:`use_jacobian_pattern` gave the entries the assembly
-        writes; then exactly those (their union over the ranks): ~105 entries per node instead of
-        243, which makes PETSc's LU 3x faster.  Such a matrix is an AIJ matrix over value arrays
-        this mesh made (sequential, or MPI with split diagonal and off-diagonal arrays), which
-        :meth:`matrix_values` returns as one buffer in the order of :class:`MatrixLayout`."""
-        layout = self.matrix_layout
+        of its neighbours) without ``layout``; with the :class:`MatrixLayout` of an assembly
+        (:meth:`jacobian_layout`), exactly the entries it writes (their union over the ranks):
+        ~105 entries per node instead of 243, which makes PETSc's LU 3x faster.  Such a matrix is
+        an AIJ matrix over value arrays this mesh made (sequential, or MPI with split diagonal and
+        off-diagonal arrays), which :meth:`matrix_values` returns as one buffer in the order of
+        the layout."""
         if layout is None:
             mat = self.dm.createMatrix()
         else:
@@ -175,20 +174,21 @@ class TetherMesh:
         mat.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         return mat
 
-    def use_jacobian_pattern(self, row_ids, indptr, indices):
-        """From now on, :meth:`create_matrix` preallocates exactly the entries this rank's
+    def jacobian_layout(self, row_ids, indptr, indices):
+        """The :class:`MatrixLayout` for :meth:`create_matrix` of the entries this rank's
         assembly writes, given as a CSR over the rows it touches (global row indices ``row_ids``
         ascending, ghost rows included; row pointers; sorted distinct global columns), together
         with those the other ranks write into this rank's rows (collective).
 
-        Returns the :class:`MatrixLayout` of the matrices' value buffer (:meth:`matrix_values`)
-        and the position in it of each of the entries given."""
+        Returns the layout of the matrices' value buffer (:meth:`matrix_values`) and the
+        position in it of each of the entries given.  The assembly owns the layout and makes its
+        matrices with it; the mesh keeps nothing."""
         row_ids = np.asarray(row_ids, dtype=np.int64)
         indices = np.asarray(indices, dtype=np.int64)
         rstart, rend = self.create_global_vector().getOwnershipRange()
         owned = (row_ids >= rstart) & (row_ids < rend)
         if not np.array_equal(row_ids[owned], np.arange(rstart, rend)):
-            raise ValueError("use_jacobian_pattern: every owned row needs an entry (a diagonal)")
+            raise ValueError("jacobian_layout: every owned row needs an entry (a diagonal)")
         lengths = np.diff(np.asarray(indptr, dtype=np.int64))
         entry_row = np.repeat(np.arange(len(row_ids)), lengths)
         keep = owned[entry_row]
@@ -228,13 +228,13 @@ class TetherMesh:
         position = np.empty(len(indices), dtype=np.int64)
         position[keep] = split[own_pos]
         position[~keep] = n_diag + n_off + np.arange(int((~keep).sum()))
-        self.matrix_layout = MatrixLayout(size=len(position) - int(keep.sum()) + len(own_idx), n_diag=n_diag,
-                                          n_off=n_off, rstart=rstart, diag=diag, off=off, ghost=ghost)
-        return self.matrix_layout, position
+        layout = MatrixLayout(size=len(position) - int(keep.sum()) + len(own_idx), n_diag=n_diag,
+                              n_off=n_off, rstart=rstart, diag=diag, off=off, ghost=ghost)
+        return layout, position
 
     def matrix_values(self, mat):
         """The value buffer (:class:`MatrixLayout`) of a matrix made by this mesh's
-        :meth:`create_matrix` after :meth:`use_jacobian_pattern`: writing its diagonal and
+        :meth:`create_matrix` with a layout: writing its diagonal and
         off-diagonal parts changes the matrix (then ``mat.assemble()``, so that solvers see the
         change; the ghost part is to be added with ``layout.ghost``).  None for any other matrix."""
         attr = mat.getAttr(_VALUES_ATTR)
@@ -327,7 +327,7 @@ def _merge_rows(lengths, indices, rows, cols):
 
 @dataclass
 class MatrixLayout:
-    """Where the entries of one rank's assembly go (:meth:`TetherMesh.use_jacobian_pattern`).
+    """Where the entries of one rank's assembly go (:meth:`TetherMesh.jacobian_layout`).
 
     The value buffer of a matrix of :meth:`TetherMesh.create_matrix` is [diag | off | ghost]:
     the diagonal block of the rows this rank owns (``n_diag`` values, in the order of the CSR

@@ -745,13 +745,13 @@ def run_provenance(sim) -> dict:
     checkpoint's for a restart) and ``command_options``, the PETSc options of the command line
     and of the Python call (``options=``), which a restart applies again (JSON)."""
     import uuid
-    from petsc4py import PETSc
     if getattr(sim, "run_id", None) is None:
         sim.run_id = uuid.uuid4().hex
     if getattr(sim, "command_options", None) is None:
         # Between set-ups the database holds the command line's options only (the scene's and
         # the defaults are inserted for a set-up and removed after it).
-        options = dict(PETSc.Options().getAll())
+        from .options import command_line
+        options = command_line()        # not other runs' prefixed options (tts<N>_*)
         options.update({k.lstrip("-"): ("" if v is True else str(v)) for k, v in sim.run_options.items()})
         if "tts_kernels" in sim.options:
             options.setdefault("tts_kernels", sim.options["tts_kernels"])
