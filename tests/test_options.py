@@ -400,3 +400,110 @@ def test_option_messages_end_both_ranks_with_one_line(tmp_path, extra, fragment)
     assert len(lines) == 1 and fragment in lines[0], proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# The options prefix: runs in one process do not see each other's options
+# --------------------------------------------------------------------------------------------
+
+
+def _run_entries():
+    """Options of prefixed runs (tts<N>_*) in the global database."""
+    import re
+    return {k: v for k, v in PETSc.Options().getAll().items() if re.match(r"tts\d+_", k)}
+
+
+def _solvers(sim):
+    snes = sim.ts.getSNES()
+    ksp = snes.getKSP()
+    return {"prefix": sim.ts.getOptionsPrefix(), "ksp_prefix": ksp.getOptionsPrefix(), "ksp_type": ksp.getType(),
+            "pc_type": ksp.getPC().getType(), "snes_rtol": snes.getTolerances()[0]}
+
+
+def test_two_runs_in_one_process_see_only_their_own_options(options):
+    """Each Simulation's solvers read their options under a prefix of their own, read back from
+    the PETSc objects; neither leaves an option in the global database."""
+    before = dict(options.getAll())
+    scene = make_scene(time={"end": 2.0, "dt": 1.0})
+    a = Simulation(scene, options={"ksp_type": "gmres", "pc_type": "ilu"})
+    b = Simulation(scene, options={"snes_rtol": 1e-8})
+    assert options.getAll() == before and not _run_entries()
+    a.ts.setFromOptions()                 # again, now that b's options were set up: still a's own
+    b.ts.setFromOptions()
+    got_a, got_b = _solvers(a), _solvers(b)
+    assert got_a["prefix"] != got_b["prefix"] and got_a["prefix"] and got_b["prefix"]
+    assert got_a["ksp_prefix"] == got_a["prefix"]                   # the SNES, KSP, PC inherit it
+    assert (got_a["ksp_type"], got_a["pc_type"], got_a["snes_rtol"]) == ("gmres", "ilu", 1e-11)
+    assert (got_b["ksp_type"], got_b["pc_type"], got_b["snes_rtol"]) == ("preonly", "lu", 1e-8)
+    for sim in (a, b):
+        assert sim.run(None).status == "completed"
+    assert options.getAll() == before and not _run_entries()
+    a.ts.destroy()
+    b.ts.destroy()
+
+
+def test_command_line_options_reach_api_runs_below_their_own(options):
+    """An unprefixed option (the command line's, or petsc4py.init's) reaches every run, copied
+    under its prefix; a run's options= win over it; an option with a run's prefix reaches that
+    run only.  The global option is left as it was."""
+    options.setValue("snes_rtol", "1e-9")
+    options.setValue("tts999_ksp_type", "gmres")
+    scene = make_scene(time={"end": 2.0, "dt": 1.0})
+    plain = Simulation(scene)
+    own = Simulation(scene, options={"snes_rtol": "1e-7"})
+    mine = Simulation(scene, prefix="tts999_")
+    assert _solvers(plain)["snes_rtol"] == 1e-9 and _solvers(own)["snes_rtol"] == 1e-7
+    assert _solvers(mine)["snes_rtol"] == 1e-9 and _solvers(mine)["ksp_type"] == "gmres"
+    assert _solvers(plain)["ksp_type"] == _solvers(own)["ksp_type"] == "preonly"
+    assert plain.options["snes_rtol"] == "1e-9"                   # the options in force, for provenance
+    assert options.getString("snes_rtol") == "1e-9"
+    assert set(_run_entries()) == {"tts999_ksp_type"}             # the user's own, untouched
+    for sim in (plain, own, mine):
+        sim.ts.destroy()
+
+
+def test_checks_name_options_as_written_under_a_prefix(options):
+    """A typo, a bad value, and an option with a run's prefix are refused naming the option as
+    the user wrote it (the run's prefix is not shown for options given without it)."""
+    message = refusal(options, {"ksp_typo": "x"})
+    assert message.startswith("-ksp_typo x: no solver object read this option"), message
+    options.delValue("ksp_typo")
+    with pytest.raises(OptionsError) as info:
+        Simulation(make_scene(time={"end": 3.0, "dt": 1.0}), options={"snes_rtol": "2"})
+    assert str(info.value).startswith("-snes_rtol 2: must be a relative tolerance"), str(info.value)
+    options.setValue("tts998_ksp_typo", "x")
+    with pytest.raises(OptionsError) as info:
+        Simulation(make_scene(time={"end": 3.0, "dt": 1.0}), prefix="tts998_")
+    assert str(info.value).startswith("-tts998_ksp_typo x: no solver object read this option"), str(info.value)
+    Simulation(make_scene(time={"end": 3.0, "dt": 1.0})).ts.destroy()   # another run: not its option
+    assert not {k for k in _run_entries() if not k.startswith("tts998_")}
+
+
+def test_options_read_during_the_solve_reach_an_api_run_until_it_ends(options, capfd):
+    """-ksp_converged_reason is read at every linear solve: given in options= it was removed
+    with the set-up's layers and never printed; under the run's prefix it stays for the run and
+    is removed when the Simulation goes."""
+    import gc
+    sim = Simulation(make_scene(time={"end": 1.0, "dt": 1.0}), options={"ksp_converged_reason": True})
+    prefix = sim.options_prefix
+    assert sim.run(None).status == "completed"
+    out, _ = capfd.readouterr()
+    assert f"Linear {prefix} solve converged due to" in out
+    assert set(_run_entries()) == {prefix + "ksp_converged_reason"}
+    sim.ts.destroy()
+    del sim
+    gc.collect()
+    assert not _run_entries()
+
+
+def test_adaptor_longest_step_is_set_on_the_object_and_read_back(options):
+    """time.dt_max is set on the TSAdapt (no option string); -ts_adapt_dt_max overrides it."""
+    from tts_petsc import petsc_shim
+    scene = make_scene(time={"end": 3.0, "dt": 1.0, "tolerance": 1e-3, "dt_max": 2.5})
+    sim = Simulation(scene)
+    assert petsc_shim.adapt_step_limits(sim.ts)[1] == 2.5 and sim.options["ts_adapt_dt_max"] == "2.5"
+    sim.ts.destroy()
+    sim = Simulation(scene, options={"ts_adapt_dt_max": "1.5"})
+    assert petsc_shim.adapt_step_limits(sim.ts)[1] == 1.5 and sim.planner is not None
+    assert sim.options["ts_adapt_dt_max"] == "1.5"
+    sim.ts.destroy()
