@@ -29,3 +29,25 @@ def test_schur_fieldsplit_matches_direct_solve(tmp_path):
         for name in ("libration/alpha", "climbers/drive_force", "tether/position_orbital"):
             x, y = a[name][:], b[name][:]
             assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max(), name
+
+
+def test_schur_fieldsplit_from_the_python_api_under_the_runs_prefix():
+    """options= of an API run reach the split's sub-solvers under the run's prefix
+    (<prefix>fieldsplit_state_*), and give the direct solve's answer."""
+    from petsc4py import PETSc
+
+    from tts_petsc import load_scene
+    from tts_petsc.driver import Simulation
+    scene = load_scene("runs/paper/case2_up.toml", ["time.end=20", "time.output=10"])
+    split_options = {SCHUR[i].lstrip("-"): SCHUR[i + 1] for i in range(0, len(SCHUR) - 1, 2)}
+    direct = Simulation(scene).run(None, keep_frames=True)
+    sim = Simulation(scene, options=split_options)
+    result = sim.run(None, keep_frames=True)
+    state, multiplier = sim.ts.getSNES().getKSP().getPC().getFieldSplitSubKSP()
+    assert state.getOptionsPrefix() == sim.options_prefix + "fieldsplit_state_"
+    assert (state.getPC().getType(), multiplier.getPC().getType()) == ("lu", "none")
+    assert not any(k.startswith(sim.options_prefix) for k in PETSc.Options().getAll())
+    x = np.array([f["libration/alpha"] for f in direct.frames])
+    y = np.array([f["libration/alpha"] for f in result.frames])
+    assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max()
+    sim.ts.destroy()

@@ -18,9 +18,11 @@ A member.  Its scene (the base scene and its overrides, ``SceneError``: failed, 
 folder ``DIR/members/<name>/`` (the earlier run's files removed), ``Simulation(scene, comm=the
 group)`` and ``sim.run(folder)`` with the run's own hooks (result.h5, tether.xdmf, checkpoints
 every 60 s) plus :class:`~.figures.SweepFigures` and, with a ``member_time_limit``,
-:class:`TimeLimit`.  PETSc options: the command line's apply to every member; a scene's
-``[petsc]`` table and ``petsc.*`` overrides are inserted for its own solvers and removed again
-(:func:`tts_petsc.solver.effective_options`), so nothing leaks from one member to the next.  The
+:class:`TimeLimit`.  PETSc options: each member's solvers have an options prefix of their own
+(``tts<N>_``, :mod:`tts_petsc.options`); the command line's options are copied under it and so
+apply to every member; a scene's ``[petsc]`` table and ``petsc.*`` overrides are inserted under
+it for its own solvers and removed again (:func:`tts_petsc.options.effective_options`), so
+nothing leaks from one member to the next.  The
 leader writes the member's row to ``member.json``; world rank 0 records it and rewrites the
 summary (:mod:`.summary`).
 
