@@ -507,3 +507,23 @@ def test_adaptor_longest_step_is_set_on_the_object_and_read_back(options):
     assert petsc_shim.adapt_step_limits(sim.ts)[1] == 1.5 and sim.planner is not None
     assert sim.options["ts_adapt_dt_max"] == "1.5"
     sim.ts.destroy()
+
+
+def test_values_in_use_are_read_back_from_the_objects(options):
+    """The driver reads the BDF order and a redundant PC's inner type from the PETSc objects
+    (petsc_shim), not from the options' text."""
+    from tts_petsc import petsc_shim
+    sim = Simulation(make_scene(time={"end": 1.0, "dt": 1.0}),
+                     options={"ts_type": "bdf", "ts_bdf_order": "1", "pc_type": "redundant",
+                              "redundant_pc_type": "cholesky"})
+    assert petsc_shim.bdf_order(sim.ts) == 1
+    sim.ts.getSNES().getKSP().setUp()
+    assert petsc_shim.redundant_pc_type(sim.ts.getSNES().getKSP().getPC()) == "cholesky"
+    assert petsc_shim.redundant_pc_type(PETSc.PC().create()) is None
+    sim.ts.destroy()
+
+
+def test_program_level_options_are_checked_for_api_runs_too(options):
+    """-log_view's file is PETSc's, not copied under a run's prefix; its folder is still checked."""
+    message = refusal(options, {"log_view": ":/no/such/folder/log.txt"})
+    assert message.startswith("-log_view :/no/such/folder/log.txt: the folder /no/such/folder"), message

@@ -43,7 +43,7 @@ from .run_state import RunState, output_due
 from .scene import SceneError
 from . import options as petsc_options
 from .options import adaptive_defaults, effective_options, remove_options
-from .petsc_shim import bdf_order, set_always_accept, set_bdf_order
+from .petsc_shim import bdf_order, redundant_pc_type, set_always_accept, set_bdf_order
 from .solver import create_ts, error_tolerance_vector, read_back
 
 
@@ -477,7 +477,7 @@ class Simulation:
         ksp = snes.getKSP()
         pc = ksp.getPC().getType()
         if pc == "redundant":          # the parallel default: LU of the whole matrix on every rank
-            pc = str(self.options.get("redundant_pc_type", "lu"))
+            pc = redundant_pc_type(ksp.getPC())
         if ksp.getType() == PETSc.KSP.Type.PREONLY and pc in DIRECT_PCS:
             return False               # a direct solve: Newton at its floor on an ill-conditioned step
         history = snes.getConvergenceHistory()[0]
@@ -508,7 +508,7 @@ class Simulation:
         Euler (one step: the impulse's work closes to O(h)) and BDF2 restarts after it."""
         if not self._speed_jumps:
             return None
-        if self.ts.getType() != "bdf" or str(self.options.get("ts_bdf_order", "2")) == "1":
+        if self.ts.getType() != "bdf" or bdf_order(self.ts) == 1:
             return None
         from .physics.profiles import jump_in_step
         if any(jump_in_step(tj, side, t0, t1) for tj, side in self._speed_jumps):

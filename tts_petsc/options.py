@@ -382,6 +382,8 @@ def check_options(scene_options=None, adaptive=False):
     `OptionsError`."""
     scene_options = scene_options or {}
     db = run_view()
+    if _active.prefix:              # the program-level options stay unprefixed (a viewer's file)
+        db.update({k: v for k, v in PETSc.Options().getAll().items() if PROGRAM_LEVEL.search(k) and k not in db})
     for name, raw in db.items():
         value = "" if raw is None else raw
         show = _Shown(name, value, scene_options)

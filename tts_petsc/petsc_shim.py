@@ -1,8 +1,8 @@
 """Every call into libpetsc that petsc4py does not wrap, in one place.
 
 Why ctypes: petsc4py 3.18 (Debian's, the oldest version supported) has no wrapper for
-TSAdaptSetAlwaysAccept, TSAdaptGet/SetStepLimits, TSBDFGet/SetOrder, PetscOptionsLeftGet and
-PetscOptionsGetAll's raw text.  They are called through ctypes in the library petsc4py is linked
+TSAdaptSetAlwaysAccept, TSAdaptGet/SetStepLimits, TSBDFGet/SetOrder, PCRedundantGetKSP,
+PetscOptionsLeftGet and PetscOptionsGetAll's raw text.  They are called through ctypes in the library petsc4py is linked
 with (``PETSc.__file__``: the same process, the same objects and options database).
 
 Version compatibility (petsc4py 3.18 to current): where petsc4py has the call (checked by name
@@ -85,6 +85,21 @@ def set_adapt_step_limits(ts, low=None, high=None):
     high = old_high if high is None else float(high)
     _checked(library().TSAdaptSetStepLimits(_adapt_handle(ts), ctypes.c_double(low), ctypes.c_double(high)),
              "TSAdaptSetStepLimits")
+
+
+# -- linear solvers ----------------------------------------------------------------------------
+
+def redundant_pc_type(pc) -> str | None:
+    """The type of the preconditioner inside a PCREDUNDANT (PCRedundantGetKSP, KSPGetPC,
+    PCGetType), or None if ``pc`` is not set up as one."""
+    if pc.getType() != "redundant":
+        return None
+    lib = library()
+    inner, inner_pc, name = ctypes.c_void_p(), ctypes.c_void_p(), ctypes.c_char_p()
+    _checked(lib.PCRedundantGetKSP(ctypes.c_void_p(pc.handle), ctypes.byref(inner)), "PCRedundantGetKSP")
+    _checked(lib.KSPGetPC(inner, ctypes.byref(inner_pc)), "KSPGetPC")
+    _checked(lib.PCGetType(inner_pc, ctypes.byref(name)), "PCGetType")
+    return name.value.decode() if name.value else None
 
 
 # -- the options database -----------------------------------------------------------------------
