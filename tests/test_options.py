@@ -527,3 +527,30 @@ def test_program_level_options_are_checked_for_api_runs_too(options):
     """-log_view's file is PETSc's, not copied under a run's prefix; its folder is still checked."""
     message = refusal(options, {"log_view": ":/no/such/folder/log.txt"})
     assert message.startswith("-log_view :/no/such/folder/log.txt: the folder /no/such/folder"), message
+
+
+def test_sweep_members_get_the_command_line_and_their_own_options_only(tmp_path):
+    """Each member runs under a prefix of its own: the sweep's command-line option reaches every
+    member, a member's petsc.* key that member only, and a typo on the command line is refused
+    as it was written."""
+    import json
+
+    import h5py
+    scene = (REPO / "runs" / "paper" / "case2_up.toml").resolve()
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(f'scene = "{scene}"\nname = "opts"\n[set]\ntime.end = 2.0\ntime.output = 1.0\n'
+                     f'[[variants]]\ntime.dt = 1.0\n[[variants]]\ntime.dt = 1.0\npetsc.ksp_type = "gmres"\n'
+                     f'petsc.ksp_rtol = 1e-13\n')
+    command = [sys.executable, "-m", "tts_petsc", "sweep", str(sweep), "-o", str(tmp_path / "out"), "--quiet"]
+    proc = subprocess.run(command + ["-snes_rtol", "1e-9"], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    members = sorted((tmp_path / "out" / "members").iterdir())
+    seen = []
+    for folder in members:
+        with h5py.File(folder / "result.h5", "r") as f:
+            seen.append(json.loads(f.attrs["petsc_options"]))
+    assert [m["snes_rtol"] for m in seen] == ["1e-9", "1e-9"]
+    assert [m["ksp_type"] for m in seen] == ["preonly", "gmres"] and "ksp_rtol" not in seen[0]
+    proc = subprocess.run(command + ["--force", "-ksp_typo", "x"], cwd=REPO, capture_output=True, text=True,
+                          timeout=300)
+    assert "-ksp_typo x: no solver object read this option" in proc.stdout + proc.stderr, proc.stdout + proc.stderr
