@@ -376,6 +376,14 @@ def test_cli_accepts_program_options_and_viewers(tmp_path):
     assert "Performance Summary" in log.read_text() and (tmp_path / "ts.txt").exists()
 
 
+def test_cli_scene_viewers_read_during_the_solve_apply(tmp_path):
+    """A scene's petsc.snes_converged_reason is read at every Newton solve: it was removed with
+    the set-up's layers and never printed; it stays until the run ends."""
+    proc = run_cli(tmp_path, "petsc.snes_converged_reason=true")
+    assert proc.returncode == 0, proc.stderr
+    assert "Nonlinear solve converged due to" in proc.stdout, proc.stdout
+
+
 def test_cli_allow_unused_options(tmp_path):
     proc = run_cli(tmp_path, "-ts_typo", "bdf", "--allow-unused-options")
     assert proc.returncode == 0, proc.stderr

@@ -148,8 +148,7 @@ class Simulation:
         self.scene = scene
         self.comm = PETSc.COMM_WORLD if comm is None else comm
         self.options_prefix = petsc_options.new_prefix(self.comm) if prefix is None else prefix
-        if self.options_prefix:
-            weakref.finalize(self, petsc_options.release, self.options_prefix)
+        weakref.finalize(self, petsc_options.release, self.options_prefix)
         self.run_options = dict(options or {})
         self.gravity = model_for(scene.gravity.model)
         self.field = field_for(scene.gravity, scene.orbit)

@@ -17,8 +17,9 @@ copied under the run's prefix, below the run's ``options=`` (`_copied` says whic
 program-level ones PETSc reads itself, not ``-tts_*`` and not another run's); an option given
 with a run's prefix (``-tts3_ksp_type gmres``) reaches that run only and wins over the
 unprefixed one.  ``tts-petsc run`` uses no prefix (the database is its own).  Options read during
-the solve (viewers, converged reasons, the Jacobian test) stay under the prefix until the run is
-released (:func:`release`: its next set-up, or the Simulation's end); nothing else is left.
+the solve (viewers, converged reasons, the Jacobian test) that a set-up inserted stay until the
+run is released (:func:`release`: its next set-up, or the Simulation's end); nothing else is
+left.
 
 Every option is checked before a run starts, and a refusal raises `OptionsError` (a
 `SceneError`: the command line exits with code 2) with one line naming the option as the user
@@ -96,7 +97,8 @@ PROGRAM_LEVEL = re.compile(r"""
      |viewer_[a-z_]+|device_[a-z_]+|tts_allow_unused_options)$
 """, re.X)
 #: Options the solver objects read during or after the solve (viewers, converged reasons, the
-#: Jacobian test): never refused as unused; under a prefix kept until the run is released.
+#: Jacobian test): never refused as unused; the scene's and ``options=``'s are kept in the
+#: database until the run is released (they were dropped with the set-up's layers before).
 READ_DURING_SOLVE = re.compile(r"(^|_)(view|view_[a-z_]+|converged_reason|test_jacobian"
                                r"|test_jacobian_[a-z_]+)$")
 #: Options of this program (``-tts_kernels``, ...) and of other runs (``-tts3_ksp_type``): never
@@ -161,9 +163,10 @@ def run_view() -> dict:
 
 
 def command_line() -> dict:
-    """The database without the options of runs with a prefix (``tts<N>_*``): the command
-    line's and petsc4py's ``init`` options."""
-    return {k: v for k, v in PETSc.Options().getAll().items() if not re.match(r"tts\d+_", k)}
+    """The database without the options of runs with a prefix (``tts<N>_*``) and those a run
+    left for its solves (:func:`release`): the command line's and petsc4py's ``init`` options."""
+    kept = {key for keys in _kept.values() for key in keys}
+    return {k: v for k, v in PETSc.Options().getAll().items() if not re.match(r"tts\d+_", k) and k not in kept}
 
 
 def _copied(name) -> bool:
@@ -223,13 +226,14 @@ def effective_options(scene_options: dict, comm, run_options: dict | None = None
 
 
 def remove_options(undo):
-    """Undo :func:`effective_options`: delete what it inserted, restore what it replaced; under
-    a prefix, options read during the solve stay until :func:`release`."""
+    """Undo :func:`effective_options`: delete what it inserted, restore what it replaced; the
+    options it inserted that are read during the solve (`READ_DURING_SOLVE`) stay until
+    :func:`release`."""
     global _active
     p = _active.prefix
     opts = PETSc.Options()
     for key, previous in undo:
-        if p and previous is None and READ_DURING_SOLVE.search(key[len(p):]):
+        if previous is None and READ_DURING_SOLVE.search(key[len(p):]):
             _kept.setdefault(p, []).append(key)
         elif previous is None:
             opts.delValue(key)
