@@ -505,14 +505,12 @@ class Simulation:
         holds the state before it): the energy right after the jump is off by a fixed fraction of
         the impulse's work, decaying by ~3x a step, at any dt.  That step is taken by backward
         Euler (one step: the impulse's work closes to O(h)) and BDF2 restarts after it."""
-        if not self._speed_jumps:
-            return None
-        if self.ts.getType() != "bdf" or bdf_order(self.ts) == 1:
+        if not self._speed_jumps or self.ts.getType() != "bdf":
             return None
         from .physics.profiles import jump_in_step
-        if any(jump_in_step(tj, side, t0, t1) for tj, side in self._speed_jumps):
-            return "bdf"
-        return None
+        if not any(jump_in_step(tj, side, t0, t1) for tj, side in self._speed_jumps):
+            return None
+        return "bdf" if bdf_order(self.ts) != 1 else None       # the order in use, read from the TS
 
     def local_tolerance(self, h):
         """The local error a step of length h (s) may make in a node position, m

@@ -70,8 +70,14 @@ def set_bdf_order(ts, order):
     _checked(library().TSBDFSetOrder(ctypes.c_void_p(ts.handle), _int_type()(order)), "TSBDFSetOrder")
 
 
+def _real_is_double():
+    if np.dtype(PETSc.RealType).itemsize != 8:
+        raise RuntimeError("petsc_shim: PETSc's real type is not double precision")
+
+
 def adapt_step_limits(ts) -> tuple[float, float]:
     """TSAdaptGetStepLimits: the adaptor's (shortest, longest) step, s."""
+    _real_is_double()
     low, high = ctypes.c_double(), ctypes.c_double()
     _checked(library().TSAdaptGetStepLimits(_adapt_handle(ts), ctypes.byref(low), ctypes.byref(high)),
              "TSAdaptGetStepLimits")
