@@ -148,7 +148,8 @@ class Simulation:
         self.scene = scene
         self.comm = PETSc.COMM_WORLD if comm is None else comm
         self.options_prefix = petsc_options.new_prefix(self.comm) if prefix is None else prefix
-        weakref.finalize(self, petsc_options.release, self.options_prefix)
+        # What the run's set-ups leave for its solves goes with it (not at exit: PETSc's database goes then).
+        weakref.finalize(self, petsc_options.release, self.options_prefix).atexit = False
         self.run_options = dict(options or {})
         self.gravity = model_for(scene.gravity.model)
         self.field = field_for(scene.gravity, scene.orbit)
