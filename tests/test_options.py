@@ -376,6 +376,7 @@ def test_cli_accepts_program_options_and_viewers(tmp_path):
     assert "Performance Summary" in log.read_text() and (tmp_path / "ts.txt").exists()
 
 
+@pytest.mark.slow
 def test_cli_scene_viewers_read_during_the_solve_apply(tmp_path):
     """A scene's petsc.snes_converged_reason is read at every Newton solve: it was removed with
     the set-up's layers and never printed; it stays until the run ends."""
@@ -537,6 +538,7 @@ def test_program_level_options_are_checked_for_api_runs_too(options):
     assert message.startswith("-log_view :/no/such/folder/log.txt: the folder /no/such/folder"), message
 
 
+@pytest.mark.slow
 def test_sweep_members_get_the_command_line_and_their_own_options_only(tmp_path):
     """Each member runs under a prefix of its own: the sweep's command-line option reaches every
     member, a member's petsc.* key that member only, and a typo on the command line is refused
