@@ -1,4 +1,4 @@
-"""PETSc options are as strict as scene keys (`tts_petsc.solver`): bad values, options no solver
+"""PETSc options are as strict as scene keys (`tts_petsc.options`): bad values, options no solver
 object reads, and options that contradict the scene raise `OptionsError` with one line naming the
 option, its value and what is allowed, before a run starts; the command line turns that into exit
 code 2 without PETSc's error stack."""
@@ -11,9 +11,9 @@ import pytest
 from petsc4py import PETSc
 
 from scenes import CASE2, make_scene
-from tts_petsc import solver
+from tts_petsc import options as petsc_options, options_unused
 from tts_petsc.driver import Simulation
-from tts_petsc.solver import OptionsError
+from tts_petsc.options import OptionsError
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -149,11 +149,11 @@ def test_all_unused_options_are_named(options):
 
 
 def test_allow_unused_options_switches_the_check_off(options):
-    assert_accepted(options, {"ts_typo": "bdf", solver.ALLOW_UNUSED: None})
+    assert_accepted(options, {"ts_typo": "bdf", petsc_options.ALLOW_UNUSED: None})
 
 
 def test_scene_option_of_a_type_the_command_line_replaced_is_a_note(options, capfd):
-    solver._noted.clear()              # printed once per process: earlier tests may have seen it
+    options_unused._noted.clear()              # printed once per process: earlier tests may have seen it
     assert_accepted(options, {"ts_type": "beuler"}, with_petsc(ts_type="bdf", ts_bdf_order=2))
     out, _ = capfd.readouterr()
     assert "note: petsc.ts_bdf_order = '2' (the scene's [petsc] table)" in out
@@ -171,9 +171,9 @@ def test_options_read_outside_the_set_up_are_not_refused(names):
     # test (read during or after the solve): the allow-list.  (In-process they would change
     # what later tests print, so the list is checked, not the database.)
     for name in names:
-        assert solver._READ_ELSEWHERE.search(name), name
+        assert options_unused.read_elsewhere(name), name
     for typo in ("ts_vieww", "log_veiw", "malloc_debg", "snes_monitr", "ts_typo", "on_error"):
-        assert not solver._READ_ELSEWHERE.search(typo), typo
+        assert not options_unused.read_elsewhere(typo), typo
 
 
 def test_types_petsc4py_does_not_list_are_left_to_petsc(options):
@@ -223,10 +223,10 @@ def test_stand_in_set_up_changes_no_number(options):
 
 
 def test_suggestions():
-    assert solver._suggest("ts_typo", {"ts_type", "ts_dt"}) == "ts_type"
+    assert options_unused._suggest("ts_typo", {"ts_type", "ts_dt"}) == "ts_type"
     sub = {"redundant_": ("ksp_", "pc_")}
-    assert solver._suggest("redundant_pc_typo", {"pc_type"}, sub) == "redundant_pc_type"
-    assert solver._suggest("zzzz", {"pc_type"}) is None
+    assert options_unused._suggest("redundant_pc_typo", {"pc_type"}, sub) == "redundant_pc_type"
+    assert options_unused._suggest("zzzz", {"pc_type"}) is None
 
 
 @pytest.mark.parametrize("typo, made_up", [("mat_typ", "mat_ts_type"), ("dm_vec_tpye", "dm_vec_ts_type"),
@@ -239,7 +239,7 @@ def test_suggestions_are_real_option_names(options, typo, made_up):
     assert made_up not in message, message
     if "did you mean" in message:
         suggested = message.split("did you mean -")[1].split("?")[0]
-        real = solver._help_option_names() | set(solver.DEFAULTS) | set(solver.SERIAL_DEFAULTS)
+        real = options_unused._help_option_names() | set(petsc_options.DEFAULTS) | set(petsc_options.SERIAL_DEFAULTS)
         assert suggested in real, suggested
 
 
@@ -376,6 +376,15 @@ def test_cli_accepts_program_options_and_viewers(tmp_path):
     assert "Performance Summary" in log.read_text() and (tmp_path / "ts.txt").exists()
 
 
+@pytest.mark.slow
+def test_cli_scene_viewers_read_during_the_solve_apply(tmp_path):
+    """A scene's petsc.snes_converged_reason is read at every Newton solve: it was removed with
+    the set-up's layers and never printed; it stays until the run ends."""
+    proc = run_cli(tmp_path, "petsc.snes_converged_reason=true")
+    assert proc.returncode == 0, proc.stderr
+    assert "Nonlinear solve converged due to" in proc.stdout, proc.stdout
+
+
 def test_cli_allow_unused_options(tmp_path):
     proc = run_cli(tmp_path, "-ts_typo", "bdf", "--allow-unused-options")
     assert proc.returncode == 0, proc.stderr
@@ -400,3 +409,158 @@ def test_option_messages_end_both_ranks_with_one_line(tmp_path, extra, fragment)
     assert len(lines) == 1 and fragment in lines[0], proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# The options prefix: runs in one process do not see each other's options
+# --------------------------------------------------------------------------------------------
+
+
+def _run_entries():
+    """Options of prefixed runs (tts<N>_*) in the global database."""
+    import re
+    return {k: v for k, v in PETSc.Options().getAll().items() if re.match(r"tts\d+_", k)}
+
+
+def _solvers(sim):
+    snes = sim.ts.getSNES()
+    ksp = snes.getKSP()
+    return {"prefix": sim.ts.getOptionsPrefix(), "ksp_prefix": ksp.getOptionsPrefix(), "ksp_type": ksp.getType(),
+            "pc_type": ksp.getPC().getType(), "snes_rtol": snes.getTolerances()[0]}
+
+
+def test_two_runs_in_one_process_see_only_their_own_options(options):
+    """Each Simulation's solvers read their options under a prefix of their own, read back from
+    the PETSc objects; neither leaves an option in the global database."""
+    before = dict(options.getAll())
+    scene = make_scene(time={"end": 2.0, "dt": 1.0})
+    a = Simulation(scene, options={"ksp_type": "gmres", "pc_type": "ilu"})
+    b = Simulation(scene, options={"snes_rtol": 1e-8})
+    assert options.getAll() == before and not _run_entries()
+    a.ts.setFromOptions()                 # again, now that b's options were set up: still a's own
+    b.ts.setFromOptions()
+    got_a, got_b = _solvers(a), _solvers(b)
+    assert got_a["prefix"] != got_b["prefix"] and got_a["prefix"] and got_b["prefix"]
+    assert got_a["ksp_prefix"] == got_a["prefix"]                   # the SNES, KSP, PC inherit it
+    assert (got_a["ksp_type"], got_a["pc_type"], got_a["snes_rtol"]) == ("gmres", "ilu", 1e-11)
+    assert (got_b["ksp_type"], got_b["pc_type"], got_b["snes_rtol"]) == ("preonly", "lu", 1e-8)
+    for sim in (a, b):
+        assert sim.run(None).status == "completed"
+    assert options.getAll() == before and not _run_entries()
+    a.ts.destroy()
+    b.ts.destroy()
+
+
+def test_command_line_options_reach_api_runs_below_their_own(options):
+    """An unprefixed option (the command line's, or petsc4py.init's) reaches every run, copied
+    under its prefix; a run's options= win over it; an option with a run's prefix reaches that
+    run only.  The global option is left as it was."""
+    options.setValue("snes_rtol", "1e-9")
+    options.setValue("tts999_ksp_type", "gmres")
+    scene = make_scene(time={"end": 2.0, "dt": 1.0})
+    plain = Simulation(scene)
+    own = Simulation(scene, options={"snes_rtol": "1e-7"})
+    mine = Simulation(scene, prefix="tts999_")
+    assert _solvers(plain)["snes_rtol"] == 1e-9 and _solvers(own)["snes_rtol"] == 1e-7
+    assert _solvers(mine)["snes_rtol"] == 1e-9 and _solvers(mine)["ksp_type"] == "gmres"
+    assert _solvers(plain)["ksp_type"] == _solvers(own)["ksp_type"] == "preonly"
+    assert plain.options["snes_rtol"] == "1e-9"                   # the options in force, for provenance
+    assert options.getString("snes_rtol") == "1e-9"
+    assert set(_run_entries()) == {"tts999_ksp_type"}             # the user's own, untouched
+    for sim in (plain, own, mine):
+        sim.ts.destroy()
+
+
+def test_checks_name_options_as_written_under_a_prefix(options):
+    """A typo, a bad value, and an option with a run's prefix are refused naming the option as
+    the user wrote it (the run's prefix is not shown for options given without it)."""
+    message = refusal(options, {"ksp_typo": "x"})
+    assert message.startswith("-ksp_typo x: no solver object read this option"), message
+    options.delValue("ksp_typo")
+    with pytest.raises(OptionsError) as info:
+        Simulation(make_scene(time={"end": 3.0, "dt": 1.0}), options={"snes_rtol": "2"})
+    assert str(info.value).startswith("-snes_rtol 2: must be a relative tolerance"), str(info.value)
+    options.setValue("tts998_ksp_typo", "x")
+    with pytest.raises(OptionsError) as info:
+        Simulation(make_scene(time={"end": 3.0, "dt": 1.0}), prefix="tts998_")
+    assert str(info.value).startswith("-tts998_ksp_typo x: no solver object read this option"), str(info.value)
+    Simulation(make_scene(time={"end": 3.0, "dt": 1.0})).ts.destroy()   # another run: not its option
+    assert not {k for k in _run_entries() if not k.startswith("tts998_")}
+
+
+def test_options_read_during_the_solve_reach_an_api_run_until_it_ends(options, capfd):
+    """-ksp_converged_reason is read at every linear solve: given in options= it was removed
+    with the set-up's layers and never printed; under the run's prefix it stays for the run and
+    is removed when the Simulation goes."""
+    import gc
+    sim = Simulation(make_scene(time={"end": 1.0, "dt": 1.0}), options={"ksp_converged_reason": True})
+    prefix = sim.options_prefix
+    assert sim.run(None).status == "completed"
+    out, _ = capfd.readouterr()
+    assert f"Linear {prefix} solve converged due to" in out
+    assert set(_run_entries()) == {prefix + "ksp_converged_reason"}
+    sim.ts.destroy()
+    del sim
+    gc.collect()
+    assert not _run_entries()
+
+
+def test_adaptor_longest_step_is_set_on_the_object_and_read_back(options):
+    """time.dt_max is set on the TSAdapt (no option string); -ts_adapt_dt_max overrides it."""
+    from tts_petsc import petsc_shim
+    scene = make_scene(time={"end": 3.0, "dt": 1.0, "tolerance": 1e-3, "dt_max": 2.5})
+    sim = Simulation(scene)
+    assert petsc_shim.adapt_step_limits(sim.ts)[1] == 2.5 and sim.options["ts_adapt_dt_max"] == "2.5"
+    sim.ts.destroy()
+    sim = Simulation(scene, options={"ts_adapt_dt_max": "1.5"})
+    assert petsc_shim.adapt_step_limits(sim.ts)[1] == 1.5 and sim.planner is not None
+    assert sim.options["ts_adapt_dt_max"] == "1.5"
+    sim.ts.destroy()
+
+
+def test_values_in_use_are_read_back_from_the_objects(options):
+    """The driver reads the BDF order and a redundant PC's inner type from the PETSc objects
+    (petsc_shim), not from the options' text."""
+    from tts_petsc import petsc_shim
+    sim = Simulation(make_scene(time={"end": 1.0, "dt": 1.0}),
+                     options={"ts_type": "bdf", "ts_bdf_order": "1", "pc_type": "redundant",
+                              "redundant_pc_type": "cholesky"})
+    assert petsc_shim.bdf_order(sim.ts) == 1
+    sim.ts.getSNES().getKSP().setUp()
+    assert petsc_shim.redundant_pc_type(sim.ts.getSNES().getKSP().getPC()) == "cholesky"
+    assert petsc_shim.redundant_pc_type(PETSc.PC().create()) is None
+    sim.ts.destroy()
+
+
+def test_program_level_options_are_checked_for_api_runs_too(options):
+    """-log_view's file is PETSc's, not copied under a run's prefix; its folder is still checked."""
+    message = refusal(options, {"log_view": ":/no/such/folder/log.txt"})
+    assert message.startswith("-log_view :/no/such/folder/log.txt: the folder /no/such/folder"), message
+
+
+@pytest.mark.slow
+def test_sweep_members_get_the_command_line_and_their_own_options_only(tmp_path):
+    """Each member runs under a prefix of its own: the sweep's command-line option reaches every
+    member, a member's petsc.* key that member only, and a typo on the command line is refused
+    as it was written."""
+    import json
+
+    import h5py
+    scene = (REPO / "runs" / "paper" / "case2_up.toml").resolve()
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(f'scene = "{scene}"\nname = "opts"\n[set]\ntime.end = 2.0\ntime.output = 1.0\n'
+                     f'[[variants]]\ntime.dt = 1.0\n[[variants]]\ntime.dt = 1.0\npetsc.ksp_type = "gmres"\n'
+                     f'petsc.ksp_rtol = 1e-13\n')
+    command = [sys.executable, "-m", "tts_petsc", "sweep", str(sweep), "-o", str(tmp_path / "out"), "--quiet"]
+    proc = subprocess.run(command + ["-snes_rtol", "1e-9"], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    members = sorted((tmp_path / "out" / "members").iterdir())
+    seen = []
+    for folder in members:
+        with h5py.File(folder / "result.h5", "r") as f:
+            seen.append(json.loads(f.attrs["petsc_options"]))
+    assert [m["snes_rtol"] for m in seen] == ["1e-9", "1e-9"]
+    assert [m["ksp_type"] for m in seen] == ["preonly", "gmres"] and "ksp_rtol" not in seen[0]
+    proc = subprocess.run(command + ["--force", "-ksp_typo", "x"], cwd=REPO, capture_output=True, text=True,
+                          timeout=300)
+    assert "-ksp_typo x: no solver object read this option" in proc.stdout + proc.stderr, proc.stdout + proc.stderr
