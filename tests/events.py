@@ -95,6 +95,6 @@ class StopAt(Hook):
     def __init__(self, t):
         self.t = t
 
-    def step(self, sim):
-        if sim.state.time >= self.t:
-            sim.stop_requested = True
+    def step(self, view):
+        if view.time >= self.t:
+            view.request_stop()

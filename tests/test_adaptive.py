@@ -29,9 +29,9 @@ class StepLengths(tts_petsc.Hook):
     def __init__(self):
         self.ends, self.lengths = [], []
 
-    def step(self, sim):
-        self.ends.append(sim.state.time)
-        self.lengths.append(sim.last_dt)
+    def step(self, view):
+        self.ends.append(view.time)
+        self.lengths.append(view.step.length)
 
 
 def body_positions(result):

@@ -29,7 +29,7 @@ def test_vocabulary_imports_without_petsc():
     made unimportable (a None entry in sys.modules makes `import petsc4py` raise)."""
     code = ("import sys; sys.modules['petsc4py'] = None; sys.modules['mpi4py'] = None\n"
             "import tts_petsc.layout, tts_petsc.initial, tts_petsc.remesh, tts_petsc.diagnostics, "
-            "tts_petsc.run_state, tts_petsc.monitors, tts_petsc.result, tts_petsc.scene, tts_petsc.physics.frame\n"
+            "tts_petsc.run_state, tts_petsc.hooks, tts_petsc.result, tts_petsc.scene, tts_petsc.physics.frame\n"
             "try:\n    import tts_petsc.mesh\nexcept ImportError:\n    print('mesh needs petsc')\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert out.returncode == 0, out.stderr
@@ -42,19 +42,19 @@ class MaxTension(Hook):
     def __init__(self):
         self.max_tension, self.steps = 0.0, 0
 
-    def step(self, sim):
+    def step(self, view):
         self.steps += 1
 
-    def output(self, sim, frame):
-        if frame is not None:
-            self.max_tension = max(self.max_tension, float(frame["tether/element_tension"].max()))
+    def output(self, view, rows):
+        if rows is not None:
+            self.max_tension = max(self.max_tension, float(rows["tether/element_tension"].max()))
 
 
 def test_user_hook_sees_what_result_h5_records(tmp_path):
     scene = load_scene(REPO / "runs/paper/discretization_10.toml", ["time.end=500", "time.output=10"])
     hook = MaxTension()
     seen = []
-    result = simulate(scene, output_dir=tmp_path, hooks=[hook, lambda sim, frame: seen.append(sim.state.time)])
+    result = simulate(scene, output_dir=tmp_path, hooks=[hook, lambda view, rows: seen.append(view.time)])
     assert result.status == "completed" and result.remesh_events        # a merge at 435 s
     with h5py.File(tmp_path / "result.h5", "r") as h5:
         assert hook.max_tension == pytest.approx(h5["tether/element_tension"][()].max(), rel=1e-15)
@@ -112,33 +112,35 @@ def test_run_state_round_trip_after_remeshing():
     sim = Simulation(scene)
     sim.run(None, progress=False)
     state = sim.run_state()
-    assert len(state.remesh_events) == 2 and state.state.shape == (state.nodes.count, 9)
+    assert len(state.remesh_events) == 2 and state.nodal_state.shape == (state.nodes.count, 9)
     back = RunState.from_arrays(state.to_arrays())
     for name in ("time", "omega", "drive_work", "steps", "newton_iterations", "next_output",
                  "outputs", "energy_initial", "remesh_events"):
         assert getattr(back, name) == getattr(state, name), name
     np.testing.assert_array_equal(back.drive_left, state.drive_left)
-    np.testing.assert_array_equal(back.state, state.state)
+    np.testing.assert_array_equal(back.nodal_state, state.nodal_state)
     np.testing.assert_array_equal(back.nodes.kind, state.nodes.kind)
-    assert back.state[:, 6].tolist() == sorted(back.state[:, 6])        # tether order
+    assert back.nodal_state[:, 6].tolist() == sorted(back.nodal_state[:, 6])        # tether order
 
 
 class PoisonAt(Hook):
-    """Puts a NaN into one velocity once the given step is done (outputs written): the next step
-    then starts from it, as from a step that diverged."""
+    """Puts a NaN into one velocity of ``sim`` once the given step is done (outputs written): the
+    next step then starts from it, as from a step that diverged.  (The test sabotages the run it
+    holds; a hook's view cannot.)"""
 
-    def __init__(self, step):
-        self.at = step
+    def __init__(self, sim, step):
+        self.sim, self.at = sim, step
 
-    def after_step(self, sim):
-        if sim.state.steps == self.at:
-            sim.U.getArray()[3] = np.nan
+    def after_step(self, view):
+        if view.steps == self.at:
+            self.sim.U.getArray()[3] = np.nan
 
 
 def test_a_state_that_is_not_finite_stops_the_run():
     """With -snes_type ksponly SNES never checks its residual: a NaN state would be accepted and
     written; the run must stop with the time instead."""
-    scene = make_scene(time={"end": 10.0})
-    result = simulate(scene, options={"snes_type": "ksponly"}, hooks=[PoisonAt(3)], raise_on_failure=False)
+    from tts_petsc.driver import Simulation
+    sim = Simulation(make_scene(time={"end": 10.0}), options={"snes_type": "ksponly"})
+    result = sim.run(None, progress=False, hooks=[PoisonAt(sim, 3)], raise_on_failure=False)
     assert result.status == "failed" and "not finite" in result.reason and "from t = 3 s" in result.reason
     assert np.all(np.isfinite(result.energy_total))

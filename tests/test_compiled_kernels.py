@@ -192,7 +192,7 @@ def test_fused_terms_match_tether_problem(damping, slack, gravity):
     assert (eps < 0).any() == slack and (eps > 0).any()
     assert (v[:, 6:8] != 0).any() and (a[:, 6:8] != 0).any()      # the climber's node moves
     Oa = problem._cell_Oa
-    params = compiled.params_for(sim.scene, sim.frame)
+    params = compiled.params_for(sim.scene, sim.rotating_frame)
 
     f, Jq, Jv, M = compiled.fused_element_terms(q, v, a, Oa, params)
     assert row_error(f, problem.element_forces(q, v, a)) < TOL

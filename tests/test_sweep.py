@@ -598,11 +598,11 @@ import tts_petsc.sweep.schedule as schedule
 from tts_petsc.sweep.figures import SweepFigures
 schedule.GROUP_ERROR_WAIT_SECONDS = float(sys.argv[1])
 original = SweepFigures.output
-def output(self, sim, frame):
-    if MPI.COMM_WORLD.rank == 0 and sim.state.time > 20.0 and sys.argv[2] in ("rank0", "both") \\
-            or MPI.COMM_WORLD.rank == 1 and sim.state.time > 20.0 and sys.argv[2] == "both":
+def output(self, view, rows):
+    if MPI.COMM_WORLD.rank == 0 and view.time > 20.0 and sys.argv[2] in ("rank0", "both") \\
+            or MPI.COMM_WORLD.rank == 1 and view.time > 20.0 and sys.argv[2] == "both":
         raise RuntimeError("injected bug")
-    return original(self, sim, frame)
+    return original(self, view, rows)
 SweepFigures.output = output
 from tts_petsc.cli import main
 main(sys.argv[3:])

@@ -60,7 +60,7 @@ def test_paper_case_2_with_bdf2_is_not_warned_and_its_scale_is_the_energy_that_m
     energy relative to the orbiting frame starts at the climber's (1/2) mu v^2 (mu the reduced
     mass of the climber against the rest of the system), not the orbital 6e10 J."""
     kinetic = []
-    result = simulate(load_scene(CASE2), hooks=[lambda sim, frame: kinetic.append(sim.diagnostics.kinetic_orbiting)])
+    result = simulate(load_scene(CASE2), hooks=[lambda view, rows: kinetic.append(view.kinetic_orbiting)])
     assert result.warnings == []
     rest = 2000.0 + 1440.0 * 2e-6 * 10000.0
     np.testing.assert_allclose(kinetic[0], 0.5 * 100.0 * rest / (100.0 + rest) * 1.0 ** 2, rtol=1e-3)

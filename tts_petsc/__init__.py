@@ -16,7 +16,7 @@ __all__ = ["load_scene", "scene_from_dict", "SceneError", "simulate", "Simulatio
 
 _LAZY = {
     "load_scene": "scene", "scene_from_dict": "scene", "SceneError": "scene",
-    "Result": "result", "RunState": "run_state", "Hook": "monitors",
+    "Result": "result", "RunState": "run_state", "Hook": "hooks",
     "simulate": "driver", "Simulation": "driver", "SolverError": "driver",
 }
 

@@ -39,7 +39,7 @@ import numpy as np
 from petsc4py import PETSc
 
 from .driver import Simulation
-from .monitors import Hook
+from .hooks import Hook
 from .scene import load_scene, scene_from_dict
 
 SCALE_ENV = "TTS_BENCH_SCALE"

@@ -1,7 +1,8 @@
 """Dividing and merging elements next to climbers (paper Sec. II.D): criteria and state transfer.
 
-Pure functions on a node list and a node-ordered absolute state (n_nodes, 9); the driver rebuilds
-the DMPlex, vectors, matrices and TS from their result.
+Pure functions on a node list and a node-ordered absolute state (n_nodes, 9), and the
+:class:`Planner` the driver asks after each step; the driver rebuilds the DMPlex, vectors,
+matrices and TS from their result.
 
 * Divide: the element behind a climber (growing) is longer than L_max: a normal node is inserted
   at distance L_s from its far node, with the state of the material point there: position by
@@ -99,6 +100,30 @@ def plan(nodes: NodeList, state, remesh, climbers):
             if length_ahead < 0.25 * remesh.min_length:
                 return Action("forced-merge", int(ahead), float(state[ahead, P_DOF]))
     return None
+
+
+class Planner:
+    """Asks :func:`plan` after each step whether the mesh must be divided or merged next to a
+    climber (the driver applies the action before the next step), gathering only the rows the
+    plan reads (:func:`plan_rows`), in the rotating frame: lengths, w and kink distances are
+    rotation-invariant.  ``remesh``: the scene's ``[remesh]``; ``climbers``: its climbers."""
+
+    def __init__(self, remesh, climbers):
+        self.remesh, self.climbers = remesh, climbers
+        self._rows_for = None           # (node list, mesh) the rows below are for
+
+    def action(self, nodes: NodeList, mesh, U, reference):
+        """The :class:`Action` the state in the global vector ``U`` of ``mesh`` (displacements
+        from ``reference``, the (n, 3) rotating-frame positions) calls for, or None
+        (collective)."""
+        if self._rows_for is None or self._rows_for[0] is not nodes or self._rows_for[1] is not mesh:
+            # a new mesh: a new node list, new owners
+            self._rows_for, self._rows = (nodes, mesh), plan_rows(nodes)
+            self._positions = NodeRows.positions(self._rows)
+            self._owned = mesh.owned_rows(self._rows)
+        rows = mesh.gather_rows(U, self._rows, self._owned)
+        rows[:, X_DOFS] += reference[self._rows]
+        return plan(nodes, NodeRows(self._rows, rows, self._positions), self.remesh, self.climbers)
 
 
 def kink_distance(X_prev, X_node, X_next):

@@ -2,13 +2,13 @@
 
 A :class:`RunState` is what a checkpoint stores and what a sweep or a user hook reads while a run
 goes on.  The solver keeps its live copy of the tether state in a distributed PETSc vector;
-``RunState.state`` is the node-ordered absolute (inertial) state gathered from it at the moments
-it is asked for (:meth:`tts_petsc.driver.Simulation.run_state`), while the scalars (time, drive
-work, counters, output cursor) are kept current after every step.
+``RunState.nodal_state`` is the node-ordered absolute (inertial) state gathered from it at the
+moments it is asked for (:meth:`tts_petsc.driver.Simulation.run_state`), while the scalars (time,
+drive work, counters, output cursor) are kept current after every step by the driver.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -38,9 +38,9 @@ class RunState:
         Simulated time, s.
     nodes : NodeList
         The current mesh (material coordinates at creation, kinds, climber numbers).
-    state : (n_nodes, 9) array or None
+    nodal_state : (n_nodes, 9) array or None
         Node-ordered absolute state (inertial X, V; p, w, lambda) at ``time``, m, m/s, N; None
-        until gathered.
+        until gathered (the dataset ``state`` of a checkpoint).
     omega : float
         Rate of the rotating reference frame (the orbital rate of the initial relative
         equilibrium), rad/s; 0 without an orbit.
@@ -53,10 +53,10 @@ class RunState:
         Drive force (N) and material rate (m/s) of each climber at the end of the last step (the
         left end of the next step's work), None right after the start or a rebuild of the mesh; a
         NaN force after a step that held that climber's speed jump (its end value was the
-        impulse, not a force: :class:`tts_petsc.monitors.DriveWork`).
+        impulse, not a force: :class:`tts_petsc.drive_work.DriveWork`).
     drive_pending : (q,) array or None
         Per climber, the displacement (m) whose work by the regular drive force waits for the
-        force of the step after a speed jump (:class:`tts_petsc.monitors.DriveWork`); None when
+        force of the step after a speed jump (:class:`tts_petsc.drive_work.DriveWork`); None when
         nothing waits.
     steps, newton_iterations, linear_iterations : int
         Counters since t = 0.
@@ -79,7 +79,7 @@ class RunState:
 
     time: float
     nodes: NodeList
-    state: np.ndarray | None
+    nodal_state: np.ndarray | None
     omega: float
     prescribed_start: dict = field(default_factory=dict)
     drive_work: float = 0.0
@@ -100,6 +100,24 @@ class RunState:
     _SCALARS = ("time", "omega", "drive_work", "steps", "newton_iterations", "linear_iterations",
                 "step_retries", "step_rejections", "newton_failures", "next_dt", "next_output", "outputs")
 
+    def snapshot(self, nodal_state) -> RunState:
+        """A copy that shares nothing writable with this state, with ``nodal_state`` (the state
+        gathered now): its arrays read-only, its lists and dicts copies (what a hook is given)."""
+        def frozen(array):
+            if array is None:
+                return None
+            array = np.array(array, float)
+            array.flags.writeable = False
+            return array
+        nodes = NodeList(material=np.array(self.nodes.material), kind=np.array(self.nodes.kind),
+                         climber=np.array(self.nodes.climber))
+        for array in (nodes.material, nodes.kind, nodes.climber):
+            array.flags.writeable = False
+        return replace(self, nodes=nodes, nodal_state=frozen(nodal_state), drive_left=frozen(self.drive_left),
+                       drive_pending=frozen(self.drive_pending),
+                       prescribed_start={k: frozen(v) for k, v in self.prescribed_start.items()},
+                       remesh_events=[dict(e) for e in self.remesh_events])
+
     def to_arrays(self) -> dict:
         """A flat dict of numpy arrays and numbers (an HDF5 group holds it as datasets);
         ``RunState.from_arrays(s.to_arrays())`` equals ``s``.  None is stored as NaN."""
@@ -110,8 +128,8 @@ class RunState:
             out["drive_pending"] = np.asarray(self.drive_pending, float)
         out["energy_initial"] = np.nan if self.energy_initial is None else self.energy_initial
         out.update({f"nodes/{k}": v for k, v in self.nodes.to_arrays().items()})
-        if self.state is not None:
-            out["state"] = np.asarray(self.state, float)
+        if self.nodal_state is not None:
+            out["state"] = np.asarray(self.nodal_state, float)
         for body, X0 in self.prescribed_start.items():
             out[f"prescribed_start/{body}"] = np.asarray(X0, float)
         for key in REMESH_FIELDS:
@@ -135,7 +153,7 @@ class RunState:
             events.append(event)
         return cls(
             time=float(arrays["time"]), nodes=nodes,
-            state=None if "state" not in arrays else np.asarray(arrays["state"], float),
+            nodal_state=None if "state" not in arrays else np.asarray(arrays["state"], float),
             omega=float(arrays["omega"]),
             prescribed_start={k.split("/", 1)[1]: np.asarray(v, float) for k, v in arrays.items()
                               if k.startswith("prescribed_start/")},

@@ -83,7 +83,7 @@ def _checks(f) -> tuple[dict, str]:
 
 
 def write_checkpoint(directory, state: RunState, attributes: dict) -> Path:
-    """Write ``state`` (its ``state`` array gathered) atomically to ``directory/checkpoint.h5``,
+    """Write ``state`` (its ``nodal_state`` array gathered) atomically to ``directory/checkpoint.h5``,
     with its checksums and digest (module doc)."""
     path = Path(directory) / NAME
     tmp = path.with_name(NAME + ".tmp")
@@ -149,9 +149,10 @@ def read_checkpoint(directory) -> tuple[RunState, dict]:
     try:
         state = RunState.from_arrays(arrays)
         n = state.nodes.count
-        if state.state is None or state.state.shape != (n, 9) or len(state.nodes.kind) != n:
-            raise ValueError(f"state of shape {None if state.state is None else state.state.shape} for {n} nodes")
-        if not np.all(np.isfinite(state.state)) or not np.isfinite(state.time):
+        if state.nodal_state is None or state.nodal_state.shape != (n, 9) or len(state.nodes.kind) != n:
+            raise ValueError(f"state of shape {None if state.nodal_state is None else state.nodal_state.shape} "
+                             f"for {n} nodes")
+        if not np.all(np.isfinite(state.nodal_state)) or not np.isfinite(state.time):
             raise ValueError("the state is not finite")
         for key in ("scene", "run_id"):
             if not isinstance(attrs.get(key), str):

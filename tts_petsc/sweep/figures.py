@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..monitors import Hook
+from ..hooks import Hook
 from ..physics.orbital import libration_angles
 from ..physics.profiles import arrival_time, climber_path
 
@@ -82,7 +82,7 @@ class SweepFigures(Hook):
     def output(self, sim, frame):
         if frame is None:
             return
-        t = sim.state.time
+        t = sim.time
         satellites = np.asarray(frame["satellites/position_orbital"], float)
         if self.first_satellites is None:
             self.first_satellites = satellites.copy()

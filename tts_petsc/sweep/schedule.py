@@ -45,7 +45,7 @@ from petsc4py import PETSc
 
 from .. import __version__
 from ..driver import Simulation, SolverError, git_revision
-from ..monitors import Hook
+from ..hooks import Hook
 from ..scene import SceneError
 from .figures import SweepFigures
 from .spec import Sweep, SweepError, estimated_cost
@@ -97,7 +97,7 @@ class TimeLimit(Hook):
             over = sim.comm.tompi4py().allreduce(over, op=MPI.LOR)
         if over:
             raise MemberTimeLimit(f"member time limit of {self.seconds:g} s wall reached at t = "
-                                  f"{sim.state.time:g} s; raise member_time_limit (or --member-time-limit)")
+                                  f"{sim.time:g} s; raise member_time_limit (or --member-time-limit)")
 
 
 class Serve(Hook):
