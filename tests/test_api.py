@@ -144,3 +144,73 @@ def test_a_state_that_is_not_finite_stops_the_run():
     result = sim.run(None, progress=False, hooks=[PoisonAt(sim, 3)], raise_on_failure=False)
     assert result.status == "failed" and "not finite" in result.reason and "from t = 3 s" in result.reason
     assert np.all(np.isfinite(result.energy_total))
+
+
+class Meddler(Hook):
+    """A hook that tries to change the run through everything it is handed, and keeps what each
+    try raised."""
+
+    def __init__(self):
+        self.refused = {}
+
+    def _try(self, what, action):
+        try:
+            action()
+        except (AttributeError, TypeError, ValueError) as error:
+            self.refused.setdefault(what, type(error).__name__)
+        else:
+            self.refused.setdefault(what, None)
+
+    def step(self, view):
+        self._try("assign time", lambda: setattr(view, "time", 0.0))
+        self._try("assign a new attribute", lambda: setattr(view, "pending_remesh", None))
+        self._try("delete scene", lambda: delattr(view, "scene"))
+        self._try("scene", lambda: setattr(view.scene.time, "dt", 5.0))
+        self._try("step record", lambda: setattr(view.step, "end", 0.0))
+        self._try("node masses", lambda: view.node_mass.__setitem__(0, 1e9))
+        self._try("node list", lambda: view.nodes.material.__setitem__(1, 0.0))
+        self._try("climber drive", lambda: view.step.substeps[0].drive.__setitem__((0, 0), 1e9))
+        self._try("remesh events", lambda: view.remesh_events[0].__setitem__("time", 0.0) if view.remesh_events
+                  else view.remesh_events.__setitem__(0, {}))
+
+    def output(self, view, rows):
+        self._try("nodal state", lambda: view.nodal_state().__setitem__((1, 0), 0.0))
+        self._try("run state", lambda: view.run_state().nodal_state.__setitem__((1, 0), 0.0))
+        if rows is not None:
+            self._try("rows array", lambda: rows["tether/element_tension"].__setitem__(0, 0.0))
+            self._try("rows mapping", lambda: rows.__setitem__("energy/total", 0.0))
+
+
+def test_hooks_cannot_change_the_run():
+    """Everything a hook is handed is read-only: the view's attributes cannot be assigned or
+    deleted, its arrays (node masses, node list, the gathered state, the step's climber drive)
+    and the output rows cannot be written to, the scene and the step record are frozen; a hook
+    that tries everything leaves every number of the run as it is."""
+    scene = load_scene(REPO / "runs/paper/discretization_10.toml", ["time.end=40", "time.output=10"])
+    clean = simulate(scene)
+    meddler = Meddler()
+    meddled = simulate(scene, hooks=[meddler])
+    assert all(refused is not None for refused in meddler.refused.values()), meddler.refused
+    assert len(meddler.refused) == 13
+    np.testing.assert_array_equal(meddled.times, clean.times)
+    for name, series in clean.series.items():
+        np.testing.assert_array_equal(meddled.series[name], series, err_msg=name)
+    assert (meddled.steps, meddled.newton_iterations) == (clean.steps, clean.newton_iterations)
+
+
+def test_a_hook_that_assigns_to_the_view_fails_loudly():
+    """The old hooks' way of steering the run (``sim.pending_remesh = ...``) raises, naming the
+    attribute, and the run ends with it."""
+    class Steer(Hook):
+        def step(self, view):
+            view.pending_remesh = None
+
+    scene = make_scene(time={"end": 3.0})
+    with pytest.raises(AttributeError, match=r"RunView.pending_remesh cannot be assigned: hooks observe the run"):
+        simulate(scene, hooks=[Steer()])
+
+    def zero_tension(view, rows):
+        if rows is not None:
+            rows["tether/element_tension"][0] = 0.0
+    with pytest.raises(ValueError, match="read-only"):
+        simulate(scene, hooks=[zero_tension])

@@ -165,7 +165,12 @@ class Stepper:
             raise SolverError(f"PETSc error at t = {t:.6g} s: {error}") from error
 
     def _drive(self):
-        return self._climber_drive() if self.scene.climbers else None
+        """The climbers' drive now (read-only), None without climbers."""
+        if not self.scene.climbers:
+            return None
+        drive = self._climber_drive()
+        drive.flags.writeable = False
+        return drive
 
     def _record(self, t0, t, substeps, **counts) -> StepRecord:
         snes = self.ts.getSNES()
