@@ -3,7 +3,7 @@ profiles: its residual is the integrator's error, so it shrinks as dt does (NOTE
 in use": run every energy test past arrival and shrink dt).
 
 The constant profile starts (after a delay) and stops abruptly: an impulse J, spread over the
-step that holds it, which does the work J (w^- + w^+) / 2 (monitors.DriveWork); that step is
+step that holds it, which does the work J (w^- + w^+) / 2 (tts_petsc.drive_work); that step is
 taken by backward Euler (BDF2 restarts after it) and is first order, so the residual shrinks at
 first order, with a constant that depends on where in its step the jump falls (hence the wide
 spread of dt below).  The start-stop profile (Eq. 26) is smooth: BDF2's second order."""

@@ -1,7 +1,7 @@
 """Warnings and step checks that say when an answer is not the model's.
 
 The energy balance is judged on the energy the user sees move (drive work, kinetic energy relative
-to the orbiting frame, strain energy change: monitors.visible_energy), not on the orbital swing of
+to the orbiting frame, strain energy change: hooks.energy.visible_energy), not on the orbital swing of
 the inertial kinetic and gravity energies (~1e6-1e7 J in Case 2), which hid residuals as large as
 the drive work.  A theta method that does not damp a speed jump is warned about up front; a
 -snes_type ksponly step left unsolved is warned about; a Newton solve that "converges" by step size

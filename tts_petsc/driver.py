@@ -35,6 +35,8 @@ from .assembly import TetherProblem
 from .diagnostics import Diagnostics
 from .drive_work import DriveWork
 from .hooks import RunView, as_hook, provenance, readonly_rows
+from .io.checkpoint import CheckpointError, check_restart_files, read_checkpoint, restart_options
+from .io.ownership import shown
 from .io.results import OutputError
 from .initial import CircularMotion, build_nodes, initial_state, node_masses
 from .layout import CLIMBER, LAMBDA_DOF, P_DOF, W_DOF, X_DOFS, NodeList
@@ -43,7 +45,7 @@ from .physics.frame import RotatingFrame
 from .physics.gravity import field_for, model_for
 from .result import Result
 from .run_state import RunState, output_due
-from .scene import SceneError
+from .scene import SceneError, scene_from_dict
 from .solver import adaptive_defaults, create_ts, effective_options, error_tolerance_vector, remove_options
 from .stepping import SolverError, stepper_for
 
@@ -450,9 +452,6 @@ def restart(directory, end_time=None, comm=None, options=None) -> Simulation:
     that is already completed.  A checkpoint at ``time.end`` of a run whose ``result.h5`` does
     not say completed (killed after its last step) gives a simulation with no step left: running
     it finishes the files' bookkeeping."""
-    from .io.checkpoint import CheckpointError, check_restart_files, read_checkpoint, restart_options
-    from .io.ownership import shown
-    from .scene import scene_from_dict
     state, attrs = read_checkpoint(directory)
     status = check_restart_files(directory, state, attrs)
     data = json.loads(attrs["scene"])

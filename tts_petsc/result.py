@@ -45,7 +45,7 @@ class Result:
         s.
     remesh_events : list of dict
     warnings : list of str
-        What the run found doubtful about its own answer (monitors.AccuracyWatch).
+        What the run found doubtful about its own answer (hooks.accuracy.AccuracyWatch).
     """
 
     status: str
