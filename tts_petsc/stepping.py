@@ -16,7 +16,7 @@ subclass of :class:`Stepper` and one line in :func:`stepper_for`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from petsc4py import PETSc
@@ -61,8 +61,7 @@ def reason_name(enum, value):
     return names[0] if names else str(value)
 
 
-@dataclass(frozen=True)
-class Substep:
+class Substep(NamedTuple):
     """An accepted piece of a step: from ``start`` to ``end`` (s); ``drive`` the (q, 2) drive force
     lambda_j (N) and material rate w_j (m/s) of each climber at its end (read-only; None without
     climbers)."""
@@ -71,9 +70,9 @@ class Substep:
     drive: np.ndarray | None
 
 
-@dataclass(frozen=True)
-class StepRecord:
-    """One accepted time step, as the stepper took it.
+class StepRecord(NamedTuple):
+    """One accepted time step, as the stepper took it (immutable: a named tuple, cheap to make
+    at every step).
 
     Attributes
     ----------
