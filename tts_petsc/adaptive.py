@@ -2,8 +2,9 @@
 
 With ``time.tolerance`` the step length is PETSc's (TSAdapt over the local error estimate of
 TSBDF, on node positions only: :func:`tts_petsc.solver.error_tolerance_vector`, scaled by
-:func:`local_tolerance`); the driver asks a :class:`StepPlanner` before each step to cut it so
-that it ends, to within an ulp, on
+:func:`local_tolerance`); the error-controlled stepper
+(:class:`tts_petsc.stepping.ErrorControlledStepper`) asks a :class:`StepPlanner` before each step
+to cut it so that it ends, to within an ulp, on
 
 * the next output time k ``time.output`` and ``time.end``;
 * every breakpoint of a climber's path (:func:`tts_petsc.physics.profiles.breakpoints`);
