@@ -214,3 +214,21 @@ def test_a_hook_that_assigns_to_the_view_fails_loudly():
             rows["tether/element_tension"][0] = 0.0
     with pytest.raises(ValueError, match="read-only"):
         simulate(scene, hooks=[zero_tension])
+
+
+def test_step_records_tile_the_run_and_add_up_to_its_counters():
+    """Each step's record (``view.step``) starts where the last one ended, its sub-steps tile it,
+    and the records add up to the run's counters; fixed steps propose no next length."""
+    records = []
+
+    class Records(Hook):
+        def step(self, view):
+            records.append(view.step)
+
+    result = simulate(make_scene(time={"end": 5.0}), hooks=[Records()])
+    assert [r.start for r in records] == [0.0] + [r.end for r in records[:-1]]
+    assert records[-1].end == 5.0 and all(r.length == 1.0 for r in records)
+    assert all(r.substeps[0].start == r.start and r.substeps[-1].end == r.end for r in records)
+    assert sum(r.newton_iterations for r in records) == result.newton_iterations > 0
+    assert sum(r.linear_iterations for r in records) == result.linear_iterations
+    assert all(r.next_dt is None and r.reason.startswith("CONVERGED") for r in records)
