@@ -99,6 +99,7 @@ def _note_once(key, text):
         _NOTES_PRINTED.add(key)
         PETSc.Sys.Print(text)
 
+
 class Simulation:
     """One scene: set-up, stepping, bookkeeping, hooks; the discretisation is rebuilt when the
     mesh is divided or merged (``[remesh]``).
