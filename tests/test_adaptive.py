@@ -122,18 +122,18 @@ def test_slack_and_snap_complete_with_newton_failures_retried():
     stays within the stretched tether, tensions never go negative."""
     data = dict(SWING, tether={"length": 1000.0, "elements": 20},
                 time={"end": 20.0, "dt": 0.01, "output": 0.5, "tolerance": 10.0, "dt_max": 0.5})
-    result = simulate(scene_from_dict(data), keep_frames=True, options={"snes_max_it": 3})
+    result = simulate(scene_from_dict(data), keep_rows=True, options={"snes_max_it": 3})
     assert result.status == "completed" and result.times[-1] == pytest.approx(20.0)
     assert result.figures["newton_failures"] > 0
     assert result.figures["step_rejections"] >= result.figures["newton_failures"]
     energy = result.energy_total
     assert np.all(energy <= energy[0] + 1e-6 * np.abs(energy).max())
-    tensions = [f["tether/element_tension"] for f in result.frames]
+    tensions = [f["tether/element_tension"] for f in result.rows]
     assert min(t.min() for t in tensions) >= 0.0
     assert any((t == 0.0).any() for t in tensions) and any((t > 0.0).all() for t in tensions)   # slack, taut
-    strain = max(float(f["tether/element_strain"].max()) for f in result.frames)
+    strain = max(float(f["tether/element_strain"].max()) for f in result.rows)
     reach = [np.linalg.norm(f["satellites/position_orbital"][1] - f["satellites/position_orbital"][0])
-             for f in result.frames]
+             for f in result.rows]
     assert max(reach) <= 1000.0 * np.sqrt(1.0 + 2.0 * strain) * (1 + 1e-9)
 
 

@@ -22,17 +22,17 @@ def test_slack_tether_released_horizontal_swings_and_snaps_to_60_s(integrator):
     sub-steps are retried shorter instead of ending the run.  The run must reach 60 s with the
     energy never above its start (the integrators are dissipative, the system conservative) and
     the sub satellite no further from the main one than the stretched tether allows."""
-    result = simulate(scene_from_dict(dict(SWING, petsc=integrator)), keep_frames=True)
+    result = simulate(scene_from_dict(dict(SWING, petsc=integrator)), keep_rows=True)
     assert result.status == "completed" and result.times[-1] == pytest.approx(60.0)
     assert result.figures["step_retries"] > 0                 # Newton did fail at some snaps
     energy = result.energy_total
     assert np.all(energy <= energy[0] + 1e-6 * np.abs(energy).max())
     assert energy[-1] < energy[0] - 100.0                    # it fell: potential energy released
-    strain = max(float(f["tether/element_strain"].max()) for f in result.frames)
+    strain = max(float(f["tether/element_strain"].max()) for f in result.rows)
     reach = [np.linalg.norm(f["satellites/position_orbital"][1] - f["satellites/position_orbital"][0])
-             for f in result.frames]
+             for f in result.rows]
     assert max(reach) <= 1000.0 * np.sqrt(1.0 + 2.0 * strain) * (1 + 1e-9)
-    assert min(f["tether/element_tension"].min() for f in result.frames) >= 0.0
+    assert min(f["tether/element_tension"].min() for f in result.rows) >= 0.0
     print(result.summary())
 
 
@@ -74,10 +74,10 @@ def balance(result):
 def test_very_soft_and_very_stiff_tethers(factor):
     """Young's modulus x1e-3 (strain ~0.1: a rubber band) and x1e3 (axial period 1e-3 s, far below
     dt): the run completes, tensions stay >= 0 and the balance closes to a small part of the work."""
-    result = simulate(case2(tether={"youngs_modulus": 72e9 * factor}, time={"end": 300.0}), keep_frames=True)
+    result = simulate(case2(tether={"youngs_modulus": 72e9 * factor}, time={"end": 300.0}), keep_rows=True)
     assert result.status == "completed"
-    assert min(f["tether/element_tension"].min() for f in result.frames) >= 0.0
-    strain = max(f["tether/element_strain"].max() for f in result.frames)
+    assert min(f["tether/element_tension"].min() for f in result.rows) >= 0.0
+    strain = max(f["tether/element_strain"].max() for f in result.rows)
     assert (strain > 0.05) if factor < 1 else (strain < 1e-6)
     assert balance(result) < 0.01 * abs(result.drive_work[-1]) + 1e-3
 
@@ -164,7 +164,7 @@ def test_ten_orbits_of_a_free_librating_tether_keep_period_amplitude_and_momentu
     orbits = 10
     end = orbits * 2 * np.pi / omega
     result = simulate(case2(climbers=[], tether={"elements": 4}, initial={"pitch_deg": 5.0},
-                            time={"end": end, "dt": 20.0, "output": 20.0}), keep_frames=True)
+                            time={"end": end, "dt": 20.0, "output": 20.0}), keep_rows=True)
     # No warning: BDF2 at dt = 20 s resolves the libration, and its 5.7 J of dissipation over the
     # run is 1e-4 of the 57.6 kJ that kinetic and gravity energy exchange (the first step alone
     # damps 0.44 J of the initial state: no reason to warn either).
@@ -179,7 +179,7 @@ def test_ten_orbits_of_a_free_librating_tether_keep_period_amplitude_and_momentu
     assert 4.9 < first < 5.1 and 0.98 * first < last <= first * (1 + 1e-3), (first, last)
     H = np.linalg.norm(result.series["angular_momentum"], axis=1)
     assert np.abs(H / H[0] - 1).max() < 1e-9
-    assert min(f["tether/element_tension"].min() for f in result.frames) > 0.0
+    assert min(f["tether/element_tension"].min() for f in result.rows) > 0.0
 
 
 def test_steps_far_below_the_axial_wave_period_follow_a_mass_on_a_spring():
@@ -194,10 +194,10 @@ def test_steps_far_below_the_axial_wave_period_follow_a_mass_on_a_spring():
                              "time": {"end": 0.4, "dt": 1e-4, "output": 1e-3},
                              "petsc": {"ts_type": "bdf", "ts_bdf_order": 2}})
     EA, m_t, m, g = scene.tether.axial_stiffness, scene.tether.linear_density * 10.0, 10.0, 9.81
-    result = simulate(scene, keep_frames=True)
+    result = simulate(scene, keep_rows=True)
     assert result.status == "completed"
     z = np.array([f["satellites/position_orbital"][1, 2] - f["satellites/position_orbital"][0, 2]
-                  for f in result.frames])                          # depth of the mass below the main, m
+                  for f in result.rows])                          # depth of the mass below the main, m
     stretch = z - 10.0
     static = m * g * 10.0 / EA
     np.testing.assert_allclose(stretch.max(), 2 * static, rtol=0.01)
@@ -208,5 +208,5 @@ def test_steps_far_below_the_axial_wave_period_follow_a_mass_on_a_spring():
     crossing = t[up] - s[up] * (t[up + 1] - t[up]) / (s[up + 1] - s[up])
     np.testing.assert_allclose(np.diff(crossing), 2 * np.pi * np.sqrt((m + m_t / 3) * 10.0 / EA), rtol=0.005)
     assert len(crossing) >= 3
-    assert min(f["tether/element_tension"].min() for f in result.frames) >= 0.0
+    assert min(f["tether/element_tension"].min() for f in result.rows) >= 0.0
     assert balance(result) < 1e-4 * m * g * static

@@ -215,8 +215,8 @@ def test_stand_in_set_up_changes_no_number(options):
     for command_line in ({"pc_type": "redundant"}, {"pc_type": "redundant", "redundant_pc_type": "lu"}):
         for key, value in command_line.items():
             options.setValue(key, value)
-        result = Simulation(make_scene(time={"end": 20.0, "dt": 1.0})).run(None, keep_frames=True)
-        runs.append([f["libration/alpha"] for f in result.frames])
+        result = Simulation(make_scene(time={"end": 20.0, "dt": 1.0})).run(None, keep_rows=True)
+        runs.append([f["libration/alpha"] for f in result.rows])
         for key in command_line:
             options.delValue(key)
     assert np.array_equal(runs[0], runs[1])

@@ -18,7 +18,7 @@ def run(scene, ts_type="beuler"):
     opts = PETSc.Options()
     opts["ts_type"] = ts_type
     try:
-        return Simulation(scene).run(None, progress=False, keep_frames=True)
+        return Simulation(scene).run(None, progress=False, keep_rows=True)
     finally:
         del opts["ts_type"]
 
@@ -37,8 +37,8 @@ def test_energy_and_angular_momentum_converge_at_integrator_order(ts_type, order
     for dt in dts:
         r = run(make_scene(climbers=[], tether={"elements": 4}, initial={"pitch_deg": 5.0},
                            time={"end": ORBIT, "dt": dt, "output": ORBIT}), ts_type)
-        E = [f["energy/total"] for f in r.frames]
-        H = [f["angular_momentum"][2] for f in r.frames]
+        E = [f["energy/total"] for f in r.rows]
+        H = [f["angular_momentum"][2] for f in r.rows]
         dE.append(E[-1] - E[0])
         dH.append((H[-1] - H[0]) / H[0])
     # The observed order within 0.35 of the formal one (steps of T/100 to T/1600 are not all
@@ -60,7 +60,7 @@ def test_energy_change_equals_drive_work():
     dts = [4.0, 2.0, 1.0]
     for dt in dts:
         r = run(make_scene(time={"end": 800.0, "dt": dt, "output": 800.0}), "bdf")
-        f0, f1 = r.frames[0], r.frames[-1]
+        f0, f1 = r.rows[0], r.rows[-1]
         work.append(f1["energy/drive_work"])
         mismatch.append(f1["energy/total"] - f0["energy/total"] - f1["energy/drive_work"])
     assert min(work) > 1000.0             # ~1.4 kJ of drive work: the balance is not trivial
@@ -75,7 +75,7 @@ def test_static_tension_under_uniform_gravity_is_exact():
     elements with consistent gravity)."""
     scene = make_scene(gravity={"model": "uniform", "g": 9.81}, main={"mass": 1000.0, "fixed": True},
                        climbers=[], tether={"elements": 8, "length": 1000.0})
-    frame = run(scene.__class__(**{**scene.__dict__, "time": scene.time.__class__(end=1.0, dt=1.0)})).frames[0]
+    frame = run(scene.__class__(**{**scene.__dict__, "time": scene.time.__class__(end=1.0, dt=1.0)})).rows[0]
     p = frame["tether/material_coordinate"]
     mid = 0.5 * (p[1:] + p[:-1])
     expected = 9.81 * (1000.0 + 2.88e-3 * (1000.0 - mid))
@@ -89,7 +89,7 @@ def test_static_tension_in_orbit_matches_gravity_gradient():
     stays put when simulated: no libration, no change of tension."""
     scene = make_scene(climbers=[], tether={"elements": 10}, time={"end": 200.0, "dt": 2.0, "output": 100.0})
     r = run(scene, "bdf")
-    f0 = r.frames[0]
+    f0 = r.rows[0]
     p = f0["tether/material_coordinate"]
     z = -f0["tether/position_orbital"][:, 2]            # up from the CM, m
     mid = 0.5 * (p[1:] + p[:-1])
@@ -107,7 +107,7 @@ def test_static_tension_in_orbit_matches_gravity_gradient():
     # At rest in the rotating frame: angles stay ~0 and tensions constant.  The positions are
     # integrated in a translating frame, where the equilibrium is a rotation at omega, so BDF2's
     # phase error (omega dt)^2 omega t ~ 1e-6 rad at t = 200 s bounds the drift.
-    for f in r.frames[1:]:
+    for f in r.rows[1:]:
         assert np.abs(f["libration/alpha"]).max() < 5e-6
         np.testing.assert_allclose(f["tether/element_tension"], f0["tether/element_tension"], rtol=1e-6)
 
@@ -142,6 +142,6 @@ def test_case2_cm_shift_matches_mass_balance():
     from tts_petsc.scene import load_scene
     scene = load_scene("runs/paper/case2_up.toml", ["time.dt=4", "time.output=9800"])
     r = run(scene, "bdf")
-    shift = r.frames[-1]["satellites/position_orbital"][:, 2] - r.frames[0]["satellites/position_orbital"][:, 2]
+    shift = r.rows[-1]["satellites/position_orbital"][:, 2] - r.rows[0]["satellites/position_orbital"][:, 2]
     expected = 100.0 * 9800.0 / (2100.0 + 28.8)
     np.testing.assert_allclose(shift, [expected, expected], rtol=5e-3)

@@ -24,7 +24,7 @@ def crossing_run():
     """Case 2 climber (1 m/s up from p = 9,900 m) over 2,000 s on 10 elements of L_s = 1,000 m."""
     scene = load_scene("runs/paper/case2_up.toml", REMESH_10 + ["time.end=2000", "time.output=1"])
     sim = Simulation(scene)
-    result = sim.run(None, keep_frames=True)
+    result = sim.run(None, keep_rows=True)
     return scene, sim, result
 
 
@@ -85,12 +85,12 @@ def test_divides_and_merges_happen_where_expected(crossing_run):
     # difference between outputs 1 s apart is ~1e-5 N without remeshing; the backward Euler
     # restart step and the changed element next to the climber leave < 5e-3 N of ~1.5 N).
     times = np.array(result.times)
-    lam = np.array([f["climbers/drive_force"][0] for f in result.frames])
+    lam = np.array([f["climbers/drive_force"][0] for f in result.rows])
     for e in events:
         k = int(np.argmin(np.abs(times - e["time"])))
         assert abs(lam[k + 1] - (2 * lam[k] - lam[k - 1])) < 5e-3, (e, lam[k - 1:k + 2])
     # The energy balance still closes through the remeshing.
-    f0, f1 = result.frames[0], result.frames[-1]
+    f0, f1 = result.rows[0], result.rows[-1]
     assert abs(f1["energy/total"] - f0["energy/total"] - f1["energy/drive_work"]) < 0.5
 
 
@@ -100,9 +100,9 @@ def test_ten_elements_agree_with_two_element_trajectory(crossing_run):
     (fixed mesh) run, and much closer at the start."""
     scene, sim, result = crossing_run
     coarse = Simulation(load_scene("runs/paper/case2_up.toml", ["time.end=2000", "time.output=1"])).run(
-        None, keep_frames=True)
-    assert len(coarse.frames) == len(result.frames)
-    for t, f, g in zip(result.times, result.frames, coarse.frames):
+        None, keep_rows=True)
+    assert len(coarse.rows) == len(result.rows)
+    for t, f, g in zip(result.times, result.rows, coarse.rows):
         a = f["climbers/position_orbital"][0]
         b = g["climbers/position_orbital"][0]
         # R_{j,k} of the paper: relative difference of the climber positions w.r.t. the CM.
@@ -118,9 +118,9 @@ def test_convergence_index_10_vs_20_elements_below_half_a_percent():
     positions = []
     for n in (10, 20):
         scene = load_scene(f"runs/paper/discretization_{n}.toml", ["time.end=2000", "time.output=100"])
-        r = Simulation(scene).run(None, keep_frames=True)
+        r = Simulation(scene).run(None, keep_rows=True)
         assert r.remesh_events
-        positions.append({t: f["climbers/position_orbital"][0] for t, f in zip(r.times, r.frames)})
+        positions.append({t: f["climbers/position_orbital"][0] for t, f in zip(r.times, r.rows)})
     for t in (100.0, 2000.0):
         a, b = positions[0][t], positions[1][t]
         R = 100 * np.linalg.norm(b - a) / np.linalg.norm(a)

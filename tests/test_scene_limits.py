@@ -182,7 +182,7 @@ def test_end_time_not_a_multiple_of_the_step_shortens_the_last_steps():
     of 0.5 s to end on time.end, the last output."""
     from tts_petsc.driver import simulate
     data = edited((("time",), {"end": 10.5, "dt": 1.0, "output": 1.0}))
-    result = simulate(scene_from_dict(data), keep_frames=True)
+    result = simulate(scene_from_dict(data), keep_rows=True)
     assert result.status == "completed"
     assert result.times[-1] == pytest.approx(10.5, abs=1e-12)
     assert list(result.times[:-1]) == [float(k) for k in range(11)]

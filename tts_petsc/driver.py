@@ -354,14 +354,14 @@ class Simulation:
         self.state.drive_left = None
         return event
 
-    def default_hooks(self, output_dir=None, progress=True, keep_frames=False, checkpoint_seconds=60.0,
+    def default_hooks(self, output_dir=None, progress=True, keep_rows=False, checkpoint_seconds=60.0,
                       resume=False):
         """The run's own hooks, only those the scene and the call need."""
         statistics = builtin.SolverStatistics()
         hooks = [statistics]
         if progress:
             hooks.append(builtin.Progress())
-        hooks += [builtin.Series(keep_frames), builtin.EnergyBalance(), builtin.AccuracyWatch()]
+        hooks += [builtin.Series(keep_rows), builtin.EnergyBalance(), builtin.AccuracyWatch()]
         if output_dir is not None:
             files = builtin.OutputFiles(output_dir, statistics, resume=resume)
             hooks.append(files)
@@ -369,7 +369,7 @@ class Simulation:
                 hooks.append(builtin.Checkpoints(output_dir, files, checkpoint_seconds))
         return hooks
 
-    def run(self, output_dir=None, progress=True, keep_frames=False, hooks=(), raise_on_failure=True,
+    def run(self, output_dir=None, progress=True, keep_rows=False, hooks=(), raise_on_failure=True,
             checkpoint_seconds=60.0, resume=False):
         """Integrate to ``time.end``; write outputs to ``output_dir`` if given.
 
@@ -382,7 +382,7 @@ class Simulation:
         written every ``checkpoint_seconds`` of wall time (None: never); ``resume`` appends to
         the files of a run continued from its checkpoint.
         """
-        hooks = self.default_hooks(output_dir, progress, keep_frames, checkpoint_seconds, resume) + \
+        hooks = self.default_hooks(output_dir, progress, keep_rows, checkpoint_seconds, resume) + \
             [as_hook(h) for h in hooks]
         result = Result(status="running", output_dir=None if output_dir is None else Path(output_dir))
         start = wallclock.perf_counter()
@@ -503,7 +503,7 @@ def restart(directory, end_time=None, comm=None, options=None) -> Simulation:
     return sim
 
 
-def simulate(scene, output_dir=None, hooks=(), options=None, comm=None, progress=False, keep_frames=False,
+def simulate(scene, output_dir=None, hooks=(), options=None, comm=None, progress=False, keep_rows=False,
              raise_on_failure=True, checkpoint_seconds=60.0) -> Result:
     """Run a scene and return its :class:`~tts_petsc.result.Result`.
 
@@ -525,8 +525,8 @@ def simulate(scene, output_dir=None, hooks=(), options=None, comm=None, progress
         Default ``PETSc.COMM_WORLD``.
     progress : bool
         A progress line every 10 s of wall time.
-    keep_frames : bool
-        Keep every output's full diagnostics in ``Result.frames``.
+    keep_rows : bool
+        Keep every output's rows (its full diagnostics) in ``Result.rows``.
     raise_on_failure : bool
         If False, a solver failure returns a result with ``status == "failed"`` and ``reason``
         instead of raising :class:`SolverError`.
@@ -535,5 +535,5 @@ def simulate(scene, output_dir=None, hooks=(), options=None, comm=None, progress
         interrupted (None: none).  Continue one with :func:`restart`.
     """
     sim = Simulation(scene, comm, options)
-    return sim.run(output_dir, progress=progress, keep_frames=keep_frames, hooks=hooks,
+    return sim.run(output_dir, progress=progress, keep_rows=keep_rows, hooks=hooks,
                    raise_on_failure=raise_on_failure, checkpoint_seconds=checkpoint_seconds)

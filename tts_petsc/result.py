@@ -11,7 +11,7 @@ import numpy as np
 
 #: Per-output quantities a :class:`Result` stacks over output times (README "Outputs" names);
 #: the whole-tether arrays, whose length changes with remeshing, are in ``result.h5`` only
-#: (or in ``Result.frames`` with ``keep_frames``).
+#: (or in ``Result.rows`` with ``keep_rows``).
 SERIES = ("libration/alpha", "libration/beta", "climbers/material_coordinate", "climbers/position_orbital",
           "climbers/drive_force", "climbers/tension_adjacent", "satellites/position_orbital",
           "cm/position_inertial", "cm/radius", "energy/kinetic", "energy/strain", "energy/gravity",
@@ -38,8 +38,9 @@ class Result:
     figures : dict of str -> float
         The run's summary figures (wall time, steps, max |alpha| per line, energy-balance
         residual, tension extremes, ...), filled in by the hooks at the end.
-    frames : list of dict
-        Every output's full diagnostics (``keep_frames=True`` only).
+    rows : list of dict
+        Every output's rows, its full diagnostics (README "Outputs" names; ``keep_rows=True``
+        only).
     steps, newton_iterations, linear_iterations : int
     wall_time : float
         s.
@@ -54,7 +55,7 @@ class Result:
     times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     series: dict = field(default_factory=dict)
     figures: dict = field(default_factory=dict)
-    frames: list = field(default_factory=list)
+    rows: list = field(default_factory=list)
     steps: int = 0
     newton_iterations: int = 0
     linear_iterations: int = 0

@@ -10,14 +10,14 @@ from .base import Hook
 
 class Series(Hook):
     """Stacks the per-output quantities (:data:`tts_petsc.result.SERIES`) into the result, and
-    the run's summary figures from them (rank 0); with ``keep_frames`` every output's rows too
-    (``Result.frames``, a dict of read-only arrays each)."""
+    the run's summary figures from them (rank 0); with ``keep_rows`` every output's rows too
+    (``Result.rows``, a dict of read-only arrays each)."""
 
-    def __init__(self, keep_frames=False):
-        self.keep_frames = keep_frames
+    def __init__(self, keep_rows=False):
+        self.keep_rows = keep_rows
         self.times = []
-        self.rows = {name: [] for name in SERIES}
-        self.frames = []
+        self.columns = {name: [] for name in SERIES}     #: each series' values, output by output
+        self.kept = []
         self.tension_min, self.tension_max = np.inf, -np.inf
 
     def output(self, view, rows):
@@ -25,17 +25,17 @@ class Series(Hook):
             return
         self.times.append(view.time)
         for name in SERIES:
-            self.rows[name].append(np.asarray(rows[name]))
+            self.columns[name].append(np.asarray(rows[name]))
         tension = rows["tether/element_tension"]
         self.tension_min = min(self.tension_min, float(tension.min()))
         self.tension_max = max(self.tension_max, float(tension.max()))
-        if self.keep_frames:
-            self.frames.append(dict(rows))
+        if self.keep_rows:
+            self.kept.append(dict(rows))
 
     def finish(self, view, result):
         result.times = np.asarray(self.times)
         if self.times:
-            result.series = {name: np.stack(rows) for name, rows in self.rows.items()}
+            result.series = {name: np.stack(values) for name, values in self.columns.items()}
             alpha, beta = result.series["libration/alpha"], result.series["libration/beta"]
             result.figures.update({
                 "max_abs_alpha_deg": np.degrees(np.abs(alpha).max(axis=0)).tolist(),
@@ -45,4 +45,4 @@ class Series(Hook):
             force = result.series["climbers/drive_force"]
             if force.size:
                 result.figures["max_abs_drive_force"] = np.abs(force).max(axis=0).tolist()
-        result.frames = self.frames
+        result.rows = self.kept
