@@ -10,7 +10,7 @@ import time as wallclock
 import numpy as np
 
 from ..driver import Simulation
-from ..monitors import Hook
+from ..hooks import Hook
 from ..scene import load_scene, scene_from_dict
 from .runs import CASE2_SCENE, event_totals, time_scale
 from .tables import machine_lines, print_rank0
