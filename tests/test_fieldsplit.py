@@ -40,14 +40,14 @@ def test_schur_fieldsplit_from_the_python_api_under_the_runs_prefix():
     from tts_petsc.driver import Simulation
     scene = load_scene("runs/paper/case2_up.toml", ["time.end=20", "time.output=10"])
     split_options = {SCHUR[i].lstrip("-"): SCHUR[i + 1] for i in range(0, len(SCHUR) - 1, 2)}
-    direct = Simulation(scene).run(None, keep_frames=True)
+    direct = Simulation(scene).run(None, keep_rows=True)
     sim = Simulation(scene, options=split_options)
-    result = sim.run(None, keep_frames=True)
+    result = sim.run(None, keep_rows=True)
     state, multiplier = sim.ts.getSNES().getKSP().getPC().getFieldSplitSubKSP()
     assert state.getOptionsPrefix() == sim.options_prefix + "fieldsplit_state_"
     assert (state.getPC().getType(), multiplier.getPC().getType()) == ("lu", "none")
     assert not any(k.startswith(sim.options_prefix) for k in PETSc.Options().getAll())
-    x = np.array([f["libration/alpha"] for f in direct.frames])
-    y = np.array([f["libration/alpha"] for f in result.frames])
+    x = np.array([f["libration/alpha"] for f in direct.rows])
+    y = np.array([f["libration/alpha"] for f in result.rows])
     assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max()
     sim.ts.destroy()
