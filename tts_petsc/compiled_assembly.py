@@ -1,20 +1,20 @@
-r"""The compiled twin of ``TetherProblem.ifunction`` / ``ijacobian``: one numba pass over the local
-elements and the owned vertices that produces the whole local residual, and one that produces
-the values of the whole local Jacobian in a fixed order.
+r"""The DAE's residual and Jacobian (rows in :mod:`tts_petsc.assembly`): one numba pass over the
+local elements and the owned vertices that produces the whole local residual, and one that
+produces the values of the whole local Jacobian in a fixed order.
 
-:class:`~tts_petsc.assembly.TetherProblem` with ``kernels="numpy"`` is the readable definition
-of both (the DAE rows are in its module docstring); ``tests/test_compiled_assembly.py`` holds this
-module to it at round-off level on random states.  What a pass does, in the order of the numpy
-callbacks (so that every sum is taken in the same order):
+``tests/test_compiled_assembly.py`` holds both to the independent numpy oracle (``tests/oracle``)
+at round-off level on random states.  What a pass does:
 
 1. the climber paths P, dP/dt, d^2P/dt^2 of every climber at t (:func:`~tts_petsc.physics.
-   compiled.climber_paths_into`, Eq. 26 and the speed-jump impulse), looked up per vertex;
+   kernels.climbers.climber_paths_into`, Eq. 26 and the speed-jump impulse), looked up per vertex;
 2. for each local element: its q, v, a gathered from the state arrays (positions relative to the
    element's first node's reference O_a, dw/dt from the path), the element pass
-   (:func:`~tts_petsc.physics.compiled.element_terms`), and its rows scattered into the V and
-   lambda rows of its two vertices (the V rows of a prescribed body left out);
-3. for each owned vertex: the point mass's inertia and gravity in the V rows, dX/dt - V, the
-   p, w and lambda rows (a prescribed body: X - X_pres(t), V - V_pres(t)).
+   (:func:`~tts_petsc.physics.kernels.element.element_terms`), and its rows scattered into the V
+   and lambda rows of its two vertices (the V rows of a prescribed body left out);
+3. for each owned vertex: the point mass's inertia and gravity in the V rows (m (du/dt +
+   2 omega x u + omega x (omega x X) + grad phi(X)), gravity from
+   :func:`~tts_petsc.physics.kernels.gravity.gravity_at`), dX/dt - V, the p, w and lambda rows
+   (a prescribed body: X - X_pres(t), V - V_pres(t)).
 
 The residual pass writes (after zeroing) the whole array it is given: the local (ghosted) vector
 of the rank, or on one rank the global vector itself, whose layout is then the same.  The Jacobian
@@ -38,9 +38,9 @@ Per-mesh arrays (built once by :class:`CompiledAssembly`; numba cannot take the 
   none), its prescribed-body slot (-1: free), 1 if owned;
 * ``vert_f`` (nv, 5): point mass (kg), reference position O (m), material coordinate at
   creation (m: P of a node without climber);
-* ``params``: :func:`~tts_petsc.physics.compiled.element_params` (gravity, frame, tether);
-* ``climbers`` (n, 7) and ``jumps`` (m, 4): :func:`~tts_petsc.physics.compiled.climber_table`,
-  :func:`~tts_petsc.physics.compiled.jump_table`;
+* ``params``: :func:`~tts_petsc.physics.kernels.element.element_params` (gravity, frame, tether);
+* ``climbers`` (n, ROW) and ``jumps`` (m, 4): :func:`~tts_petsc.physics.profiles.climber_table`,
+  :func:`~tts_petsc.physics.profiles.jump_table`;
 * ``prescribed`` (n_fixed, 6): X_pres, V_pres of each prescribed body in rotating axes (per call).
 """
 from __future__ import annotations
@@ -48,10 +48,11 @@ from __future__ import annotations
 import numpy as np
 
 from .layout import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF
-from .physics import compiled as ck
-from .physics.compiled import CENTRAL, GRAVITY_G, GRAVITY_MODEL, GRAVITY_MU, ORIGIN
-
-_jit = ck.jit          # on-disk cache (or its fallback), numpy's error model
+from .physics.kernels.climbers import climber_paths_into
+from .physics.kernels.element import GRAVITY, ORIGIN, cross_matrix, element_terms
+from .physics.kernels.gravity import gravity_at
+from .physics.kernels.jit import jit as _jit
+from .physics.profiles import climber_table, jump_table
 
 #: The entries of a vertex's 9 x 9 block that the Jacobian pass writes: X-X and X-V diagonals
 #: (dX/dt - V), the V-X and V-V blocks of the point mass, the p, w and lambda diagonals.
@@ -79,7 +80,7 @@ def _targets(vert_i, vert_f, v, paths):
 @_jit
 def _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud):
     """Element k's vertices va, vb, their dof offsets oa, ob, its q, v, a (8-tuples, as
-    TetherProblem.element_arrays) from the state arrays, and its reference origin O_a."""
+    TetherProblem's element order) from the state arrays, and its reference origin O_a."""
     va, vb = cells[k, 0], cells[k, 1]
     oa, ob = vert_i[va, VI_DOF], vert_i[vb, VI_DOF]
     zdd_a = _targets(vert_i, vert_f, va, paths)[2]
@@ -110,16 +111,6 @@ def _check(u, ud, cells, cell_f, vert_i, vert_f, climbers, paths):
 
 
 @_jit
-def _gravity_gradient(params, X0, X1, X2):
-    """grad phi at absolute X (CentralField.gradient / UniformField.gradient)."""
-    if int(params[GRAVITY_MODEL]) == CENTRAL:
-        r2 = X0 * X0 + X1 * X1 + X2 * X2
-        k1 = params[GRAVITY_MU] / (r2 * np.sqrt(r2))
-        return k1 * X0, k1 * X1, k1 * X2
-    return 0.0, 0.0, params[GRAVITY_G]
-
-
-@_jit
 def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, climbers, jumps, prescribed):
     """The whole local residual F(t, U, dU/dt) into f (zeroed first; same layout as u).
 
@@ -133,8 +124,8 @@ def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, cli
     for v in range(vert_i.shape[0]):
         if vert_i[v, VI_PRESCRIBED] >= prescribed.shape[0]:
             raise ValueError("residual pass: a prescribed-body slot beyond the prescribed array")
-    ck.climber_paths_into(climbers, jumps, t, t0, h, paths)
-    W = ck.cross_matrix(params)
+    climber_paths_into(climbers, jumps, t, t0, h, paths)
+    W = cross_matrix(params)
     fe = np.empty((1, 8))
     dummy = np.zeros((1, 8, 8))
     JI = np.empty((8, 12))
@@ -142,7 +133,7 @@ def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, cli
     f[:] = 0.0
     for k in range(cells.shape[0]):
         va, vb, oa, ob, qk, vk, ak, Oak = _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud)
-        ck.element_terms(qk, vk, ak, Oak, params, W, False, fe, dummy, dummy, dummy, 0, JI, H4)
+        element_terms(qk, vk, ak, Oak, params, W, False, fe, dummy, dummy, dummy, 0, JI, H4)
         if vert_i[va, VI_PRESCRIBED] < 0:
             for i in range(3):
                 f[oa + 3 + i] += fe[0, i]
@@ -156,7 +147,7 @@ def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, cli
         if vert_i[v, VI_OWNED] == 0:
             continue
         o = vert_i[v, VI_DOF]
-        # X = (X0 + O) + x, as TetherProblem.ifunction forms it.
+        # X = (X0 + O) + x (the residual and the Jacobian each keep the order they were checked in).
         X = ((o0 + vert_f[v, VF_O]) + u[o], (o1 + vert_f[v, VF_O + 1]) + u[o + 1],
              (o2 + vert_f[v, VF_O + 2]) + u[o + 2])
         V = (u[o + 3], u[o + 4], u[o + 5])
@@ -167,7 +158,8 @@ def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, cli
                 f[o + 3 + i] += V[i] - prescribed[slot, 3 + i]
         else:
             m = vert_f[v, VF_MASS]
-            g = _gravity_gradient(params, X[0], X[1], X[2])
+            _, g0, g1, g2, _, _ = gravity_at(params, GRAVITY, X[0], X[1], X[2], False)
+            g = (g0, g1, g2)
             for i in range(3):
                 WV = W[i][0] * V[0] + W[i][1] * V[1] + W[i][2] * V[2]
                 W2X = 0.0
@@ -175,9 +167,9 @@ def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, cli
                     W2X += (W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]) * X[j]
                 f[o + i] += ud[o + i] - V[i]
                 f[o + 3 + i] += m * (ud[o + 3 + i] + 2.0 * WV + W2X + g[i])
-        P, Pd, _ = _targets(vert_i, vert_f, v, paths)
-        f[o + P_DOF] += u[o + P_DOF] - P
-        f[o + W_DOF] += u[o + W_DOF] - Pd
+        path_p, path_rate, _ = _targets(vert_i, vert_f, v, paths)
+        f[o + P_DOF] += u[o + P_DOF] - path_p
+        f[o + W_DOF] += u[o + W_DOF] - path_rate
         f[o + LAMBDA_DOF] += -u[o + LAMBDA_DOF]
 
 
@@ -197,8 +189,8 @@ def jacobian_pass(u, ud, vals, t, t0, h, shift, cells, cell_f, vert_i, vert_f, p
     if (cell_pos.shape[0] != nc or cell_pos.shape[1] != 8 or cell_pos.shape[2] != 16
             or node_pos.shape[0] != nv or node_pos.shape[1] != 9 or node_pos.shape[2] != 9):
         raise ValueError("jacobian pass: cell_pos must be (nc, 8, 16) and node_pos (nv, 9, 9)")
-    ck.climber_paths_into(climbers, jumps, t, t0, h, paths)
-    W = ck.cross_matrix(params)
+    climber_paths_into(climbers, jumps, t, t0, h, paths)
+    W = cross_matrix(params)
     fe = np.empty((1, 8))
     Jq = np.empty((1, 8, 8))
     Jv = np.empty((1, 8, 8))
@@ -208,7 +200,7 @@ def jacobian_pass(u, ud, vals, t, t0, h, shift, cells, cell_f, vert_i, vert_f, p
     vals[:] = 0.0
     for k in range(nc):
         va, vb, oa, ob, qk, vk, ak, Oak = _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud)
-        ck.element_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, JI, H4)
+        element_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, JI, H4)
         fixed_a = vert_i[va, VI_PRESCRIBED] >= 0
         fixed_b = vert_i[vb, VI_PRESCRIBED] >= 0
         for r in range(8):
@@ -224,8 +216,6 @@ def jacobian_pass(u, ud, vals, t, t0, h, shift, cells, cell_f, vert_i, vert_f, p
                     # dw/dt comes from the path, not from dU/dt: no shift M in the w columns.
                     vals[p] += Jv[0, r, c] + shift * M[0, r, c] if c < 6 else Jv[0, r, c]
     o0, o1, o2 = params[ORIGIN], params[ORIGIN + 1], params[ORIGIN + 2]
-    central = int(params[GRAVITY_MODEL]) == CENTRAL
-    gmu = params[GRAVITY_MU]
     for v in range(nv):
         if vert_i[v, VI_OWNED] == 0:
             continue
@@ -236,24 +226,18 @@ def jacobian_pass(u, ud, vals, t, t0, h, shift, cells, cell_f, vert_i, vert_f, p
                 vals[node_pos[v, 3 + i, 3 + i]] += 1.0
         else:
             m = vert_f[v, VF_MASS]
-            # X = (x + O) + X0, as TetherProblem.ijacobian forms it.
+            # X = (x + O) + X0.
             X = ((u[o] + vert_f[v, VF_O]) + o0, (u[o + 1] + vert_f[v, VF_O + 1]) + o1,
                  (u[o + 2] + vert_f[v, VF_O + 2]) + o2)
-            c1 = c2 = 0.0
-            if central:
-                r2 = X[0] * X[0] + X[1] * X[1] + X[2] * X[2]
-                r = np.sqrt(r2)
-                c1 = gmu / (r2 * r)
-                c2 = 3.0 * gmu / (r2 * r2 * r)
+            _, _, _, _, K, S = gravity_at(params, GRAVITY, X[0], X[1], X[2], True)
+            # the Hessian K I - S, S's upper triangle 00 01 02 11 12 22
+            hessian = ((K - S[0], -S[1], -S[2]), (-S[1], K - S[3], -S[4]), (-S[2], -S[4], K - S[5]))
             for i in range(3):
                 vals[node_pos[v, i, i]] += shift
                 vals[node_pos[v, i, 3 + i]] += -1.0
                 for j in range(3):
                     W2 = W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]
-                    hess = -c2 * (X[i] * X[j])
-                    if i == j:
-                        hess = c1 - c2 * (X[i] * X[j])
-                    vals[node_pos[v, 3 + i, j]] += m * (hess + W2)
+                    vals[node_pos[v, 3 + i, j]] += m * (hessian[i][j] + W2)
                     dv = shift + 2.0 * W[i][j] if i == j else 2.0 * W[i][j]
                     vals[node_pos[v, 3 + i, 3 + j]] += m * dv
         vals[node_pos[v, P_DOF, P_DOF]] += 1.0
@@ -343,7 +327,7 @@ def jacobian_csr(cell_rows, cell_cols, node_dofs, mask_r, mask_c, n_global):
 # -- the PETSc side: per-mesh arrays and the two callbacks ----------------------------------------
 class CompiledAssembly:
     """The residual and Jacobian callbacks of a :class:`~tts_petsc.assembly.TetherProblem` on its
-    mesh, through :func:`residual_pass` and :func:`jacobian_pass` (module docstring).
+    mesh (that class holds the per-mesh index maps and reference positions), through :func:`residual_pass` and :func:`jacobian_pass` (module docstring).
 
     Built once per mesh (a remesh builds a new problem); per call, the Python work is getting
     the arrays of the vectors, the prescribed bodies' positions (scenes with a ``fixed`` body)
@@ -372,8 +356,8 @@ class CompiledAssembly:
         self.cells = np.ascontiguousarray(m.cell_vertices, dtype=np.int64).reshape(-1, 2)
         self.cell_f = np.ascontiguousarray(np.column_stack([problem._cell_Oa, problem._cell_dO])).reshape(-1, 6)
         self.params = problem._params
-        self.climbers = ck.climber_table(problem.climbers)
-        self.jumps = ck.jump_table(problem.climbers)
+        self.climbers = climber_table(problem.climbers)
+        self.jumps = jump_table(problem.climbers)
         self.prescribed = np.zeros((len(self.fixed_nodes), 6))
         self._jacobian_layout(problem)
         if not self.serial:

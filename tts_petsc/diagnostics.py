@@ -1,14 +1,17 @@
 """Diagnostics of a whole-tether state: energies, centre of mass, orbital-frame quantities,
-libration angles, climber forces.  Pure numpy on node-ordered (n_nodes, 9) arrays (the gathered
-state on rank 0), so they cost nothing between output times.
+libration angles, climber forces, on node-ordered (n_nodes, 9) arrays (the gathered state on
+rank 0), so they cost nothing between output times.  The element energies, strains and
+tensions are the compiled kernels' (:func:`tts_petsc.physics.kernels.element.element_outputs`),
+the point masses' gravity the field's (the same compiled point functions the run uses).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .layout import LAMBDA_DOF, P_DOF, V_DOFS, W_DOF, X_DOFS, element_arrays, precise_element_coordinates
+from .layout import LAMBDA_DOF, P_DOF, V_DOFS, X_DOFS, element_arrays, precise_element_coordinates
 from .physics import element as el
 from .physics.gravity import model_for
+from .physics.kernels.element import element_outputs, element_params
 from .physics.orbital import libration_angles
 from .physics.vectors import cross
 
@@ -24,19 +27,29 @@ class Diagnostics:
         self.mu_l = scene.tether.linear_density
         self.EA = scene.tether.axial_stiffness
         self.gravity_model = model_for(scene.gravity.model)
+        # the element kernels' parameters, positions relative to the field's origin
+        self._params = element_params(self.mu_l, self.EA, 0.0, scene.gravity.quadrature, field.params)
         self.fixed_main = 0 in prescribed
         self.climber_nodes = nodes.climber_nodes()          # indexed by climber number
 
-    def energies(self, state, local=None):
-        """Kinetic, strain and gravitational energy (J); strain from the element coordinates
-        ``local`` when given (see :func:`tts_petsc.layout.precise_element_coordinates`)."""
+    def element_quantities(self, state, local=None):
+        """Per element (nc,) each: strain, tension (N), strain energy (J) from the element
+        coordinates ``local`` when given (see :func:`tts_petsc.layout.precise_element_coordinates`),
+        else from the state; kinetic and gravitational energy (J) from the state."""
         q, v = element_arrays(state)
+        out = element_outputs(q, v, self._params, True)
+        if local is not None:
+            out[:3] = element_outputs(local, v, self._params, False)[:3]
+        return out
+
+    def energies(self, state, local=None, quantities=None):
+        """Kinetic, strain and gravitational energy (J); strain from the element coordinates
+        ``local`` when given (:meth:`element_quantities`, or its result ``quantities``)."""
+        out = self.element_quantities(state, local) if quantities is None else quantities
         X, V = state[:, X_DOFS], state[:, V_DOFS]
-        kinetic = el.kinetic_energy(self.mu_l, q, v).sum() + 0.5 * (self.mass * (V * V).sum(1)).sum()
-        strain = el.strain_energy(self.EA, q if local is None else local).sum()
-        gravity = el.gravity(self.mu_l, self.field, q, self.scene.gravity.quadrature, hessian=False)[0].sum() \
-            + (self.mass * self.field.potential(X)).sum()
-        return kinetic, strain, gravity
+        kinetic = out[3].sum() + 0.5 * (self.mass * (V * V).sum(1)).sum()
+        gravity = out[4].sum() + (self.mass * self.field.potential(X)).sum()
+        return kinetic, out[2].sum(), gravity
 
     def orbiting_kinetic_energy(self, state, r_cm, v_cm):
         """Kinetic energy relative to the orbiting frame, J: of the velocities
@@ -48,19 +61,17 @@ class Diagnostics:
         gravity there is no orbit: the kinetic energy in the inertial (the ground's) frame, where
         a falling system's motion is seen.  Exact for the elements' linear fields, as
         :meth:`energies`: the subtracted field is linear in x."""
-        X, p, w = state[:, X_DOFS], state[:, P_DOF], state[:, W_DOF]
+        X = state[:, X_DOFS]
         u = state[:, V_DOFS]
         if self.gravity_model.orbiting:
             (rx, ry, rz), (vx, vy, vz) = r_cm, v_cm
             ox, oy, oz = np.array([ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx]) / float(r_cm @ r_cm)
             rotation = np.array([[0.0, oz, -oy], [-oz, 0.0, ox], [oy, -ox, 0.0]])   # rho @ it = Omega x rho
             u = u - v_cm - (X - r_cm) @ rotation
-        # the elements' material velocities at their nodes (physics.element.kinetic_energy), in few
-        # whole-array operations: this runs at every output
-        l = p[1:] - p[:-1]
-        e = (X[1:] - X[:-1]) / l[:, None]
-        ua, ub = u[:-1] - w[:-1, None] * e, u[1:] - w[1:, None] * e
-        tether = self.mu_l / 6.0 * float(l @ (ua * (ua + ub) + ub * ub).sum(1))
+        relative = state.copy()
+        relative[:, V_DOFS] = u
+        q, v = element_arrays(relative)
+        tether = float(element_outputs(q, v, self._params, False)[3].sum())
         return tether + 0.5 * float(self.mass @ (u * u).sum(1))
 
     def angular_momentum(self, state):
@@ -94,9 +105,9 @@ class Diagnostics:
         chain = np.concatenate([[0], np.sort(self.climber_nodes), [len(state) - 1]])
         alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
         local = None if displaced is None else precise_element_coordinates(displaced, reference)
-        q = element_arrays(state)[0] if local is None else local
-        tension = el.tension(self.EA, q)
-        kinetic, strain, gravity = self.energies(state, local)
+        quantities = self.element_quantities(state, local)
+        element_strain, tension = quantities[0], quantities[1]
+        kinetic, strain, gravity = self.energies(state, quantities=quantities)
         #: the last frame's kinetic energy relative to the orbiting frame, J (not an output of the
         #: files: the energy-balance warning's scale, monitors.visible_energy)
         self.kinetic_orbiting = self.orbiting_kinetic_energy(state, r_cm, v_cm)
@@ -114,5 +125,5 @@ class Diagnostics:
             "angular_momentum": self.angular_momentum(state),
             "tether/position_inertial": X, "tether/position_orbital": X_orb,
             "tether/velocity_inertial": state[:, V_DOFS], "tether/material_coordinate": state[:, P_DOF],
-            "tether/element_tension": tension, "tether/element_strain": el.strain(q),
+            "tether/element_tension": tension, "tether/element_strain": element_strain,
         }

@@ -84,31 +84,25 @@ def _reason_name(enum, value):
 
 
 def element_kernels(requested=None):
-    """The element kernels to use: ``-tts_kernels compiled`` (default: the numba pass) or
-    ``numpy`` (the reference).  ``compiled`` falls back to ``numpy`` with a note when numba is
-    not installed or ``NUMBA_DISABLE_JIT`` is set (the numba kernels would run as Python, ~11x
-    slower than numpy's: the provenance must say what ran); it prints numba's cache note
-    (:data:`tts_petsc.physics.compiled.CACHE_NOTE`) once, on rank 0."""
+    """The element kernels: the compiled (numba) ones, the only kind; ``-tts_kernels compiled``
+    is accepted (the provenance records it), anything else is refused.  Under
+    ``NUMBA_DISABLE_JIT`` the same functions run as Python (correct, ~100x slower), with a
+    note; numba's cache note (:data:`tts_petsc.physics.kernels.jit.CACHE_NOTE`) is printed once,
+    on rank 0."""
     from .solver import OptionsError
     name = requested or PETSc.Options().getString("tts_kernels", "compiled")
-    if name not in ("compiled", "numpy"):
-        raise OptionsError(f"-tts_kernels {name}: must be 'compiled' (numba) or 'numpy' (the reference)",
+    if name != "compiled":
+        raise OptionsError(f"-tts_kernels {name}: the only element kernels are 'compiled' (numba); the numpy "
+                           f"version is the tests' oracle (tests/oracle), not a run mode: drop the option",
                            key="tts_kernels")
-    if name == "compiled":
-        try:
-            import numba
-        except ImportError:
-            PETSc.Sys.Print("tts-petsc: note: numba is not installed; using the numpy element kernels "
-                            "(-tts_kernels numpy)")
-            return "numpy"
-        if numba.config.DISABLE_JIT:
-            _note_once("disable_jit", "tts-petsc: note: NUMBA_DISABLE_JIT is set, which would run the compiled "
-                                      "kernels as Python; using the numpy element kernels (-tts_kernels numpy)")
-            return "numpy"
-        from . import compiled_assembly  # noqa: F401  (both kernel modules find their cache now)
-        from .physics import compiled
-        if compiled.CACHE_NOTE:
-            _note_once("cache", compiled.CACHE_NOTE)
+    import numba
+    if numba.config.DISABLE_JIT:
+        _note_once("disable_jit", "tts-petsc: note: NUMBA_DISABLE_JIT is set: the compiled kernels run as Python "
+                                  "(correct, ~100x slower)")
+    from . import compiled_assembly  # noqa: F401  (the kernel modules find their cache now)
+    from .physics.kernels import jit
+    if jit.CACHE_NOTE:
+        _note_once("cache", jit.CACHE_NOTE)
     return name
 
 
@@ -136,6 +130,9 @@ class Simulation:
     run_state : RunState, optional
         Continue from this state (a checkpoint) instead of the scene's initial state.
     """
+
+    #: The DAE's callbacks (the tests' oracle substitutes its own numpy class).
+    problem_class = TetherProblem
 
     def __init__(self, scene, comm=None, options=None, run_state=None):
         self.scene = scene
@@ -212,8 +209,7 @@ class Simulation:
         self.reference = rotating[:, X_DOFS].copy()
         rotating[:, X_DOFS] = 0.0
         self.mesh = TetherMesh(nodes, comm)
-        self.problem = TetherProblem(scene, self.mesh, self.field, mass, prescribed, self.frame, self.reference,
-                                     kernels=self.kernels)
+        self.problem = self.problem_class(scene, self.mesh, self.field, mass, prescribed, self.frame, self.reference)
         self.diagnostics = Diagnostics(scene, nodes, mass, self.field, prescribed)
         self.U = self.mesh.create_global_vector()
         self.mesh.scatter(rotating, self.U)

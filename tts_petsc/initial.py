@@ -23,8 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from .layout import CLIMBER, DOFS_PER_NODE, MAIN, NORMAL, P_DOF, SUB, V_DOFS, W_DOF, X_DOFS, NodeList
-from .physics import element as el
 from .physics.gravity import field_for, model_for
+from .physics.kernels.element import element_params, static_terms_into
 from .physics.profiles import climber_path
 from .scene import SceneError
 
@@ -111,7 +111,7 @@ def _positions(scene, r):
 
 
 #: Elements per call of the element kernels in :func:`_radial_forces`: their (elements, 8, 8)
-#: Hessians and quadrature arrays then take a few tens of MB whatever the element count.
+#: Hessians then take a few MB whatever the element count.
 _ELEMENT_BLOCK = 8192
 
 
@@ -127,16 +127,15 @@ def _radial_forces(scene, nodes, field, mass, r, omega):
     sign = model.line_sign                                         # r grows downward under uniform g
     n = nodes.count
     grad_a, grad_b, H_aa, H_bb, H_ab, H_ba = np.empty((6, n - 1))
+    params = element_params(mu_l, EA, 0.0, scene.gravity.quadrature, field.params)
+    block = min(n - 1, _ELEMENT_BLOCK)
+    g, H, H4 = np.empty((block, 8)), np.empty((block, 8, 8)), np.empty((4, 4))
     for start in range(0, n - 1, _ELEMENT_BLOCK):
         blk = slice(start, start + _ELEMENT_BLOCK)
-        g_el, H_el = el.elastic(EA, q[blk])
-        _, g_g, H_g = el.gravity(mu_l, field, q[blk], scene.gravity.quadrature)
-        grad_a[blk] = g_el[:, a] + g_g[:, a]
-        grad_b[blk] = g_el[:, b] + g_g[:, b]
-        H_aa[blk] = H_el[:, a, a] + H_g[:, a, a]
-        H_bb[blk] = H_el[:, b, b] + H_g[:, b, b]
-        H_ab[blk] = H_el[:, a, b] + H_g[:, a, b]
-        H_ba[blk] = H_el[:, b, a] + H_g[:, b, a]
+        m = len(q[blk])
+        static_terms_into(np.ascontiguousarray(q[blk]), params, g[:m], H[:m], H4)   # elastic + gravity
+        grad_a[blk], grad_b[blk] = g[:m, a], g[:m, b]
+        H_aa[blk], H_bb[blk], H_ab[blk], H_ba[blk] = H[:m, a, a], H[:m, b, b], H[:m, a, b], H[:m, b, a]
     f = np.zeros(n)
     f[:-1] -= grad_a * sign
     f[1:] -= grad_b * sign

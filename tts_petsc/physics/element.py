@@ -1,40 +1,17 @@
-r"""Two-node NPFEM-ALE tether element: kinetic, strain and gravity terms, vectorised over elements.
+r"""The two-node NPFEM-ALE tether element's layout, and the momenta of its material (outputs).
 
 Each element k joins nodes a = k and b = k+1. Its generalised coordinates are
-``q = (X_a, X_b, p_a, p_b)`` (8 values: nodal positions in the Earth-centred inertial frame, m,
-and nodal material coordinates, m) and its generalised velocities ``v = (V_a, V_b, w_a, w_b)``.
-With ``l = p_b - p_a``, ``d = X_b - X_a``, ``e = d / l`` (= X', paper Eq. 18) and the linear
-shape functions N1 = 1 - s, N2 = s (s = (p - p_a)/l, paper Eqs. 2-4), the velocity of the
-material point p is (paper Eq. 6, with dN/dp_k X_a = -N1 X')
+``q = (X_a, X_b, p_a, p_b)`` (8 values: nodal positions, m, and nodal material coordinates, m)
+and its generalised velocities ``v = (V_a, V_b, w_a, w_b)``.  With ``l = p_b - p_a``,
+``d = X_b - X_a``, ``e = d / l`` (= X', paper Eq. 18) and the linear shape functions N1 = 1 - s,
+N2 = s (s = (p - p_a)/l, paper Eqs. 2-4), the velocity of the material point p is (paper Eq. 6)
 
     v(p) = N1 U_a + N2 U_b,   U_a = V_a - w_a e,   U_b = V_b - w_b e.
 
-Kinetic energy:   T = (rho A l / 6) (|U_a|^2 + U_a.U_b + |U_b|^2).  Its Hessian in v is the extended
-8x8 mass matrix of Eq. 14 / App. A (rank 6: U_a = U_b = 0 has a two-dimensional solution).
-
-Strain energy:    E_s = (E A l / 2) max(eps, 0)^2,  eps = (|d|^2 - l^2) / (2 l^2)  (Green strain,
-Eq. 18, element-uniform, zero tension when slack).
-
-Gravity:          V_g = rho A l int_0^1 phi(X_a + s d) ds  (Gauss quadrature, Eq. 16 / App. D).
-
-Equations of motion are Lagrange's equations of the whole tether,
-``d/dt dT/dv - dT/dq + dE_s/dq + dV_g/dq = generalised constraint forces``.  The inertia part
-``d/dt dT/dv - dT/dq = M(q) a + c(q, v)`` is the paper's ``M_e X_e'' + Q_p`` (Eqs. 13, 17, App. B).
-
-Where this differs from the paper (derived here; see README "Model notes"):
-
-* The paper evaluates Eq. 15 and Eq. 17 element by element at a fixed xi-domain (D'Alembert per
-  element).  Material flowing through a moving node then carries strain energy (E A eps^2 / 2 per
-  unit length) and, at a kink, momentum across the node that Eqs. 15/17 do not account for, so the
-  power of the multipliers would not close the energy balance.  Lagrange's equations of the sum of
-  the element energies (used here) include these terms: the p-component of the elastic force is
-  ``dE_s/dl = E A eps (eps/2 - |e|^2)`` instead of ``-E A eps |e|^2``, and the inertia includes the
-  ``rho A w^2 (X'_{k+1} - X'_k)`` reaction at a kinked moving node.  Both vanish as eps -> 0 and for
-  a straight tether, and the energy balance dE/dt = sum_j lambda_j dp_j/dt holds exactly.
-* Appendix A, Eq. A.1: the third row starts with M_13^T, not M_12^T; App. B Eq. B.9 is Q^{2,3}.
-
-All functions take arrays with a leading element axis and are complex-safe (no conj, no abs on
-inputs), so that their derivatives can be taken by complex-step differentiation.
+The element's energies and forces (kinetic, strain, gravity; inertia, elastic, damping) are
+the compiled kernels of :mod:`tts_petsc.physics.kernels`; what is here are the momenta of
+that velocity field, which only the outputs and the remesh check use (no equation of motion
+needs them).
 """
 from __future__ import annotations
 
@@ -48,93 +25,19 @@ from .vectors import cross
 XA, XB, PA, PB = slice(0, 3), slice(3, 6), 6, 7
 
 
-def _dot(x, y):
-    """Row-wise dot product of (..., 3) arrays without complex conjugation."""
-    return (x * y).sum(axis=-1)
-
-
-def split(q):
-    """Split (ne, 8) coordinates into X_a, X_b, p_a, p_b."""
-    return q[:, XA], q[:, XB], q[:, PA], q[:, PB]
-
-
-def inertia(mu_l, q, v, a):
-    """Generalised inertia force ``d/dt dT/dv - dT/dq`` of each element (Lagrange, Eqs. 12-14, 17).
-
-    Parameters
-    ----------
-    mu_l : float
-        Linear density rho A, kg/m.
-    q, v, a : (ne, 8) arrays
-        Coordinates (m), velocities (m/s) and their time derivatives (m/s^2) in local order.
-
-    Returns
-    -------
-    (ne, 8) array, N.
-    """
-    ne = q.shape[0]
-    l = q[:, PB] - q[:, PA]
-    e = (q[:, XB] - q[:, XA]) / l[:, None]
-    V = v[:, 0:6].reshape(ne, 2, 3)                   # nodes a, b stacked
-    w = v[:, 6:8]
-    A = a[:, 0:6].reshape(ne, 2, 3)
-    z = a[:, 6:8]
-    ldot = w[:, 1] - w[:, 0]
-    edot = ((V[:, 1] - V[:, 0]) - ldot[:, None] * e) / l[:, None]
-    U = V - w[:, :, None] * e[:, None, :]
-    U_dot = A - z[:, :, None] * e[:, None, :] - w[:, :, None] * edot[:, None, :]
-    m = (mu_l * l / 6.0)[:, None, None]
-    mdot = (mu_l * ldot / 6.0)[:, None, None]
-    # [[2, 1], [1, 2]] acting on the node axis: U + (U_a + U_b).
-    MU = U + U.sum(axis=1, keepdims=True)
-    P = m * MU                                        # dT/dU_a, dT/dU_b
-    P_dot = mdot * MU + m * (U_dot + U_dot.sum(axis=1, keepdims=True))
-    W = (w[:, :, None] * P).sum(axis=1)               # -dT/de
-    T = 0.5 * (U * P).sum(axis=(1, 2))
-    dT_dl = (T + _dot(W, e)) / l                      # dT/dl at fixed X, v
-    Wl = W / l[:, None]
-    out = np.empty(q.shape, dtype=np.result_type(q, v, a))
-    out[:, XA] = P_dot[:, 0] - Wl
-    out[:, XB] = P_dot[:, 1] + Wl
-    proj = -((edot[:, None, :] * P).sum(axis=-1) + (e[:, None, :] * P_dot).sum(axis=-1))
-    out[:, PA] = proj[:, 0] + dT_dl
-    out[:, PB] = proj[:, 1] - dT_dl
-    return out
-
-
-def mass_matrix(mu_l, q):
-    """Extended element mass matrix ``d(inertia)/da`` (Eq. 14, App. A), shape (ne, 8, 8), kg."""
-    Xa, Xb, pa, pb = split(q)
-    l = pb - pa
-    e = (Xb - Xa) / l[:, None]
-    m = mu_l * l
-    ne = q.shape[0]
-    # Basis: U_a = J_a v, U_b = J_b v with J_a = [I, 0, -e, 0], J_b = [0, I, 0, -e].
-    Ja = np.zeros((ne, 3, 8))
-    Jb = np.zeros((ne, 3, 8))
-    eye = np.eye(3)
-    Ja[:, :, XA] = eye
-    Jb[:, :, XB] = eye
-    Ja[:, :, PA] = -e
-    Jb[:, :, PB] = -e
-    Maa = np.einsum("kia,kib->kab", Ja, Ja)
-    Mbb = np.einsum("kia,kib->kab", Jb, Jb)
-    Mab = np.einsum("kia,kib->kab", Ja, Jb)
-    return (m / 6.0)[:, None, None] * (2.0 * Maa + 2.0 * Mbb + Mab + Mab.transpose(0, 2, 1))
+@functools.lru_cache(maxsize=None)
+def gauss_points(n):
+    """Gauss-Legendre points and weights on [0, 1]."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (x + 1.0), 0.5 * w
 
 
 def _nodal_material_velocities(q, v):
     """Element length l, nodal positions and the material velocities U_a, U_b at the nodes."""
-    Xa, Xb, pa, pb = split(q)
+    Xa, Xb, pa, pb = q[:, XA], q[:, XB], q[:, PA], q[:, PB]
     l = pb - pa
     e = (Xb - Xa) / l[:, None]
     return l, Xa, Xb, v[:, XA] - v[:, PA][:, None] * e, v[:, XB] - v[:, PB][:, None] * e
-
-
-def kinetic_energy(mu_l, q, v):
-    """Kinetic energy of each element, J."""
-    l, Xa, Xb, Ua, Ub = _nodal_material_velocities(q, v)
-    return mu_l * l / 6.0 * (_dot(Ua, Ua) + _dot(Ua, Ub) + _dot(Ub, Ub))
 
 
 def momentum(mu_l, q, v):
@@ -152,161 +55,3 @@ def angular_momentum(mu_l, q, v):
     c = (mu_l * l / 6.0)[:, None]
     # 2 Xa x Ua + Xa x Ub + Xb x Ua + 2 Xb x Ub, in two products
     return c * (cross(Xa, 2 * Ua + Ub) + cross(Xb, Ua + 2 * Ub))
-
-
-def strain(q):
-    """Green strain of each element (Eq. 18), computed from the difference vector (no cancellation
-    of orbit-sized coordinates)."""
-    Xa, Xb, pa, pb = split(q)
-    d = Xb - Xa
-    l = pb - pa
-    return (_dot(d, d) - l * l) / (2.0 * l * l)
-
-
-def tension(EA, q):
-    """Axial force of each element, N: E A eps |X'| for eps > 0 (Green strain, 2nd Piola-Kirchhoff
-    stress times the stretch), 0 when slack."""
-    eps = strain(q)
-    return EA * np.maximum(eps, 0.0) * np.sqrt(1.0 + 2.0 * eps)
-
-
-def strain_energy(EA, q):
-    """Strain energy of each element, J: E A l max(eps, 0)^2 / 2."""
-    eps = np.maximum(strain(q), 0.0)
-    l = q[:, PB] - q[:, PA]
-    return 0.5 * EA * l * eps * eps
-
-
-def elastic(EA, q, hessian=True):
-    """Gradient ``dE_s/dq`` (ne, 8) and Hessian (ne, 8, 8; None unless ``hessian``) of the strain
-    energy (Eqs. 15, 18, App. C with the transported-energy correction of the module docstring),
-    N and N/m."""
-    Xa, Xb, pa, pb = split(q)
-    d = Xb - Xa
-    l = pb - pa
-    dd = _dot(d, d)
-    eps = (dd - l * l) / (2.0 * l * l)
-    taut = eps > 0.0
-    ep = np.where(taut, eps, 0.0)
-    chi = taut.astype(float)
-    l2 = l * l
-    # Gradient in (d, l):  dE/dd = E A eps d / l,  dE/dl = E A eps^2 / 2 + E A l eps deps/dl.
-    deps_dl = -dd / (l2 * l)
-    g_d = (EA * ep / l)[:, None] * d
-    g_l = 0.5 * EA * ep * ep + EA * l * ep * deps_dl
-    ne = q.shape[0]
-    grad = np.empty((ne, 8))
-    grad[:, XA] = -g_d
-    grad[:, XB] = g_d
-    grad[:, PA] = -g_l
-    grad[:, PB] = g_l
-    if not hessian:
-        return grad, None
-    # Hessian in (d, l).
-    H_dd = (EA * chi / (l2 * l))[:, None, None] * (d[:, :, None] * d[:, None, :]) \
-        + (EA * ep / l)[:, None, None] * np.eye(3)
-    H_dl = (-EA * (chi * dd / (l2 * l2) + ep / l2))[:, None] * d
-    H_ll = EA * (ep * dd / (l2 * l) + chi * dd * dd / (l2 * l2 * l))
-    H = np.zeros((ne, 4, 4))
-    H[:, 0:3, 0:3] = H_dd
-    H[:, 0:3, 3] = H_dl
-    H[:, 3, 0:3] = H_dl
-    H[:, 3, 3] = H_ll
-    hess = _B_DL.T @ H @ _B_DL
-    return grad, hess
-
-
-#: Maps element coordinates q to (d, l): d = X_b - X_a, l = p_b - p_a.
-_B_DL = np.zeros((4, 8))
-_B_DL[0:3, 0:3] = -np.eye(3)
-_B_DL[0:3, 3:6] = np.eye(3)
-_B_DL[3, 6] = -1.0
-_B_DL[3, 7] = 1.0
-
-
-def damping_force(EA, eta, q, v):
-    """Kelvin-Voigt damping ``dD/dv`` (ne, 8), N, from the Rayleigh function
-    D = eta E A l epsdot^2 / 2, epsdot = e . edot the material strain rate.  Complex-safe."""
-    Xa, Xb, pa, pb = split(q)
-    l = pb - pa
-    e = (Xb - Xa) / l[:, None]
-    ldot = v[:, PB] - v[:, PA]
-    edot = ((v[:, XB] - v[:, XA]) - ldot[:, None] * e) / l[:, None]
-    epsdot = _dot(e, edot)
-    f_d = (eta * EA * epsdot)[:, None] * e               # dD/d(ddot)
-    f_l = -eta * EA * epsdot * _dot(e, e)                # dD/d(ldot)
-    out = np.empty(q.shape, dtype=np.result_type(q, v))
-    out[:, XA] = -f_d
-    out[:, XB] = f_d
-    out[:, PA] = -f_l
-    out[:, PB] = f_l
-    return out
-
-
-@functools.lru_cache(maxsize=None)
-def gauss_points(n):
-    """Gauss-Legendre points and weights on [0, 1]."""
-    x, w = np.polynomial.legendre.leggauss(n)
-    return 0.5 * (x + 1.0), 0.5 * w
-
-
-def gravity(mu_l, field, q, quadrature, origin=None, hessian=True):
-    """Gravity potential V_g (ne,), gradient dV_g/dq (ne, 8) and Hessian (ne, 8, 8; None unless
-    ``hessian``) of each element (Eq. 16, App. D), by Gauss quadrature along the element.
-
-    ``field`` provides ``potential(X)``, ``gradient(X)`` (= -acceleration) and ``hessian(X)``;
-    positions in q are relative to ``origin`` (default 0).
-    V_g / l does not depend on p, so all p-p second derivatives vanish.
-    """
-    s, wq = gauss_points(quadrature)
-    Xa, Xb, pa, pb = split(q)
-    l = pb - pa
-    d = Xb - Xa
-    Xg = Xa[:, None, :] + s[None, :, None] * d[:, None, :]        # (ne, nq, 3)
-    if origin is not None:
-        Xg = Xg + origin
-    phi = field.potential(Xg)                                      # (ne, nq)
-    gphi = field.gradient(Xg)                                      # (ne, nq, 3)
-    c = mu_l * l
-    V = c * (phi @ wq)
-    wa_ = wq * (1.0 - s)
-    wb_ = wq * s
-    gA = np.einsum("q,kqi->ki", wa_, gphi)          # per unit mass-length, times c below
-    gB = np.einsum("q,kqi->ki", wb_, gphi)
-    ne = q.shape[0]
-    grad = np.empty((ne, 8))
-    grad[:, XA] = c[:, None] * gA
-    grad[:, XB] = c[:, None] * gB
-    grad[:, PA] = -V / l
-    grad[:, PB] = V / l
-    if not hessian:
-        return V, grad, None
-    Hphi = field.hessian(Xg)                                       # (ne, nq, 3, 3)
-    hess = np.zeros((ne, 8, 8))
-    hess[:, XA, XA] = c[:, None, None] * np.einsum("q,kqij->kij", wa_ * (1.0 - s), Hphi)
-    hess[:, XB, XB] = c[:, None, None] * np.einsum("q,kqij->kij", wb_ * s, Hphi)
-    hab = c[:, None, None] * np.einsum("q,kqij->kij", wa_ * s, Hphi)
-    hess[:, XA, XB] = hab
-    hess[:, XB, XA] = hab.transpose(0, 2, 1)
-    # d/dp_b (grad_X) = grad_X / l, d/dp_a = -grad_X / l (V_g/l is p-independent).
-    for col, sign in ((PA, -1.0), (PB, 1.0)):
-        hess[:, XA, col] = sign * mu_l * gA
-        hess[:, XB, col] = sign * mu_l * gB
-        hess[:, col, XA] = sign * mu_l * gA
-        hess[:, col, XB] = sign * mu_l * gB
-    return V, grad, hess
-
-
-def complex_step_jacobian(func, x, *row_args, h=1e-30):
-    """Jacobian of a row-wise function ``func(x, *row_args) -> (ne, m)`` w.r.t. the columns of
-    x (ne, n) by complex-step differentiation: exact to round-off (no subtractive cancellation).
-
-    All n perturbations are evaluated in one batched call of ``func`` on (n * ne) rows; the
-    ``row_args`` (arrays with ne rows) are repeated to match.  Returns (ne, m, n).
-    """
-    ne, n = x.shape
-    xc = np.broadcast_to(x, (n, ne, n)).astype(complex)
-    xc[np.arange(n), :, np.arange(n)] += 1j * h
-    args = [np.tile(arg, (n,) + (1,) * (arg.ndim - 1)) for arg in row_args]
-    f = func(xc.reshape(n * ne, n), *args).imag.reshape(n, ne, -1) / h
-    return f.transpose(1, 2, 0)

@@ -1,63 +1,54 @@
-"""Gravity fields: potential phi (J/kg), its gradient (= minus the acceleration, m/s^2) and Hessian
-(1/s^2), evaluated on arrays of points with a trailing axis of 3.
+"""Gravity models: one class each, in the registry :data:`MODELS` (a scene's ``gravity.model``).
 
-* ``CentralField``: phi = -mu / |X| + mu / R (paper Sec. II.A, central gravity of the Earth), with
+A model knows its name, its integer ``code`` (the branch of the one compiled dispatch,
+:func:`tts_petsc.physics.kernels.gravity.gravity_at`, where its potential, gradient and Hessian
+at a point are written), how it packs its parameters for the compiled passes (:meth:`pack`), and
+what follows from it for the rest of the code (the reference frame, the output axes, the
+initial geometry).
+
+* ``central``: phi = -mu / |X| + mu / R (paper Sec. II.A, central gravity of the Earth), with
   the constant chosen zero on the orbit radius R: it changes no force on a normal or moving node,
   but keeps the p-components of element forces (rho A phi, Eq. D.2-D.3) at tens of newtons
   instead of 1e5 N, which would set the Newton residual's round-off floor.
-* ``UniformField``: phi = g z, a uniform field of strength g along -z (ground-like tests).
+* ``uniform``: phi = g z, a uniform field of strength g along -z (ground-like tests).
 
-A scene's ``gravity.model`` names a *model* in :data:`MODELS`: the field, and what follows from
-it for the rest of the code (the reference frame, the output axes, the initial geometry).
+A new model is one class here (registered with :func:`register`) plus its point function's
+branch in the compiled dispatch; a code the dispatch does not know is refused there.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
 from .orbital import orbital_axes
 
-_EYE = np.eye(3)
+#: Parameter slots a model may pack (:meth:`GravityModel.pack`).
+PARAMETER_SLOTS = 4
 
 
-@dataclass(frozen=True)
-class CentralField:
-    mu: float  #: gravitational parameter, m^3/s^2
-    radius: float = np.inf  #: radius where the potential is zero, m
+class GravityModel:
+    """Base of the models: what every model provides (see the module docstring)."""
+    name = None
+    code = None
+    orbiting = False          #: the reference rotates at the orbital rate
+    line_axis, line_sign = 2, -1.0    #: initial node i at X[line_axis] = line_sign * r_i
 
-    def potential(self, X):
-        return -self.mu / np.sqrt((X * X).sum(axis=-1)) + self.mu / self.radius
+    def pack(self, gravity, orbit):
+        """The model's parameters (at most :data:`PARAMETER_SLOTS` floats) for its compiled
+        point function, from the scene's ``[gravity]`` and ``[orbit]`` sections."""
+        raise NotImplementedError
 
-    def gradient(self, X):
-        r2 = (X * X).sum(axis=-1)
-        return (self.mu / (r2 * np.sqrt(r2)))[..., None] * X
+    def field(self, gravity, orbit):
+        """The scene's field, evaluated on point arrays by the compiled dispatch."""
+        return Field(self, self.pack(gravity, orbit))
 
-    def hessian(self, X):
-        r2 = (X * X).sum(axis=-1)
-        r = np.sqrt(r2)
-        c1 = self.mu / (r2 * r)
-        c2 = 3.0 * self.mu / (r2 * r2 * r)
-        return c1[..., None, None] * _EYE - c2[..., None, None] * (X[..., :, None] * X[..., None, :])
+    def frame_origin(self, orbit):
+        raise NotImplementedError
 
-
-@dataclass(frozen=True)
-class UniformField:
-    g: float  #: field strength along -z, m/s^2
-
-    def potential(self, X):
-        return self.g * X[..., 2]
-
-    def gradient(self, X):
-        out = np.zeros(np.shape(X))
-        out[..., 2] = self.g
-        return out
-
-    def hessian(self, X):
-        return np.zeros(np.shape(X) + (3,))
+    def output_axes(self, r_cm, v_cm):
+        raise NotImplementedError
 
 
-class CentralGravity:
+class CentralGravity(GravityModel):
     """Model ``central``: the system orbits the Earth in its inverse-square field.
 
     The frame of the state rotates with the orbit about the inertial z axis, its origin on the
@@ -65,11 +56,13 @@ class CentralGravity:
     initial tether lies along the local vertical, the inertial +x axis (``line_axis``), with the
     main satellite on top at the largest radius."""
     name = "central"
-    orbiting = True           #: the reference rotates at the orbital rate
-    line_axis, line_sign = 0, 1.0    #: initial node i at X[line_axis] = line_sign * r_i (radius)
+    code = 0
+    orbiting = True
+    line_axis, line_sign = 0, 1.0
 
-    def field(self, gravity, orbit):
-        return CentralField(orbit.mu, orbit.radius)
+    def pack(self, gravity, orbit):
+        """(mu m^3/s^2, radius of zero potential m)."""
+        return (orbit.mu, orbit.radius)
 
     def frame_origin(self, orbit):
         return np.array([orbit.radius, 0.0, 0.0])
@@ -79,18 +72,18 @@ class CentralGravity:
         return orbital_axes(r_cm, v_cm)
 
 
-class UniformGravity:
+class UniformGravity(GravityModel):
     """Model ``uniform``: a uniform field g along -z (ground-like tests), no orbit.
 
     The frame is inertial (no rotation) with its origin at the main satellite's start; outputs
     use the axes X_o = x, Y_o = -y, Z_o = -z (Z_o along g, "down", as Z_o points to the Earth in
     orbit); the initial tether hangs from the origin along -z, node i at depth r_i."""
     name = "uniform"
-    orbiting = False
-    line_axis, line_sign = 2, -1.0
+    code = 1
 
-    def field(self, gravity, orbit):
-        return UniformField(gravity.g)
+    def pack(self, gravity, orbit):
+        """(g m/s^2,)."""
+        return (gravity.g,)
 
     def frame_origin(self, orbit):
         return np.zeros(3)
@@ -100,7 +93,20 @@ class UniformGravity:
 
 
 #: The gravity models a scene may name (``gravity.model``); the scene loader accepts these only.
-MODELS = {model.name: model() for model in (CentralGravity, UniformGravity)}
+MODELS = {}
+
+
+def register(model_class):
+    """Add a model class to :data:`MODELS` (its name and code must be new); returns the class."""
+    model = model_class()
+    if model.name in MODELS or any(m.code == model.code for m in MODELS.values()):
+        raise ValueError(f"gravity model {model.name!r} (code {model.code}): name or code already registered")
+    MODELS[model.name] = model
+    return model_class
+
+
+for _model in (CentralGravity, UniformGravity):
+    register(_model)
 
 
 def model_for(name):
@@ -109,6 +115,39 @@ def model_for(name):
         return MODELS[name]
     except KeyError:
         raise ValueError(f"gravity.model = {name!r}: unknown; models: {', '.join(MODELS)}") from None
+
+
+def packed(model, values):
+    """(code, p_1 .. p_SLOTS) float64 array of a model's packed parameters."""
+    values = tuple(float(v) for v in values)
+    if len(values) > PARAMETER_SLOTS:
+        raise ValueError(f"gravity model {model.name!r} packs {len(values)} parameters; at most {PARAMETER_SLOTS}")
+    return np.array((float(model.code),) + values + (0.0,) * (PARAMETER_SLOTS - len(values)))
+
+
+class Field:
+    """A model's field with its parameters, on arrays of points (..., 3) relative to the Earth's
+    centre (or the field's origin): potential phi (J/kg), gradient (= minus the acceleration,
+    m/s^2) and Hessian (1/s^2), all from the compiled point function of the model."""
+
+    def __init__(self, model, values):
+        self.model = model
+        self.params = packed(model, values)          #: (code, parameters): the dispatch's input
+
+    def _at(self, X, order):
+        from .kernels.gravity import gravity_points
+        X = np.asarray(X, dtype=float)
+        phi, grad, hess = gravity_points(self.params, np.ascontiguousarray(X.reshape(-1, 3)), order)
+        return phi.reshape(X.shape[:-1]), grad.reshape(X.shape), hess.reshape(X.shape + (3,))
+
+    def potential(self, X):
+        return self._at(X, 0)[0]
+
+    def gradient(self, X):
+        return self._at(X, 1)[1]
+
+    def hessian(self, X):
+        return self._at(X, 2)[2]
 
 
 def field_for(gravity, orbit):

@@ -1,10 +1,17 @@
-r"""Prescribed climber paths p_j(t) along the tether (paper Eqs. 20, 26).
+r"""Climber profiles: the prescribed paths p_j(t) along the tether (paper Eqs. 20, 26), one class
+each in the registry :data:`PROFILES` (a climber's ``profile``).
 
-``constant``: p = p0 + sign V clip(t - t_d, 0, D/V); speed V from the start (t = t_d, included)
-to the arrival (t_d + D/V, included), then at rest at the end of its path.  The two speed jumps
-enter the acceleration as impulses spread over the step that holds them (:func:`velocity_jumps`,
-:func:`impulse_acceleration`); the comparisons with t are made against the jump times themselves,
-so that the path's rate and the step a jump is assigned to never disagree by round-off.
+A profile knows its name, its integer ``code`` (the branch of the one compiled dispatch,
+:func:`tts_petsc.physics.kernels.climbers.travelled`, where its distance travelled s(t), rate
+and acceleration are written), how it packs a climber's parameters for the compiled passes
+(:meth:`Profile.pack`), and what the set-up and the steppers need from it: its speed jumps
+(:meth:`Profile.velocity_jumps`), breakpoints and arrival time.  p = p0 + sign s.
+
+``constant``: s = V clip(t - t_d, 0, D/V); speed V from the start (t = t_d, included) to the
+arrival (t_d + D/V, included), then at rest at the end of its path.  The two speed jumps enter
+the acceleration as impulses spread over the step that holds them (:func:`jump_in_step`); the
+comparisons with t are made against the jump times themselves, so that the path's rate and the
+step a jump is assigned to never disagree by round-off.
 
 ``start-stop`` (Eq. 26, corrected): with t' = t - t_d, t_a = tau L_eq/V, t_b = L_eq/V,
 t_c = (1 + tau) L_eq/V, distance travelled
@@ -15,94 +22,172 @@ t_c = (1 + tau) L_eq/V, distance travelled
 
 The paper's Eq. 26 is consistent only with alpha = tau and beta = 2/tau (position and speed are then
 continuous at t_a and t_b, the speed is V (1 - cos(pi t'/t_a))/2 while accelerating, and
-s(t_c) = L_eq).  p = p0 + sign s.
+s(t_c) = L_eq).  It is smooth in speed: no jumps.
+
+A new profile is one class here (registered with :func:`register`) plus its branch in the
+compiled dispatch; a code the dispatch does not know is refused there.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
+
+#: Parameter slots a profile may pack (:meth:`Profile.pack`).
+PARAMETER_SLOTS = 3
+
+
+class Profile:
+    """Base of the profiles: what every profile provides (see the module docstring)."""
+    name = None
+    code = None
+
+    def pack(self, climber):
+        """The profile's parameters (at most :data:`PARAMETER_SLOTS` floats)."""
+        raise NotImplementedError
+
+    def velocity_jumps(self, climber):
+        """Discontinuities of dp/dt: list of (time s, jump m/s, side), ``side`` "right" when the
+        path takes the new speed at the jump time (a delayed start) and "left" when it keeps the
+        old one there (the arrival)."""
+        return []
+
+    def breakpoints(self, climber):
+        """Times (s) where the path changes formula."""
+        raise NotImplementedError
+
+    def arrival_time(self, climber):
+        """Time (s) at which the climber reaches the end of its path."""
+        raise NotImplementedError
+
+
+class ConstantSpeed(Profile):
+    """``constant``: speed V from t_d for D/V (parameters V m/s, D m)."""
+    name = "constant"
+    code = 0
+
+    def pack(self, climber):
+        return (climber.speed, climber.distance)
+
+    def velocity_jumps(self, climber):
+        v = climber.sign * climber.speed
+        jumps = [(self.arrival_time(climber), -v, "left")]
+        if climber.delay > 0.0:
+            jumps.insert(0, (climber.delay, v, "right"))
+        return jumps
+
+    def breakpoints(self, climber):
+        return [climber.delay, climber.delay + climber.distance / climber.speed]
+
+    def arrival_time(self, climber):
+        return climber.delay + climber.distance / climber.speed
+
+
+class StartStop(Profile):
+    """``start-stop`` (Eq. 26): accelerate over tau L/V, cruise at V, brake over tau L/V
+    (parameters V m/s, L_eq m, tau)."""
+    name = "start-stop"
+    code = 1
+
+    def pack(self, climber):
+        return (climber.speed, climber.distance, climber.tau)
+
+    def breakpoints(self, climber):
+        t_move = climber.distance / climber.speed
+        t_a = climber.tau * t_move
+        return [climber.delay + t for t in (0.0, t_a, t_move, t_move + t_a)]
+
+    def arrival_time(self, climber):
+        return climber.delay + climber.distance / climber.speed * (1.0 + climber.tau)
+
+
+#: The profiles a climber may name (``profile``).
+PROFILES = {}
+
+
+def register(profile_class):
+    """Add a profile class to :data:`PROFILES` (its name and code must be new); returns the class."""
+    profile = profile_class()
+    if profile.name in PROFILES or any(p.code == profile.code for p in PROFILES.values()):
+        raise ValueError(f"climber profile {profile.name!r} (code {profile.code}): name or code already registered")
+    PROFILES[profile.name] = profile
+    return profile_class
+
+
+for _profile in (ConstantSpeed, StartStop):
+    register(_profile)
+
+
+def profile_of(climber):
+    """The registered profile a climber names; an unknown name is an error, never a default."""
+    try:
+        return PROFILES[climber.profile]
+    except KeyError:
+        raise ValueError(f"profile = {climber.profile!r}: unknown; profiles: {', '.join(PROFILES)}") from None
+
+
+#: Columns of a climber's row (:func:`climber_row`): the profile's code, start p0 (m), sign of
+#: travel in p, delay t_d (s), then the profile's parameters.
+CL_CODE, CL_START, CL_SIGN, CL_DELAY, CL_PARAMS = range(5)
+ROW = CL_PARAMS + PARAMETER_SLOTS
+
+
+@functools.lru_cache(maxsize=1024)
+def climber_row(climber):
+    """(ROW,) float64 row of a climber for the compiled path (read-only, kept per climber)."""
+    profile = profile_of(climber)
+    values = tuple(float(v) for v in profile.pack(climber))
+    if len(values) > PARAMETER_SLOTS:
+        raise ValueError(f"climber profile {profile.name!r} packs {len(values)} parameters; at most {PARAMETER_SLOTS}")
+    row = np.array([float(profile.code), climber.start, climber.sign, climber.delay] + list(values)
+                   + [0.0] * (PARAMETER_SLOTS - len(values)))
+    row.flags.writeable = False
+    return row
+
+
+def climber_table(climbers):
+    """(n_climbers, ROW) float64 table of the scene's climbers for the compiled passes."""
+    return np.array([climber_row(c) for c in climbers], dtype=float).reshape(len(climbers), ROW)
+
+
+#: Columns of :func:`jump_table`: time (s), jump of dp/dt (m/s), side (1: "right", 0: "left"),
+#: climber index.
+JUMP_TIME, JUMP_DV, JUMP_SIDE, JUMP_CLIMBER = range(4)
+
+
+def jump_table(climbers):
+    """(n_jumps, 4) float64 table of every climber's speed jumps for the compiled passes."""
+    rows = [[tj, dv, 1.0 if side == "right" else 0.0, j]
+            for j, c in enumerate(climbers) for tj, dv, side in velocity_jumps(c)]
+    return np.array(rows, dtype=float).reshape(len(rows), 4)
 
 
 def climber_path(climber, t):
-    """Material coordinate (m), its rate (m/s) and acceleration (m/s^2) at time t (s)."""
-    V, L, sign = climber.speed, climber.distance, climber.sign
-    tp = t - climber.delay
-    if climber.profile == "constant":
-        if t < climber.delay:
-            s, sd = 0.0, 0.0
-        elif t > arrival_time(climber):
-            s, sd = L, 0.0
-        else:
-            s, sd = min(V * tp, L), V
-        sdd = 0.0
-    else:
-        tau = climber.tau
-        ta, tb, tc = tau * L / V, L / V, (1.0 + tau) * L / V
-        k = np.pi / ta
-        if tp <= 0.0:
-            s, sd, sdd = 0.0, 0.0, 0.0
-        elif tp <= ta:
-            s = 0.5 * V * tp - tau * L / (2 * np.pi) * np.sin(k * tp)
-            sd = 0.5 * V * (1.0 - np.cos(k * tp))
-            sdd = 0.5 * V * k * np.sin(k * tp)
-        elif tp <= tb:
-            s, sd, sdd = V * tp - 0.5 * tau * L, V, 0.0
-        elif tp <= tc:
-            u = tp - tb
-            s = 0.5 * V * tp + 0.5 * (1.0 - tau) * L + tau * L / (2 * np.pi) * np.sin(k * u)
-            sd = 0.5 * V * (1.0 + np.cos(k * u))
-            sdd = -0.5 * V * k * np.sin(k * u)
-        else:
-            s, sd, sdd = L, 0.0, 0.0
-    return climber.start + sign * s, sign * sd, sign * sdd
+    """Material coordinate (m), its rate (m/s) and acceleration (m/s^2) at time t (s), from the
+    compiled path (numba is imported at the first call: the scene loader starts without it)."""
+    from .kernels.climbers import path_at
+    p, pd, pdd = path_at(climber_row(climber), float(t))
+    return float(p), float(pd), float(pdd)
 
 
 def velocity_jumps(climber):
-    """Discontinuities of dp/dt: list of (time s, jump m/s, side).  ``side`` is "right" when the
-    path takes the new speed at the jump time (a delayed start) and "left" when it keeps the old
-    one there (the arrival).  Only the constant profile has them; Eq. 26 is smooth in speed."""
-    if climber.profile != "constant":
-        return []
-    v = climber.sign * climber.speed
-    jumps = [(arrival_time(climber), -v, "left")]
-    if climber.delay > 0.0:
-        jumps.insert(0, (climber.delay, v, "right"))
-    return jumps
-
-
-def jump_in_step(tj, side, t0, t1):
-    """Does the jump at tj (``side`` as in :func:`velocity_jumps`) fall in the step from t0 to t1
-    (s)?  The steps partition the time line exactly when t0 is the previous step's t1 (as the
-    integrator's own times are): a delayed start at a step's end belongs to that step, an arrival
-    at a step's start to the step after it (the path keeps its old speed at the arrival time)."""
-    return (t0 < tj <= t1) if side == "right" else (t0 <= tj < t1)
-
-
-def impulse_acceleration(jumps, t0, h):
-    """Acceleration (m/s^2) that spreads the velocity jumps inside the step from t0 of length h
-    (s) over that step (what backward Euler does with a jump; first order at that step).  Every
-    stage of the step (BDF2's half step at a restart, a theta method's midpoint) sees the same
-    impulse: the momentum it gives is the jump's whatever stages the integrator takes."""
-    a = 0.0
-    t1 = t0 + h
-    for tj, dv, side in jumps:
-        if jump_in_step(tj, side, t0, t1):
-            a += dv / h
-    return a
+    """The climber's speed jumps (:meth:`Profile.velocity_jumps`)."""
+    return profile_of(climber).velocity_jumps(climber)
 
 
 def breakpoints(climber):
-    """Times (s) where the path changes formula: start, (end of acceleration, start of braking,)
-    arrival."""
-    t_move = climber.distance / climber.speed
-    if climber.profile == "constant":
-        return [climber.delay, climber.delay + t_move]
-    t_a = climber.tau * t_move
-    return [climber.delay + t for t in (0.0, t_a, t_move, t_move + t_a)]
+    """Times (s) where the climber's path changes formula (:meth:`Profile.breakpoints`)."""
+    return profile_of(climber).breakpoints(climber)
 
 
 def arrival_time(climber):
-    """Time (s) at which the climber reaches the end of its path."""
-    T = climber.distance / climber.speed
-    if climber.profile == "start-stop":
-        T *= 1.0 + climber.tau
-    return climber.delay + T
+    """Time (s) at which the climber reaches the end of its path (:meth:`Profile.arrival_time`)."""
+    return profile_of(climber).arrival_time(climber)
+
+
+def jump_in_step(tj, side, t0, t1):
+    """Does the jump at tj (``side`` as in :meth:`Profile.velocity_jumps`) fall in the step from
+    t0 to t1 (s)?  The compiled test (:func:`tts_petsc.physics.kernels.climbers.jump_inside`),
+    run as Python."""
+    from .kernels.climbers import jump_inside
+    return getattr(jump_inside, "py_func", jump_inside)(tj, side == "right", t0, t1)

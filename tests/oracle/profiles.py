@@ -1,0 +1,85 @@
+r"""The oracle's climber paths p_j(t) (paper Eqs. 20, 26), in numpy, one function per profile in
+:data:`PATHS` (an unknown profile is an error); the package's definition is
+tts_petsc/physics/kernels/climbers.py.  The speed jumps are the package's profile classes'
+(``tts_petsc.physics.profiles.velocity_jumps``): Python quantities, not compiled ones.
+
+``constant``: p = p0 + sign V clip(t - t_d, 0, D/V); speed V from the start (t = t_d, included)
+to the arrival (t_d + D/V, included), then at rest at the end of its path.  The two speed jumps
+enter the acceleration as impulses spread over the step that holds them (:func:`velocity_jumps`,
+:func:`impulse_acceleration`); the comparisons with t are made against the jump times themselves,
+so that the path's rate and the step a jump is assigned to never disagree by round-off.
+
+``start-stop`` (Eq. 26, corrected): with t' = t - t_d, t_a = tau L_eq/V, t_b = L_eq/V,
+t_c = (1 + tau) L_eq/V, distance travelled
+
+    s(t') = V t'/2 - (tau L_eq / 2 pi) sin(pi t'/t_a)               0 <= t' <= t_a
+          = V t' - tau L_eq / 2                                      t_a <= t' <= t_b
+          = V t'/2 + (1 - tau) L_eq / 2 + (tau L_eq / 2 pi) sin(pi (t' - t_b)/t_a)   t_b <= t' <= t_c
+
+The paper's Eq. 26 is consistent only with alpha = tau and beta = 2/tau (position and speed are then
+continuous at t_a and t_b, the speed is V (1 - cos(pi t'/t_a))/2 while accelerating, and
+s(t_c) = L_eq).  p = p0 + sign s.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _constant(climber, t):
+    V, L = climber.speed, climber.distance
+    tp = t - climber.delay
+    if t < climber.delay:
+        return 0.0, 0.0, 0.0
+    if t > climber.delay + L / V:
+        return L, 0.0, 0.0
+    return min(V * tp, L), V, 0.0
+
+
+def _start_stop(climber, t):
+    V, L, tau = climber.speed, climber.distance, climber.tau
+    tp = t - climber.delay
+    ta, tb, tc = tau * L / V, L / V, (1.0 + tau) * L / V
+    k = np.pi / ta
+    if tp <= 0.0:
+        return 0.0, 0.0, 0.0
+    if tp <= ta:
+        return (0.5 * V * tp - tau * L / (2 * np.pi) * np.sin(k * tp), 0.5 * V * (1.0 - np.cos(k * tp)),
+                0.5 * V * k * np.sin(k * tp))
+    if tp <= tb:
+        return V * tp - 0.5 * tau * L, V, 0.0
+    if tp <= tc:
+        u = tp - tb
+        return (0.5 * V * tp + 0.5 * (1.0 - tau) * L + tau * L / (2 * np.pi) * np.sin(k * u),
+                0.5 * V * (1.0 + np.cos(k * u)), -0.5 * V * k * np.sin(k * u))
+    return L, 0.0, 0.0
+
+
+#: Distance travelled s(t), ds/dt, d^2s/dt^2 of each profile, by name.
+PATHS = {"constant": _constant, "start-stop": _start_stop}
+
+
+def climber_path(climber, t):
+    """Material coordinate (m), its rate (m/s) and acceleration (m/s^2) at time t (s)."""
+    try:
+        path = PATHS[climber.profile]
+    except KeyError:
+        raise ValueError(f"oracle: no numpy path for profile {climber.profile!r}") from None
+    s, sd, sdd = path(climber, t)
+    return climber.start + climber.sign * s, climber.sign * sd, climber.sign * sdd
+
+
+def jump_in_step(tj, side, t0, t1):
+    """Does the jump at tj fall in the step from t0 to t1 (s)?  (A delayed start, side "right",
+    at a step's end belongs to that step; an arrival at a step's start to the step after it.)"""
+    return (t0 < tj <= t1) if side == "right" else (t0 <= tj < t1)
+
+
+def impulse_acceleration(jumps, t0, h):
+    """Acceleration (m/s^2) that spreads the velocity jumps inside the step from t0 of length h
+    (s) over that step."""
+    a = 0.0
+    t1 = t0 + h
+    for tj, dv, side in jumps:
+        if jump_in_step(tj, side, t0, t1):
+            a += dv / h
+    return a
