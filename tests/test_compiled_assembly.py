@@ -1,6 +1,6 @@
-"""The compiled assembly (tts_petsc/compiled_assembly.py) against the numpy reference callbacks of
-TetherProblem: the whole residual and the whole assembled Jacobian on random states, to 1e-12
-relative, on 1 and 2 ranks; and the compiled climber paths against physics/profiles.py.
+"""The compiled assembly (tts_petsc/compiled_assembly.py) against the numpy oracle's callbacks
+(tests/oracle/problem.py): the whole residual and the whole assembled Jacobian on random states,
+to 1e-12 relative, on 1 and 2 ranks; and the compiled climber paths against oracle/profiles.py.
 
 States: the scene's initial state with random displacements, velocities, material rates and
 multipliers, one element made slack, random dU/dt; scenes with damping, a prescribed body, central
@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 from test_mpi import run
-from tts_petsc.physics import compiled, profiles
+from oracle import profiles as oracle_profiles
+from tts_petsc.physics import profiles
+from tts_petsc.physics.kernels import climbers as compiled
 from tts_petsc.scene import Climber
 
 TOL = 1e-12
@@ -29,6 +31,7 @@ from petsc4py import PETSc
 from mpi4py import MPI
 sys.path.insert(0, "tests")
 from scenes import make_scene
+from oracle.problem import OracleSimulation
 from tts_petsc.driver import Simulation
 from tts_petsc.layout import P_DOF, W_DOF, X_DOFS
 
@@ -90,7 +93,7 @@ def row_error(A, B):
 
 out = {}
 for name, (changes, t, h) in CASES.items():
-    sims = {k: Simulation(make_scene(**changes), options={"tts_kernels": k}) for k in ("numpy", "compiled")}
+    sims = {"numpy": OracleSimulation(make_scene(**changes)), "compiled": Simulation(make_scene(**changes))}
     ref, fast = sims["numpy"], sims["compiled"]
     mesh = fast.mesh
     assert np.array_equal(ref.mesh.owned_nodes, mesh.owned_nodes)
@@ -135,7 +138,7 @@ for name, (changes, t, h) in CASES.items():
     problem = ref.problem
     ul, udl = problem._local_arrays(U, Ud)
     q = problem.element_arrays(ul[problem.mesh.cell_local_dofs])[0]
-    from tts_petsc.physics.element import strain
+    from oracle.element import strain
     slack = comm.allreduce(int((strain(q) < 0).sum()))
     _, Pd, Pdd = problem.material_targets(t, h)
     moving = comm.allreduce(int((np.abs(Pdd) > 0).sum()))
@@ -215,9 +218,10 @@ def test_compiled_climber_paths_equal_profiles():
         for t in times:
             got = compiled.climber_paths(climbers, t, h or None)
             for j, c in enumerate(climbers):
-                p, pd, pdd = profiles.climber_path(c, t)
+                p, pd, pdd = oracle_profiles.climber_path(c, t)
                 if h:
-                    pdd += profiles.impulse_acceleration(profiles.velocity_jumps(c), t - h, h)
+                    pdd += oracle_profiles.impulse_acceleration(profiles.velocity_jumps(c), t - h, h)
+                assert profiles.climber_path(c, t) == tuple(compiled.climber_paths([c], t)[0])
                 np.testing.assert_allclose(got[j], [p, pd, pdd], rtol=1e-15, atol=1e-12, err_msg=f"{j} {t} {h}")
     # The impulses are there: the delayed start of climber 2 inside the step (t - h, t], its arrival
     # too; and a step given by its start: a jump at its start is the previous step's (a start).
@@ -229,3 +233,17 @@ def test_compiled_climber_paths_equal_profiles():
     assert compiled.climber_paths(climbers, 10.0, 1.0, t0=9.0)[2, 2] == pytest.approx(2.0)
     assert compiled.climber_paths(climbers, arrival + 1.0, 1.0, t0=arrival)[2, 2] == pytest.approx(-2.0)
     assert compiled.climber_paths(climbers, arrival, 1.0, t0=arrival - 1.0)[2, 2] == 0.0
+
+
+def test_an_unknown_profile_code_is_refused_not_run_as_another_profile():
+    """A third profile without a branch in the compiled dispatch raises (it ran as start-stop);
+    an unknown profile name is refused by the registry, never given a default path."""
+    climber = Climber(mass=1.0, start=100.0, direction="down", speed=1.0, distance=50.0)
+    table = profiles.climber_table([climber]).copy()
+    table[0, profiles.CL_CODE] = 5.0
+    assert 5 not in compiled.COMPILED_CODES
+    with pytest.raises(ValueError, match="no branch in the compiled dispatch"):
+        compiled.climber_paths_into(table, np.zeros((0, 4)), 1.0, 0.0, 0.0, np.empty((1, 3)))
+    with pytest.raises(ValueError, match="unknown"):
+        profiles.velocity_jumps(Climber(mass=1.0, start=100.0, direction="down", speed=1.0, distance=50.0,
+                                        profile="linear-ramp"))

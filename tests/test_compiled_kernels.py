@@ -1,8 +1,8 @@
-"""The compiled fused element pass (tts_petsc.physics.compiled) against the numpy reference.
+"""The compiled fused element pass (tts_petsc.physics.kernels.element) against the numpy oracle.
 
-Forces against element.py plus the rotating-frame terms; Jacobians against the complex-step
-Jacobian of the reference's velocity-dependent part (exact to round-off) plus the analytic
-elastic and gravity Hessians of element.py, i.e. what TetherProblem.ijacobian assembles.
+Forces against oracle/element.py plus the rotating-frame terms; Jacobians against the complex-step
+Jacobian of the oracle's velocity-dependent part (exact to round-off) plus the analytic elastic
+and gravity Hessians of oracle/element.py, i.e. what OracleProblem.ijacobian assembles.
 Errors are measured per row, relative to the row's largest reference entry.
 """
 import zlib
@@ -10,16 +10,21 @@ import zlib
 import numpy as np
 import pytest
 
-from tts_petsc.driver import Simulation
-from tts_petsc.physics import compiled
-from tts_petsc.physics import element as el
-from tts_petsc.physics.gravity import CentralField, UniformField
+from oracle import element as el
+from oracle.gravity import CentralField, UniformField
+from oracle.problem import OracleSimulation
+from tts_petsc.physics import gravity as models
 from tts_petsc.physics.frame import RotatingFrame
+from tts_petsc.physics.kernels import element as compiled
+from tts_petsc.physics.kernels import gravity as compiled_gravity
 from scenes import make_scene
 
 MU_L, EA, NQ = 2.88e-3, 1.44e5, 3
 MU_EARTH, R_ORBIT = 3.986004418e14, 6.6e6
 TOL = 1e-12
+#: The two models' packed parameters (code, parameters) for the compiled passes.
+CENTRAL = models.packed(models.MODELS["central"], (MU_EARTH, R_ORBIT))
+UNIFORM = models.packed(models.MODELS["uniform"], (9.81,))
 
 
 def row_error(A, B):
@@ -126,12 +131,12 @@ def test_fused_terms_match_numpy_reference(frame, gravity, eta):
     if gravity == "central":
         # positions relative to the Earth's centre: on the orbit even when the frame origin is 0
         field, go = CentralField(MU_EARTH, R_ORBIT), origin if origin.any() else np.array([R_ORBIT, 0.0, 0.0])
-        params = compiled.element_params(MU_L, EA, eta, NQ, "central", MU_EARTH, R_ORBIT,
-                                         frame_origin=go, omega=(0.0, 0.0, omega), frame_acceleration=cdot)
+        params = compiled.element_params(MU_L, EA, eta, NQ, CENTRAL, frame_origin=go, omega=(0.0, 0.0, omega),
+                                         frame_acceleration=cdot)
     else:
         field, go = UniformField(9.81), origin
-        params = compiled.element_params(MU_L, EA, eta, NQ, "uniform", gravity_g=9.81, frame_origin=go,
-                                         omega=(0.0, 0.0, omega), frame_acceleration=cdot)
+        params = compiled.element_params(MU_L, EA, eta, NQ, UNIFORM, frame_origin=go, omega=(0.0, 0.0, omega),
+                                         frame_acceleration=cdot)
     ref = Reference(eta, field, go, omega, cdot, Oa)
     eps = el.strain(q)
     assert (eps > 0).any() and (eps < 0).any()
@@ -169,7 +174,7 @@ def test_fused_terms_match_tether_problem(damping, slack, gravity):
     changes = {"tether": {"damping": damping}, "climbers": [climber]}
     if gravity == "uniform":
         changes.update(gravity={"model": "uniform", "g": 9.81}, main={"mass": 1000.0, "fixed": True})
-    sim = Simulation(make_scene(**changes), options={"tts_kernels": "numpy"})     # the reference
+    sim = OracleSimulation(make_scene(**changes))                                  # the oracle
     problem, mesh = sim.problem, sim.mesh
     rng = np.random.default_rng(5)
     u = sim.U.getArray().copy().reshape(-1, 9)
@@ -179,7 +184,7 @@ def test_fused_terms_match_tether_problem(damping, slack, gravity):
     U.setArray(u.ravel())
     Ud.setArray(rng.normal(scale=1.0, size=u.size))
     t = 37.0
-    # As TetherProblem.ifunction gathers them; w and dw/dt on the climber's path.
+    # As OracleProblem.ifunction gathers them; w and dw/dt on the climber's path.
     ul, udl = problem._local_arrays(U, Ud)
     q, v, a = problem.element_arrays(ul[mesh.cell_local_dofs], udl[mesh.cell_local_dofs])
     _, Pd, Pdd = problem.material_targets(t, 1.0)
@@ -196,8 +201,7 @@ def test_fused_terms_match_tether_problem(damping, slack, gravity):
 
     f, Jq, Jv, M = compiled.fused_element_terms(q, v, a, Oa, params)
     assert row_error(f, problem.element_forces(q, v, a)) < TOL
-    # The element lines of TetherProblem.ijacobian (numpy kernels: complex step, Hessians).
-    assert problem.kernels == "numpy"
+    # The element lines of OracleProblem.ijacobian (complex step, Hessians).
     Jq_ref, Jv_ref, M_ref = problem.element_jacobians(q, v, a)
     assert (problem._cdot is not None) == (gravity == "central")          # the frame accelerates
     assert row_error(Jq, Jq_ref) < TOL
@@ -206,21 +210,55 @@ def test_fused_terms_match_tether_problem(damping, slack, gravity):
 
 
 def test_element_params_layout_and_refusals():
-    params = compiled.element_params(MU_L, EA, 0.25, 4, "central", MU_EARTH, R_ORBIT, 9.81,
-                                     frame_origin=(R_ORBIT, 0.0, 0.0), omega=(0.0, 0.0, 1e-3))
+    params = compiled.element_params(MU_L, EA, 0.25, 4, CENTRAL, frame_origin=(R_ORBIT, 0.0, 0.0),
+                                     omega=(0.0, 0.0, 1e-3))
     s, w = el.gauss_points(4)
     assert params[compiled.NQ] == 4 and len(params) == compiled.QUAD + 8
     np.testing.assert_array_equal(params[compiled.QUAD:], np.r_[s, w])
     np.testing.assert_allclose(params[compiled.CDOT:compiled.CDOT + 3], [-1e-6 * R_ORBIT, 0.0, 0.0], rtol=1e-15)
-    assert params[compiled.GRAVITY_MODEL] == compiled.CENTRAL and params[compiled.ETA] == 0.25
-    with pytest.raises(ValueError, match="gravity_model"):
-        compiled.element_params(MU_L, EA, 0.0, 3, "j2")
+    assert params[compiled.GRAVITY] == models.CentralGravity.code and params[compiled.ETA] == 0.25
+    np.testing.assert_array_equal(params[compiled.GRAVITY + 1:compiled.GRAVITY + 3], [MU_EARTH, R_ORBIT])
+    with pytest.raises(ValueError, match="gravity"):
+        compiled.element_params(MU_L, EA, 0.0, 3, CENTRAL[:-1])
+
+
+def test_an_unknown_gravity_code_is_refused_not_run_as_another_model():
+    """A code without a branch in the compiled dispatch raises in every pass that evaluates
+    gravity (element pass, point function on arrays), never runs as central or uniform."""
+    q, v, a, Oa = random_state(np.random.default_rng(4), ne=3)
+    unknown = UNIFORM.copy()
+    unknown[0] = 7.0
+    assert 7 not in compiled_gravity.COMPILED_CODES
+    params = compiled.element_params(MU_L, EA, 0.0, NQ, unknown)
+    with pytest.raises(ValueError, match="no branch in the compiled dispatch"):
+        compiled.element_residual(q, v, a, Oa, params)
+    with pytest.raises(ValueError, match="no branch in the compiled dispatch"):
+        compiled.fused_element_terms(q, v, a, Oa, params)
+    with pytest.raises(ValueError, match="no branch in the compiled dispatch"):
+        compiled_gravity.gravity_points(unknown, np.ones((2, 3)), 2)
+    # the registry refuses a second model with a taken name or code
+    with pytest.raises(ValueError, match="already registered"):
+        models.register(type("Again", (models.UniformGravity,), {"name": "again"}))
+
+
+def test_fields_are_the_compiled_point_functions_and_equal_the_oracle():
+    """The package's Field (initial equilibrium, outputs) evaluates the compiled point functions;
+    they equal the oracle's numpy fields (potential, gradient, Hessian)."""
+    from types import SimpleNamespace
+    rng = np.random.default_rng(8)
+    X = rng.normal(scale=1e3, size=(5, 3)) + [R_ORBIT, 0.0, 0.0]
+    orbit, gravity = SimpleNamespace(mu=MU_EARTH, radius=R_ORBIT), SimpleNamespace(g=9.81)
+    for name, oracle_field in (("central", CentralField(MU_EARTH, R_ORBIT)), ("uniform", UniformField(9.81))):
+        field = models.MODELS[name].field(gravity, orbit)
+        np.testing.assert_allclose(field.potential(X), oracle_field.potential(X), rtol=1e-14, atol=1e-12)
+        np.testing.assert_allclose(field.gradient(X), oracle_field.gradient(X), rtol=1e-14, atol=1e-20)
+        np.testing.assert_allclose(field.hessian(X), oracle_field.hessian(X), rtol=1e-12, atol=1e-24)
 
 
 def test_into_variants_overwrite_buffers_and_shapes_are_checked():
     q, v, a, Oa = random_state(np.random.default_rng(3), ne=5)
-    params = compiled.element_params(MU_L, EA, 0.5, NQ, "central", MU_EARTH, R_ORBIT,
-                                     frame_origin=(R_ORBIT, 0.0, 0.0), omega=(0.0, 0.0, 1e-3))
+    params = compiled.element_params(MU_L, EA, 0.5, NQ, CENTRAL, frame_origin=(R_ORBIT, 0.0, 0.0),
+                                     omega=(0.0, 0.0, 1e-3))
     expected = compiled.fused_element_terms(q, v, a, Oa, params)
     buffers = (np.full((5, 8), np.nan),) + tuple(np.full((5, 8, 8), np.nan) for _ in range(3))
     compiled.fused_element_terms_into(q, v, a, Oa, params, *buffers)

@@ -1,9 +1,10 @@
-"""Element kernels against finite differences and against exact identities."""
+"""The oracle's element terms (tests/oracle/element.py) against finite differences and exact
+identities: the oracle the compiled kernels are held to is itself checked here."""
 import numpy as np
 import pytest
 
-from tts_petsc.physics import element as el
-from tts_petsc.physics.gravity import CentralField, UniformField
+from oracle import element as el
+from oracle.gravity import CentralField, UniformField
 
 MU_L, EA = 2.88e-3, 1.44e5
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tts_petsc import initial
-from tts_petsc.physics import element as el
+from oracle import element as el
 from tts_petsc.physics.gravity import field_for
 from scenes import make_scene
 

@@ -52,6 +52,8 @@ def test_jacobian_matches_finite_differences(slack, damping):
     scale = np.maximum(np.abs(Ja).max(axis=1, keepdims=True), 1e-300)
     err = np.abs(Ja - Jfd) / scale
     assert err.max() < 1e-6, (err.max(), np.unravel_index(err.argmax(), err.shape))
-    q = sim.problem.element_arrays(u.reshape(-1, 9)[sim.mesh.cell_vertices])[0]
-    from tts_petsc.physics.element import strain
-    assert (strain(q)[1] < 0) == slack
+    from oracle.element import strain
+    from tts_petsc.layout import element_arrays
+    full = u.reshape(-1, 9).copy()
+    full[:, 0:3] += sim.reference
+    assert (strain(element_arrays(full)[0])[1] < 0) == slack

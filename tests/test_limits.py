@@ -192,7 +192,7 @@ def test_no_writable_place_for_the_cache_compiles_without_one(monkeypatch):
     """Nor a temporary directory to cache in: the kernels are compiled with no cache, and the
     note says so and what to set."""
     import numba.core.caching as caching
-    from tts_petsc.physics import compiled
+    from tts_petsc.physics.kernels import jit as compiled
 
     def unwritable(self):
         raise OSError("read-only file system")
@@ -208,10 +208,10 @@ def test_no_writable_place_for_the_cache_compiles_without_one(monkeypatch):
     assert compiled._cache is False and "NUMBA_CACHE_DIR" in compiled.CACHE_NOTE
 
 
-def test_numba_disable_jit_runs_the_numpy_kernels_and_says_so(tmp_path):
-    """NUMBA_DISABLE_JIT=1 made the numba kernels run as Python (11x slower) while the
-    provenance said ``compiled``: the numpy kernels run, a note says why, the provenance says
-    ``numpy``."""
+def test_numba_disable_jit_runs_the_kernels_as_python_and_says_so(tmp_path):
+    """NUMBA_DISABLE_JIT=1 runs the compiled kernels as Python (the same functions, slow): the
+    run completes, a note says why it is slow, the provenance says ``compiled`` (there is no
+    other kind)."""
     import json
     import h5py
     out = tmp_path / "run"
@@ -219,4 +219,4 @@ def test_numba_disable_jit_runs_the_numpy_kernels_and_says_so(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     assert sum("NUMBA_DISABLE_JIT" in line for line in done.stdout.splitlines()) == 1, done.stdout
     with h5py.File(out / "result.h5", "r") as f:
-        assert json.loads(f.attrs["petsc_options"])["tts_kernels"] == "numpy"
+        assert json.loads(f.attrs["petsc_options"])["tts_kernels"] == "compiled"

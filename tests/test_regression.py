@@ -17,7 +17,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE / "regression"))
 import make_regression  # noqa: E402
 
-from tts_petsc.driver import simulate  # noqa: E402
+from oracle.problem import OracleProblem  # noqa: E402
+from tts_petsc.driver import Simulation, simulate  # noqa: E402
 from tts_petsc.scene import load_scene  # noqa: E402
 
 #: Round-off moves the results at the Newton tolerance: Newton stops from a different last
@@ -32,11 +33,12 @@ TOL = 1e-7
 #: own size, 4e-13 of the total's terms).  They are compared on the largest energy's scale.
 ENERGIES = ("energy/kinetic", "energy/strain", "energy/gravity", "energy/total", "energy/drive_work",
             "remesh/energy_before", "remesh/energy_after")
-#: The files were made with PETSc's default LU ordering (nested dissection); the numpy check uses
-#: it, so that it compares the physics alone: the default is now the natural (tether) order,
-#: which has no fill, and its round-off moves results at the Newton tolerance as the compiled
-#: kernels do (measured 2e-9 relative in a drive force): the compiled check runs with it.
-ORDERING = {"numpy": {"pc_factor_mat_ordering_type": "nd"}, "compiled": {}}
+#: The files were made with the numpy kernels (now the tests' oracle, tests/oracle) and PETSc's
+#: default LU ordering of then (nested dissection); the oracle check uses it, so that it compares
+#: the physics alone: the default is now the natural (tether) order, which has no fill, and its
+#: round-off moves results at the Newton tolerance as the compiled kernels do (measured 2e-9
+#: relative in a drive force): the compiled check runs with it.
+ORDERING = {"oracle": {"pc_factor_mat_ordering_type": "nd"}, "compiled": {}}
 #: Solver statistics are not results: Newton may take one iteration more where the residual
 #: lands on -snes_atol after a round-off change.
 SKIP = {"solver/newton_iterations", "solver/linear_iterations", "solver/converged_reason"}
@@ -48,18 +50,20 @@ def datasets(h5):
     return out
 
 
-@pytest.mark.parametrize("kernels", ["numpy", "compiled"])
+@pytest.mark.parametrize("kernels", ["oracle", "compiled"])
 @pytest.mark.parametrize("path", make_regression.scenes(), ids=lambda p: p.stem)
-def test_paper_scene_matches_regression_file(path, kernels):
-    """The numpy reference kernels (with which the files were made, and the LU ordering of then)
-    and the compiled kernels with the default options reproduce the stored numbers to :data:`TOL`
-    relative, each dataset on its own scale, the energies on the largest energy's."""
+def test_paper_scene_matches_regression_file(path, kernels, monkeypatch):
+    """The compiled kernels with the default options, and the numpy oracle (with which the files
+    were made, and the LU ordering of then), reproduce the stored numbers to :data:`TOL` relative,
+    each dataset on its own scale, the energies on the largest energy's."""
+    if kernels == "oracle":
+        monkeypatch.setattr(Simulation, "problem_class", OracleProblem)
     tol = TOL
     stored_path = HERE / "regression" / f"{path.stem}.h5"
     end = load_scene(path).time.end
     scene = load_scene(path, make_regression.overrides(path.stem, end))
     with tempfile.TemporaryDirectory() as tmp:
-        simulate(scene, output_dir=tmp, options={"tts_kernels": kernels, **ORDERING[kernels]})
+        simulate(scene, output_dir=tmp, options=ORDERING[kernels])
         with h5py.File(Path(tmp) / "result.h5", "r") as h5:
             fresh = datasets(h5)
     with h5py.File(stored_path, "r") as h5:

@@ -40,7 +40,10 @@ def regenerate(stems=None):
     import petsc4py
     petsc4py.init([])
     from tts_petsc.scene import load_scene
-    from tts_petsc.driver import simulate
+    from tts_petsc.driver import Simulation, simulate
+    sys.path.insert(0, str(HERE.parent))
+    from oracle.problem import OracleProblem
+    Simulation.problem_class = OracleProblem       # the numpy oracle, as the files were made
 
     for path in scenes():
         if stems and path.stem not in stems:
@@ -48,7 +51,7 @@ def regenerate(stems=None):
         end = load_scene(path).time.end
         scene = load_scene(path, overrides(path.stem, end))
         with tempfile.TemporaryDirectory() as tmp:
-            simulate(scene, output_dir=tmp, options={"tts_kernels": "numpy"})      # the reference kernels
+            simulate(scene, output_dir=tmp)            # the oracle's callbacks (problem_class, below)
             with h5py.File(Path(tmp) / "result.h5", "r") as src, \
                     h5py.File(HERE / f"{path.stem}.h5", "w") as dst:
                 def copy(name, obj):
