@@ -283,3 +283,13 @@ def test_cross_is_numpys_cross():
     for a, b in [(rng.normal(size=3), rng.normal(size=3)), (rng.normal(size=(7, 3)), rng.normal(size=(7, 3))),
                  (rng.normal(size=3), rng.normal(size=(5, 3))), (rng.normal(size=(4, 1, 3)), rng.normal(size=(6, 3)))]:
         np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
+
+
+def test_the_numpy_kernels_are_not_a_run_mode():
+    """``-tts_kernels numpy`` is refused with what to do (the numpy version is the tests' oracle);
+    ``compiled`` is accepted (old command lines and the provenance name it)."""
+    from tts_petsc.driver import element_kernels
+    from tts_petsc.solver import OptionsError
+    with pytest.raises(OptionsError, match=r"-tts_kernels numpy: .*oracle.*drop the option"):
+        element_kernels("numpy")
+    assert element_kernels("compiled") == "compiled"

@@ -444,7 +444,7 @@ _SECTIONS: dict[str, tuple[type, dict[str, _Spec]]] = {
         "direction": _choice("up", "down"),
         "speed": _number(">0", "m/s"),
         "distance": _number(">0", "m"),
-        "profile": _choice("constant", "start-stop"),
+        "profile": _choice(*profiles.PROFILES),
         "tau": _number("any", "acceleration fraction"),
         "delay": _number(">=0", "s"),
     }),
