@@ -293,3 +293,16 @@ def test_the_numpy_kernels_are_not_a_run_mode():
     with pytest.raises(OptionsError, match=r"-tts_kernels numpy: .*oracle.*drop the option"):
         element_kernels("numpy")
     assert element_kernels("compiled") == "compiled"
+
+
+def test_every_kernels_cache_depends_on_all_kernel_sources():
+    """numba checks a cached kernel against its own file only: an edit of a callee in another
+    kernel module would load stale callers.  Each kernel's cache stamp carries the fingerprint of
+    all the files the kernels are compiled from."""
+    from tts_petsc import compiled_assembly
+    from tts_petsc.physics.kernels import climbers, jit
+    names = {p.name for p in jit.SOURCES}
+    assert {"gravity.py", "inertia.py", "element.py", "climbers.py", "compiled_assembly.py", "profiles.py"} <= names
+    for kernel in (compiled.element_terms, compiled_gravity.gravity_at, climbers.path_at, compiled_assembly.residual_pass,
+                   compiled_assembly.jacobian_pass):
+        assert kernel._cache._cache_file._source_stamp[1] == jit._FINGERPRINT

@@ -69,7 +69,7 @@ VF_MASS, VF_O, VF_MATERIAL = 0, 1, 4
 
 
 @_jit
-def _targets(vert_i, vert_f, v, paths):
+def _vertex_path(vert_i, vert_f, v, paths):
     """P, dP/dt, d^2P/dt^2 of local vertex v (a climber's path, or its fixed material point)."""
     c = vert_i[v, VI_CLIMBER]
     if c >= 0:
@@ -79,16 +79,16 @@ def _targets(vert_i, vert_f, v, paths):
 
 @_jit
 def _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud):
-    """Element k's vertices va, vb, their dof offsets oa, ob, its q, v, a (8-tuples, as
-    TetherProblem's element order) from the state arrays, and its reference origin O_a."""
+    """Element k's vertices va, vb, their dof offsets oa, ob, its q, v, a (8-tuples in the
+    element's local order) from the state arrays, and its reference origin O_a."""
     va, vb = cells[k, 0], cells[k, 1]
     oa, ob = vert_i[va, VI_DOF], vert_i[vb, VI_DOF]
-    zdd_a = _targets(vert_i, vert_f, va, paths)[2]
-    zdd_b = _targets(vert_i, vert_f, vb, paths)[2]
+    path_acc_a = _vertex_path(vert_i, vert_f, va, paths)[2]
+    path_acc_b = _vertex_path(vert_i, vert_f, vb, paths)[2]
     qk = (u[oa], u[oa + 1], u[oa + 2], u[ob] + cell_f[k, 3], u[ob + 1] + cell_f[k, 4], u[ob + 2] + cell_f[k, 5],
           u[oa + P_DOF], u[ob + P_DOF])
     vk = (u[oa + 3], u[oa + 4], u[oa + 5], u[ob + 3], u[ob + 4], u[ob + 5], u[oa + W_DOF], u[ob + W_DOF])
-    ak = (ud[oa + 3], ud[oa + 4], ud[oa + 5], ud[ob + 3], ud[ob + 4], ud[ob + 5], zdd_a, zdd_b)
+    ak = (ud[oa + 3], ud[oa + 4], ud[oa + 5], ud[ob + 3], ud[ob + 4], ud[ob + 5], path_acc_a, path_acc_b)
     return va, vb, oa, ob, qk, vk, ak, (cell_f[k, 0], cell_f[k, 1], cell_f[k, 2])
 
 
@@ -167,7 +167,7 @@ def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, cli
                     W2X += (W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]) * X[j]
                 f[o + i] += ud[o + i] - V[i]
                 f[o + 3 + i] += m * (ud[o + 3 + i] + 2.0 * WV + W2X + g[i])
-        path_p, path_rate, _ = _targets(vert_i, vert_f, v, paths)
+        path_p, path_rate, _ = _vertex_path(vert_i, vert_f, v, paths)
         f[o + P_DOF] += u[o + P_DOF] - path_p
         f[o + W_DOF] += u[o + W_DOF] - path_rate
         f[o + LAMBDA_DOF] += -u[o + LAMBDA_DOF]

@@ -313,7 +313,7 @@ def fused_element_terms(q, v, a, Oa, params):
 
     Returns
     -------
-    f : (nc, 8)  generalised force of the momentum rows, N (= TetherProblem.element_forces).
+    f : (nc, 8)  generalised force of the momentum rows, N.
     Jq : (nc, 8, 8)  df/dq (inertia incl. frame terms, elastic, gravity, frame potential, damping).
     Jv : (nc, 8, 8)  df/dv at fixed a (inertia incl. Coriolis 2 M W, damping); WITHOUT shift * M.
     M : (nc, 8, 8)  extended mass matrix df/da, kg (full; ijacobian zeroes M[:, :, 6:8] before

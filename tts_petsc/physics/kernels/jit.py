@@ -6,13 +6,17 @@ later processes load the cache (``__pycache__``, ~0.3 s).  With ``NUMBA_DISABLE_
 functions run as Python (correct, ~100x slower: for debugging).
 
 numba invalidates a cached function when its own file changes, not when a function it calls
-from another file does: after editing one kernel module, touch the modules that call it (or
-clear ``__pycache__``) before trusting a run.
+from another file does (nor a constant it imports): after an edit of one kernel module, the
+callers in the others would be loaded stale.  :func:`jit` therefore adds a fingerprint of all
+the files the kernels are compiled from (:data:`SOURCES`) to each kernel's cache stamp: an edit
+of any of them recompiles them all.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
+from pathlib import Path
 
 import numba
 from numba import njit
@@ -55,15 +59,46 @@ def _fall_back(error):
                       "NUMBA_CACHE_DIR to a writable directory")
 
 
+_PACKAGE = Path(__file__).resolve().parents[2]
+#: The files the kernels are compiled from: the kernels, the assembly passes, and the modules
+#: whose constants they import (dof layout, gravity and profile codes, table columns).
+SOURCES = sorted(Path(__file__).resolve().parent.glob("*.py")) + [
+    _PACKAGE / "compiled_assembly.py", _PACKAGE / "layout.py", _PACKAGE / "physics" / "gravity.py",
+    _PACKAGE / "physics" / "profiles.py"]
+
+
+def _fingerprint():
+    digest = hashlib.sha256()
+    for path in SOURCES:
+        try:
+            digest.update(path.read_bytes())
+        except OSError:
+            digest.update(str(path).encode())
+    return digest.hexdigest()
+
+
+_FINGERPRINT = _fingerprint()
+
+
+def _stamp_with_sources(kernel):
+    """Make the kernel's on-disk cache depend on all of :data:`SOURCES` (module docstring).
+    (numba 0.56 keeps the stamp its cache index is checked against on the cache file object;
+    where that is not so, the kernel keeps numba's own stamp.)"""
+    cache_file = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
+    if cache_file is not None and hasattr(cache_file, "_source_stamp"):
+        cache_file._source_stamp = (cache_file._source_stamp, _FINGERPRINT)
+    return kernel
+
+
 def jit(func):
     """Compile a kernel: cached on disk (no recompilation per process; where numba finds no
     writable place, see :func:`_fall_back`), and numpy's floating-point error model (x / 0 gives
     inf/nan instead of a ZeroDivisionError check on every division, which made the residual
     three times slower)."""
     try:
-        return njit(cache=_cache, error_model="numpy")(func)
+        return _stamp_with_sources(njit(cache=_cache, error_model="numpy")(func))
     except RuntimeError as error:
         if "no locator available" not in str(error):
             raise
         _fall_back(error)
-        return njit(cache=_cache, error_model="numpy")(func)
+        return _stamp_with_sources(njit(cache=_cache, error_model="numpy")(func))
