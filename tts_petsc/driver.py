@@ -86,7 +86,7 @@ def _reason_name(enum, value):
 def element_kernels(requested=None):
     """The element kernels: the compiled (numba) ones, the only kind; ``-tts_kernels compiled``
     is accepted (the provenance records it), anything else is refused.  Under
-    ``NUMBA_DISABLE_JIT`` the same functions run as Python (correct, ~100x slower), with a
+    ``NUMBA_DISABLE_JIT`` the same functions run as Python (correct, far slower), with a
     note; numba's cache note (:data:`tts_petsc.physics.kernels.jit.CACHE_NOTE`) is printed once,
     on rank 0."""
     from .solver import OptionsError
@@ -98,7 +98,7 @@ def element_kernels(requested=None):
     import numba
     if numba.config.DISABLE_JIT:
         _note_once("disable_jit", "tts-petsc: note: NUMBA_DISABLE_JIT is set: the compiled kernels run as Python "
-                                  "(correct, ~100x slower)")
+                                  "(correct, far slower: for debugging)")
     from . import compiled_assembly  # noqa: F401  (the kernel modules find their cache now)
     from .physics.kernels import jit
     if jit.CACHE_NOTE:

@@ -3,7 +3,7 @@ floating-point error model, and where the cache goes when numba finds no writabl
 
 The first process of a fresh checkout compiles the kernels (~12 s for the assembly passes);
 later processes load the cache (``__pycache__``, ~0.3 s).  With ``NUMBA_DISABLE_JIT=1`` the same
-functions run as Python (correct, ~100x slower: for debugging).
+functions run as Python (correct, far slower: for debugging).
 
 numba invalidates a cached function when its own file changes, not when a function it calls
 from another file does (nor a constant it imports): after an edit of one kernel module, the
