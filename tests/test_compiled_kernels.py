@@ -303,6 +303,6 @@ def test_every_kernels_cache_depends_on_all_kernel_sources():
     from tts_petsc.physics.kernels import climbers, jit
     names = {p.name for p in jit.SOURCES}
     assert {"gravity.py", "inertia.py", "element.py", "climbers.py", "compiled_assembly.py", "profiles.py"} <= names
-    for kernel in (compiled.element_terms, compiled_gravity.gravity_at, climbers.path_at, compiled_assembly.residual_pass,
-                   compiled_assembly.jacobian_pass):
+    for kernel in (compiled.element_terms, compiled_gravity.gravity_at, climbers.path_at,
+                   compiled_assembly.residual_pass, compiled_assembly.jacobian_pass):
         assert kernel._cache._cache_file._source_stamp[1] == jit._FINGERPRINT

@@ -327,7 +327,8 @@ def jacobian_csr(cell_rows, cell_cols, node_dofs, mask_r, mask_c, n_global):
 # -- the PETSc side: per-mesh arrays and the two callbacks ----------------------------------------
 class CompiledAssembly:
     """The residual and Jacobian callbacks of a :class:`~tts_petsc.assembly.TetherProblem` on its
-    mesh (that class holds the per-mesh index maps and reference positions), through :func:`residual_pass` and :func:`jacobian_pass` (module docstring).
+    mesh (that class holds the per-mesh index maps and reference positions), through
+    :func:`residual_pass` and :func:`jacobian_pass` (module docstring).
 
     Built once per mesh (a remesh builds a new problem); per call, the Python work is getting
     the arrays of the vectors, the prescribed bodies' positions (scenes with a ``fixed`` body)
