@@ -236,6 +236,17 @@ def test_an_unknown_gravity_code_is_refused_not_run_as_another_model():
         compiled.fused_element_terms(q, v, a, Oa, params)
     with pytest.raises(ValueError, match="no branch in the compiled dispatch"):
         compiled_gravity.gravity_points(unknown, np.ones((2, 3)), 2)
+    # a registered model without a branch is refused at set-up, by name
+    import dataclasses
+    blank = type("Blank", (models.UniformGravity,), {"name": "blank", "code": 7})
+    models.register(blank)
+    try:
+        scene = make_scene(gravity={"model": "uniform", "g": 9.81}, main={"mass": 1000.0, "fixed": True})
+        scene = dataclasses.replace(scene, gravity=dataclasses.replace(scene.gravity, model="blank"))
+        with pytest.raises(ValueError, match="'blank' .*no branch in the compiled dispatch"):
+            compiled.params_for(scene, RotatingFrame(np.zeros(3), 0.0))
+    finally:
+        del models.MODELS["blank"]
     # the registry refuses a second model with a taken name or code
     with pytest.raises(ValueError, match="already registered"):
         models.register(type("Again", (models.UniformGravity,), {"name": "again"}))

@@ -135,6 +135,8 @@ def install():
 
     gravity.gravity_at = compiled_assembly.gravity_at = gravity_at
     climbers.travelled = travelled
+    gravity.COMPILED_CODES += (GradientGravity.code,)
+    climbers.COMPILED_CODES += (LinearRamp.code,)
     oracle_gravity.FIELDS["gradient"] = lambda g, orbit: GradientField(g.g, K_GRADIENT)
     oracle_profiles.PATHS["linear-ramp"] = _ramp_numpy
 

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..element import gauss_points
 from ..gravity import PARAMETER_SLOTS, field_for
+from ..profiles import profile_of
 from .gravity import element_gravity
 from .inertia import NZ, frame_chain, inertia, kinetic_energy, mass_matrix, shifted_motion
 from .jit import jit
@@ -102,7 +103,20 @@ def element_params(mu_l, EA, eta, quadrature, gravity, frame_origin=(0.0, 0.0, 0
 
 
 def params_for(scene, frame):
-    """:func:`element_params` for a scene and its :class:`~tts_petsc.physics.frame.RotatingFrame`."""
+    """:func:`element_params` for a scene and its :class:`~tts_petsc.physics.frame.RotatingFrame`;
+    a gravity model or climber profile whose code has no branch in the compiled dispatch is
+    refused here, at set-up, naming it."""
+    from . import climbers, gravity
+    model = scene.gravity.model
+    code = field_for(scene.gravity, scene.orbit).model.code
+    if code not in gravity.COMPILED_CODES:
+        raise ValueError(f"gravity model {model!r} (code {code}) has no branch in the compiled dispatch "
+                         f"(tts_petsc/physics/kernels/gravity.py: gravity_at): add its point function there")
+    for c in scene.climbers:
+        code = profile_of(c).code
+        if code not in climbers.COMPILED_CODES:
+            raise ValueError(f"climber profile {c.profile!r} (code {code}) has no branch in the compiled dispatch "
+                             f"(tts_petsc/physics/kernels/climbers.py: travelled): add its path there")
     t = scene.tether
     return element_params(t.linear_density, t.axial_stiffness, t.damping, scene.gravity.quadrature,
                           field_for(scene.gravity, scene.orbit).params, frame_origin=frame.origin,
