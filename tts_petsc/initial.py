@@ -25,6 +25,7 @@ import numpy as np
 from .layout import CLIMBER, DOFS_PER_NODE, MAIN, NORMAL, P_DOF, SUB, V_DOFS, W_DOF, X_DOFS, NodeList
 from .physics.gravity import field_for, model_for
 from .physics.kernels.element import element_params, static_terms_into
+from .physics.kernels.inertia import mass_unit
 from .physics.profiles import climber_path
 from .scene import SceneError
 
@@ -154,13 +155,14 @@ def _radial_forces(scene, nodes, field, mass, r, omega):
 
 
 def _consistent_mass(scene, nodes, mass):
-    """The radial block of the consistent mass matrix of the tether plus the lumped node masses,
-    as three diagonals (kg)."""
-    m_el = scene.tether.linear_density * np.diff(nodes.material)
+    """The radial block of the consistent mass matrix of the tether (the element's translational
+    blocks, :func:`~tts_petsc.physics.kernels.inertia.mass_unit`) plus the lumped node masses, as
+    three diagonals (kg)."""
+    c = mass_unit(scene.tether.linear_density, np.diff(nodes.material))
     diag = mass.copy()
-    diag[:-1] += m_el / 3
-    diag[1:] += m_el / 3
-    return m_el / 6, diag, m_el / 6
+    diag[:-1] += 2.0 * c
+    diag[1:] += 2.0 * c
+    return c, diag, c
 
 
 def _tridiagonal_product(lower, diag, upper, x):

@@ -192,10 +192,17 @@ def inertia(mu_l, qk, Va, Vb, wa, wb, Aa, Ab, za, zb, f, k, jac, JI):
 
 
 @jit
+def mass_unit(mu_l, l):
+    """c = rho A l / 6 (kg) of an element of material length l (m; or an array of them): the
+    translational blocks of its mass matrix are 2 c (own node) and c (other node), Eq. 14."""
+    return mu_l * l / 6.0
+
+
+@jit
 def mass_matrix(mu_l, qk, M, k):
-    """Extended mass matrix (element.mass_matrix, Eq. 14 / App. A) of one element into M[k]."""
+    """Extended mass matrix (Eq. 14 / App. A) of one element into M[k]."""
     l = qk[7] - qk[6]
-    c = mu_l * l / 6.0
+    c = mass_unit(mu_l, l)
     e = ((qk[3] - qk[0]) / l, (qk[4] - qk[1]) / l, (qk[5] - qk[2]) / l)
     ee = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
     for i in range(8):
