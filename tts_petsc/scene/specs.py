@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from ..physics.gravity import MODELS as GRAVITY_MODELS
+from ..physics.profiles import PROFILES
 from .schema import Body, Climber, Gravity, Initial, Orbit, Remesh, SceneError, Tether, Time
 
 
@@ -137,7 +138,7 @@ SECTIONS: dict[str, tuple[type, dict[str, KeySpec]]] = {
         "direction": choice_spec("up", "down"),
         "speed": number_spec(">0", "m/s"),
         "distance": number_spec(">0", "m"),
-        "profile": choice_spec("constant", "start-stop"),
+        "profile": choice_spec(*PROFILES),
         "tau": number_spec("any", "acceleration fraction"),
         "delay": number_spec(">=0", "s"),
     }),
