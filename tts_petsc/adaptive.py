@@ -10,7 +10,7 @@ to cut it so that it ends, to within an ulp, on
 * every breakpoint of a climber's path (:func:`tts_petsc.physics.profiles.breakpoints`);
 * both ends of each *jump step*: a constant-speed profile's speed jumps at a start or an arrival,
   and the jump is spread over the step that contains it as an impulse
-  (:func:`tts_petsc.physics.profiles.impulse_acceleration`), the step before a start
+  (:func:`tts_petsc.physics.kernels.climbers.climber_paths_into`), the step before a start
   (``side`` "right") or after an arrival ("left").  That step is cut to
   ``tolerance / (4 |jump|)`` (the position error of spreading a speed jump over a step of length h
   is at most h |jump|; 4 is :data:`ERROR_ACCUMULATION`), taken with backward Euler (which

@@ -91,7 +91,7 @@ class Diagnostics:
         p = el.momentum(self.mu_l, q, v).sum(0) + (self.mass[:, None] * V).sum(0)
         return r / M, p / M
 
-    def frame(self, state, displaced=None, reference=None):
+    def output_rows(self, state, displaced=None, reference=None):
         """Everything an output time records, as a dict of numpy arrays.
 
         ``displaced`` and ``reference``: the same state as node displacements from reference
@@ -109,7 +109,7 @@ class Diagnostics:
         element_strain, tension = quantities[0], quantities[1]
         kinetic, strain, gravity = self.energies(state, quantities=quantities)
         #: the last frame's kinetic energy relative to the orbiting frame, J (not an output of the
-        #: files: the energy-balance warning's scale, monitors.visible_energy)
+        #: files: the energy-balance warning's scale, hooks.energy.visible_energy)
         self.kinetic_orbiting = self.orbiting_kinetic_energy(state, r_cm, v_cm)
         cn = self.climber_nodes
         return {

@@ -3,7 +3,7 @@ balance dE/dt = sum_j lambda_j w_j, booked by the driver after every step (no PE
 
 Trapezoid, except around a speed jump of a climber (a constant-speed profile starting after a
 delay, or arriving).  The step from t0 to t1 = t0 + h that holds a jump at tj carries its impulse
-J, spread over the step (:func:`tts_petsc.physics.profiles.impulse_acceleration`), so its end
+J, spread over the step (:func:`tts_petsc.physics.kernels.climbers.climber_paths_into`), so its end
 force is lambda_{n+1} = J / h + F^+ (the regular drive force after the jump).  An impulsive
 constraint does the work J (w^- + w^+) / 2 (the jump of the kinetic energy
 (1/2) (v^+ - v^-) . M (v^+ + v^-), with M (v^+ - v^-) the impulse), and the regular force

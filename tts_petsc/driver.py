@@ -263,7 +263,7 @@ class Simulation:
         rotating = displaced.copy()
         rotating[:, X_DOFS] += self.reference
         full = self.rotating_frame.to_inertial(t, rotating)
-        rows = self.diagnostics.frame(full, displaced, self.reference)
+        rows = self.diagnostics.output_rows(full, displaced, self.reference)
         rows["energy/drive_work"] = self.state.drive_work
         return rows
 
