@@ -8,34 +8,30 @@ The two cases between them put a climber's moving node (case2_up) and a normal n
 (libration_4el: 4 elements, no climber, librating) on the boundary between the ranks.
 """
 import json
-import os
-import shutil
-import subprocess
 import sys
-from pathlib import Path
 
-import h5py
 import numpy as np
 import pytest
 
-pytestmark = [pytest.mark.mpi,
-              pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")]
+from commands import CASE2, LIBRATION, checked
+from files import datasets
 
-REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.mpi
+
 CASES = {
     # 2 elements, the climber's node shared by the ranks (owned by rank 1).
-    "case2_up": (REPO / "runs" / "paper" / "case2_up.toml", ["time.end=200"]),
+    "case2_up": (CASE2, ["time.end=200"]),
     # 4 elements, 2 per rank, normal node 2 shared by the ranks.
-    "libration_4el": (REPO / "tests" / "data" / "libration_4el.toml", []),
+    "libration_4el": (LIBRATION, []),
     # Remeshing: 10 elements of 1 km, merges at 435 s and 1,504 s and a divide at 1,551 s; the
     # mesh is rebuilt and redistributed each time, so the shared vertex changes.
-    "remesh_10": (REPO / "runs" / "paper" / "case2_up.toml",
+    "remesh_10": (CASE2,
                   ["time.end=1600", "time.output=10", "tether.elements=10", "remesh.standard_length=1000",
                    "remesh.max_length=1650", "remesh.min_length=490"]),
     # A climber crossing the rank boundary: 5 m/s up over 7 km of a remeshed 10-element tether;
     # its moving node is rank 1's until the divide at 1,111 s and rank 0's after it (measured
     # with the mesh's owned nodes on 2 ranks), through 10 remesh events.
-    "remesh_crossing": (REPO / "runs" / "paper" / "case2_up.toml",
+    "remesh_crossing": (CASE2,
                         ["time.end=1300", "time.output=10", "tether.elements=10", "climbers.0.speed=5.0",
                          "climbers.0.distance=7000.0", "remesh.standard_length=1000", "remesh.max_length=1650",
                          "remesh.min_length=490"]),
@@ -71,30 +67,9 @@ FORCE_FLOOR = 1e-8
 SKIP = {"solver/wall_time", "heartbeat", "solver/newton_iterations", "solver/linear_iterations", "solver/converged_reason"}
 
 
-def mpi_env():
-    env = dict(os.environ)
-    if os.geteuid() == 0:
-        env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    env.setdefault("OMPI_MCA_rmaps_base_oversubscribe", "1")   # 2 ranks on a 1-core machine
-    return env
-
-
 def run(args, ranks):
-    command = [sys.executable, *args]
-    if ranks > 1:
-        command = ["mpiexec", "-n", str(ranks), *command]
-    proc = subprocess.run(command, cwd=REPO, env=mpi_env(), capture_output=True, text=True,
-                          timeout=TIMEOUT)
-    assert proc.returncode == 0, f"{' '.join(command)} failed:\n{proc.stdout}\n{proc.stderr}"
-    return proc.stdout
-
-
-def datasets(path):
-    out = {}
-    with h5py.File(path, "r") as f:
-        f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
-        attrs = dict(f.attrs)
-    return out, attrs
+    """``python ARGS`` on ``ranks`` ranks, which must exit 0; its standard output."""
+    return checked([sys.executable, *args], ranks, timeout=TIMEOUT)
 
 
 # Prints, from rank 0, each rank's local elements (node ids), local vertices and owned vertices.

@@ -3,7 +3,6 @@ results, the run state, and the vocabulary that needs no PETSc."""
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -13,9 +12,8 @@ import tts_petsc
 from tts_petsc import Hook, RunState, load_scene, scene_from_dict, simulate
 from tts_petsc.physics.gravity import field_for
 from tts_petsc.scene import Gravity, Orbit, SceneError
+from commands import REPO
 from scenes import CASE2, make_scene
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def test_public_names_are_listed_and_documented():

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import os
-import shutil
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -22,13 +21,10 @@ from typing import Callable
 
 import pytest
 
-from test_mpi import mpi_env
-from test_scene import CASE2, to_toml
+from commands import ERROR, REPO, mpiexec, program_env
+from scenes import PAPER_CASE2, to_toml
 
-REPO = Path(__file__).resolve().parents[1]
-ERROR = "tts-petsc: error: "
-
-BASE = copy.deepcopy(CASE2)
+BASE = copy.deepcopy(PAPER_CASE2)
 BASE["time"] = {"end": 2.0, "dt": 1.0}
 BASE["petsc"] = {"ts_type": "bdf", "ts_bdf_order": 2}
 
@@ -329,11 +325,9 @@ def check(case, directory, ranks):
     """Run one case; return a list of what went wrong (empty if the case behaved)."""
     command, watched = prepare(case, directory)
     before = snapshot(watched)
-    argv = [sys.executable, *command]
-    if ranks > 1:
-        argv = ["mpiexec", "-n", str(ranks), *argv]
+    argv = mpiexec([sys.executable, *command], ranks)
     try:
-        proc = subprocess.run(argv, cwd=REPO, env=mpi_env(), capture_output=True, text=True,
+        proc = subprocess.run(argv, cwd=REPO, env=program_env(), capture_output=True, text=True,
                               timeout=60)
     except subprocess.TimeoutExpired:
         return [f"{case.id}: did not end within 60 s (a rank left waiting?)"]
@@ -374,7 +368,6 @@ def test_every_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path):
 
 
 @pytest.mark.mpi
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 def test_refusals_end_every_rank_with_the_message_once(tmp_path):
     cases = [c for c in CASES if c.mpi]
     assert len(cases) >= 15

@@ -4,12 +4,9 @@ a dead run told from a live one, restart on another number of ranks, failures un
 Each case runs the program as a user would (a subprocess), and checks the files it leaves."""
 import os
 import random
-import shutil
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -17,34 +14,11 @@ import pytest
 
 from tts_petsc.io.results import open_result
 
+from commands import CASE2, LIBRATION, TIMEOUT, mpiexec, program, program_env
+from commands import error_lines as our_errors
 from events import wait_for_heartbeat_after, wait_for_outputs, wait_until
 
-REPO = Path(__file__).resolve().parents[1]
-CASE2 = str(REPO / "runs" / "paper" / "case2_up.toml")
-TIMEOUT = 180
-
-
-def program(*args):
-    return [sys.executable, "-m", "tts_petsc", "run", *map(str, args)]
-
-
-def mpi_env():
-    env = dict(os.environ)
-    if os.geteuid() == 0:
-        env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    env.setdefault("OMPI_MCA_rmaps_base_oversubscribe", "1")
-    return env
-
-
-def our_errors(stderr, ranks):
-    """The program's error lines; nothing else on one rank, no traceback or PETSc error stack
-    (mpiexec adds its own banner about the exit code of the job under MPI)."""
-    assert "Traceback" not in stderr and "PETSC ERROR" not in stderr, stderr[-2000:]
-    lines = [line for line in stderr.splitlines() if line.strip()]
-    errors = [line for line in lines if line.startswith("tts-petsc: error:")]
-    if ranks == 1:
-        assert lines == errors, stderr[-2000:]
-    return errors
+CASE2, LIBRATION = str(CASE2), str(LIBRATION)
 
 
 def kill_everything_writing(proc, out):
@@ -150,29 +124,12 @@ def test_repeated_signals_leave_a_consistent_interrupted_result(tmp_path):
         assert f.attrs["outputs"] == n
 
 
-@pytest.fixture
-def small_disk(tmp_path):
-    """An 8 MiB tmpfs (root can mount one here); skipped where mounting is not allowed."""
-    mount = tmp_path / "disk"
-    mount.mkdir()
-    if os.geteuid() != 0 or shutil.which("mount") is None:
-        pytest.skip("mounting a small tmpfs needs root")
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(mount)], capture_output=True)
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    yield mount
-    subprocess.run(["umount", str(mount)], check=False)
-
-
-@pytest.mark.parametrize("ranks", [1, 2])
+@pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_full_disk_gives_one_line_exit_4_and_keeps_what_was_written(small_disk, ranks):
     out = small_disk / "run"
     # 400 elements, an output every step: ~70 kB an output, the disk is full after ~100 outputs.
-    scene = str(REPO / "tests" / "data" / "libration_4el.toml")
-    command = program(scene, "-o", out, "--quiet", "time.output=1", "tether.elements=400")
-    if ranks == 2:
-        command = ["mpiexec", "-n", "2", *command]
-    done = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT, env=mpi_env())
+    command = mpiexec(program(LIBRATION, "-o", out, "--quiet", "time.output=1", "tether.elements=400"), ranks)
+    done = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT, env=program_env())
     assert done.returncode == 4, done.stderr[-2000:]
     errors = our_errors(done.stderr, ranks)
     assert len(errors) == 1, done.stderr[-2000:]
@@ -182,13 +139,14 @@ def test_full_disk_gives_one_line_exit_4_and_keeps_what_was_written(small_disk, 
     assert attrs["status"] in ("failed", "running")          # "failed" when the attribute fitted
 
 
+@pytest.mark.mpi
 def test_two_ranks_then_restart_on_one_rank(tmp_path):
     """A run on 2 ranks that ends at 300 s, extended on 1 rank to 600 s, equals a 1-rank run to
     600 s (backward Euler: to the Newton tolerance)."""
-    scene = str(REPO / "tests" / "data" / "libration_4el.toml")
+    scene = LIBRATION
     common = ["--quiet", "-ts_type", "beuler", "time.output=10"]
-    first = subprocess.run(["mpiexec", "-n", "2", *program(scene, "-o", tmp_path / "cut", *common, "time.end=300")],
-                           capture_output=True, text=True, timeout=TIMEOUT, env=mpi_env())
+    first = subprocess.run(mpiexec(program(scene, "-o", tmp_path / "cut", *common, "time.end=300")),
+                           capture_output=True, text=True, timeout=TIMEOUT, env=program_env())
     assert first.returncode == 0, first.stderr
     second = subprocess.run(program("--restart", tmp_path / "cut", "--quiet", "time.end=600", "-ts_type", "beuler"),
                             capture_output=True, text=True, timeout=TIMEOUT)
@@ -204,19 +162,21 @@ def test_two_ranks_then_restart_on_one_rank(tmp_path):
         assert np.abs(alpha_b).max() > 1e-3                    # a librating tether, not a constant
 
 
+@pytest.mark.mpi
 def test_solver_failure_under_mpi_ends_both_ranks_with_one_line(tmp_path):
-    done = subprocess.run(["mpiexec", "-n", "2", *program(CASE2, "-o", tmp_path / "run", "--quiet", "-snes_max_it", "1")],
-                          capture_output=True, text=True, timeout=60, env=mpi_env())
+    done = subprocess.run(mpiexec(program(CASE2, "-o", tmp_path / "run", "--quiet", "-snes_max_it", "1")),
+                          capture_output=True, text=True, timeout=60, env=program_env())
     assert done.returncode == 3, done.stderr
     errors = our_errors(done.stderr, 2)
     assert len(errors) == 1 and "DIVERGED_MAX_IT" in errors[0], done.stderr
 
 
+@pytest.mark.mpi
 def test_sigterm_to_an_mpi_job_stops_both_ranks_after_the_same_step(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(CASE2, "-o", out, "--quiet", "time.output=1",
-                                                             "time.dt=0.25")],          # ~39,000 steps: still running at 4 s
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=mpi_env(),
+    proc = subprocess.Popen(mpiexec(program(CASE2, "-o", out, "--quiet", "time.output=1",
+                                                     "time.dt=0.25")),          # ~39,000 steps: still running at 4 s
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=program_env(),
                             start_new_session=True)
     wait_for_outputs(out / "result.h5", proc)
     # SIGTERM to the ranks, as a batch system signals its tasks (signalling mpiexec too lets Open
@@ -238,14 +198,15 @@ def test_sigterm_to_an_mpi_job_stops_both_ranks_after_the_same_step(tmp_path):
         assert f.attrs["outputs"] == n
 
 
+@pytest.mark.mpi
 def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
     """Every rank killed at once (a node lost): result.h5 and, after recover, every XDMF grid
     readable by plain h5py."""
     from tts_petsc.io.xdmf import recover
     out = tmp_path / "run"
-    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(CASE2, "-o", out, "--quiet", "time.output=1",
-                                                             "time.dt=0.25")],          # ~39,000 steps: still running at 4 s
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=mpi_env(),
+    proc = subprocess.Popen(mpiexec(program(CASE2, "-o", out, "--quiet", "time.output=1",
+                                                     "time.dt=0.25")),          # ~39,000 steps: still running at 4 s
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=program_env(),
                             start_new_session=True)
     wait_for_outputs(out / "result.h5", proc)
     wait_until(lambda: (out / "tether.xdmf").exists(), "tether.xdmf", proc)
@@ -263,7 +224,7 @@ def test_full_disk_then_free_space_then_restart_completes(small_disk):
     written after the first step is there, so freeing space (here: a larger tmpfs) and
     --restart finishes the run with every output once."""
     out = small_disk / "run"
-    scene = str(REPO / "tests" / "data" / "libration_4el.toml")
+    scene = LIBRATION
     common = ["time.output=1", "tether.elements=400"]
     done = subprocess.run(program(scene, "-o", out, "--quiet", *common), capture_output=True, text=True,
                           timeout=TIMEOUT)

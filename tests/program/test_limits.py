@@ -11,21 +11,19 @@ import pytest
 
 from tts_petsc import memory
 
-REPO = Path(__file__).resolve().parents[1]
-CASE2 = REPO / "runs" / "paper" / "case2_up.toml"
+from commands import CASE2, REPO, mpiexec, program, program_env
+
 GIB = 2 ** 30
-MPI_ENV = dict(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
+#: Open MPI's variables for root and for 2 ranks on fewer cores (the read-only run clears the rest).
+MPI_ENV = {key: value for key, value in program_env().items() if key.startswith("OMPI_")}
 
 
 def run_cli(arguments, ranks=1, env=None, shell_prefix="", timeout=300):
-    command = [sys.executable, "-m", "tts_petsc", "run", *map(str, arguments)]
-    if ranks > 1:
-        command = ["mpiexec", "-n", str(ranks), *command]
+    command = mpiexec(program(*arguments), ranks)
     if shell_prefix:
         command = ["bash", "-c", shell_prefix + ' && exec "$@"', "bash", *command]
     return subprocess.run(command, capture_output=True, text=True, timeout=timeout, cwd=REPO,
-                          env=dict(os.environ, **MPI_ENV, **(env or {})))
+                          env=program_env(**(env or {})))
 
 
 def one_refusal(done, *words):
@@ -167,8 +165,7 @@ def test_a_read_only_installation_and_home_run_with_the_kernels_cached_elsewhere
         env.update(HOME=str(base / "home"), XDG_CACHE_HOME=str(base / "home" / ".cache"), **MPI_ENV)
         command = [sys.executable, "-m", "tts_petsc", "run", str(base / "case2_up.toml"), "-o",
                    str(base / "out" / "run"), "time.end=20"]
-        if ranks > 1:
-            command = ["mpiexec", "-n", str(ranks), *command]
+        command = mpiexec(command, ranks)
         done = subprocess.run(prefix + command, capture_output=True, text=True, timeout=600,
                               cwd=base / "pkg", env=env)
         assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-2000:]

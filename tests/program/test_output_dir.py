@@ -3,19 +3,15 @@ before anything runs.  (The other refusals -- empty name, a file, result files t
 directories or links, an existing result without --force -- are in test_bad_inputs.py, on one
 rank and under mpiexec -n 2.)"""
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from commands import CASE2, run_program
 
 
 def run(out, *extra):
-    return subprocess.run([sys.executable, "-m", "tts_petsc", "run", "runs/paper/case2_up.toml",
-                           "-o", str(out), "--quiet", "time.end=2", *extra],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    return run_program(CASE2, "-o", out, "--quiet", "time.end=2", *extra)
 
 
 def test_missing_parents_are_created(tmp_path):

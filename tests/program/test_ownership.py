@@ -21,41 +21,14 @@ import pytest
 
 from tts_petsc.io.results import open_result
 
-REPO = Path(__file__).resolve().parents[1]
-CASE2 = str(REPO / "runs" / "paper" / "case2_up.toml")
-LIBRATION = str(REPO / "tests" / "data" / "libration_4el.toml")
-TIMEOUT = 180
+from commands import CASE2, LIBRATION, REPO, TIMEOUT, mpiexec, program, program_env, run_program
+from commands import one_error_line as one_line
 
-
-def program(*args, command="run"):
-    return [sys.executable, "-m", "tts_petsc", command, *[a if isinstance(a, bytes) else str(a) for a in args]]
-
-
-def mpi_env():
-    env = dict(os.environ)
-    if os.geteuid() == 0:
-        env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    env.setdefault("OMPI_MCA_rmaps_base_oversubscribe", "1")
-    return env
+CASE2, LIBRATION = str(CASE2), str(LIBRATION)
 
 
 def run(*args, ranks=1, command="run"):
-    line = program(*args, command=command)
-    if ranks > 1:
-        line = ["mpiexec", "-n", str(ranks), *line]
-    return subprocess.run(line, capture_output=True, text=True, timeout=TIMEOUT, cwd=REPO, env=mpi_env())
-
-
-def one_line(done, code=2, ranks=1):
-    """The single error line of a refused program (mpiexec adds its own lines under MPI)."""
-    assert done.returncode == code, done.stderr[-3000:]
-    assert "Traceback" not in done.stderr and "PETSC ERROR" not in done.stderr, done.stderr[-3000:]
-    lines = [line for line in done.stderr.splitlines() if line.strip()]
-    errors = [line for line in lines if line.startswith("tts-petsc: error:")]
-    assert len(errors) == 1, done.stderr[-3000:]
-    if ranks == 1:
-        assert lines == errors, done.stderr[-3000:]
-    return errors[0]
+    return run_program(*args, ranks=ranks, command=command)
 
 
 def snapshot(directory):
@@ -91,7 +64,7 @@ def lock_owner(directory):
 def start_and_stop(args, directory, command="run"):
     """Start the program, wait until it holds ``directory``'s lock, stop it (SIGSTOP)."""
     proc = subprocess.Popen(program(*args, command=command), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, cwd=REPO, env=mpi_env())
+                            text=True, cwd=REPO, env=program_env())
     wait_for(lambda: lock_owner(directory) == proc.pid, proc, f"the lock of {directory}")
     proc.send_signal(signal.SIGSTOP)
     return proc
@@ -184,7 +157,7 @@ def test_a_run_into_a_running_sweep_member_is_refused(tmp_path):
     out = tmp_path / "sweep"
     member = out / "members" / "000_speed=1"
     proc = subprocess.Popen(program(sweep_file, "-o", out, "--quiet", command="sweep"), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, cwd=REPO, env=mpi_env())
+                            stderr=subprocess.PIPE, text=True, cwd=REPO, env=program_env())
     wait_for(lambda: lock_owner(member) == proc.pid and (member / "result.h5").exists(), proc, "the member's lock")
     proc.send_signal(signal.SIGSTOP)
     try:
@@ -214,7 +187,6 @@ def test_restart_of_a_live_run_is_refused_and_changes_nothing(tmp_path):
 
 
 @pytest.mark.mpi
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 def test_a_refused_second_owner_ends_both_ranks_with_one_line(tmp_path):
     out = tmp_path / "same"
     first = start_and_stop([CASE2, "-o", out, "--quiet", "time.end=2000"], out)
@@ -513,7 +485,6 @@ def test_a_signal_during_set_up_is_one_line_exit_130_and_leaves_nothing(tmp_path
 
 
 @pytest.mark.mpi
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 @pytest.mark.parametrize("case", ["bit-flip-state", "edited-scene", "foreign-checkpoint", "no-result", "garbage-result",
                                   "other-ts-type"])
 def test_restart_refusals_end_both_ranks_with_one_line(base_runs, tmp_path, case):
@@ -570,14 +541,12 @@ def test_a_lock_file_that_is_not_a_regular_file_is_refused_and_not_written_throu
 
 
 @pytest.mark.mpi
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 def test_sigterm_to_both_ranks_during_set_up_is_one_line_exit_130(tmp_path):
     """As a batch system signals its tasks: both ranks, stopped in set-up and signalled there,
     end with one line of ours (and Open MPI's MPI_ABORT banner), nothing written."""
     out = tmp_path / "run"
-    proc = subprocess.Popen(["mpiexec", "-n", "2", *program(LIBRATION, "-o", out, "tether.elements=100000",
-                                                             "time.end=2")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=mpi_env(),
+    proc = subprocess.Popen(mpiexec(program(LIBRATION, "-o", out, "tether.elements=100000", "time.end=2")),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=program_env(),
                             start_new_session=True)
     ranks = []
     try:

@@ -29,9 +29,10 @@ import numpy as np
 import pytest
 
 from tts_petsc.io.xdmf import TetherXdmfWriter, export_snapshot
+from commands import CASE2, HELPERS, program, run
 from xdmf_index import INDEX_NAMES, elements, grids, resolve
 
-PROBE = Path(__file__).with_name("pv_probe.py")
+PROBE = HELPERS / "pv_probe.py"
 READERS = ["XDMFReader", "Xdmf3ReaderS", "Xdmf3ReaderT"]
 INDEX = {"XDMFReader": "tether_xdmf2.xdmf", "Xdmf3ReaderS": "tether.xdmf",
          "Xdmf3ReaderT": "tether.xdmf"}
@@ -41,17 +42,9 @@ VTK_POLY_LINE = 4
 RTOL = 1e-12
 PVBATCH_TIMEOUT_S = 120
 
-needs_paraview = [
-    pytest.mark.paraview,
-    pytest.mark.skipif(shutil.which("pvbatch") is None, reason="pvbatch not installed"),
-    pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run not installed"),
-]
-
-
 def paraview_test(function):
-    for mark in needs_paraview:
-        function = mark(function)
-    return function
+    """Marks a test that runs pvbatch (skipped without pvbatch or xvfb-run: tests/conftest.py)."""
+    return pytest.mark.paraview(function)
 
 
 def synthetic_series():
@@ -323,10 +316,9 @@ def test_paraview_reads_a_remeshed_simulation_exactly(tmp_path):
     import h5py
     import numpy as np
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "tts_petsc", "run", "runs/paper/case2_up.toml", "-o", str(out),
-                           "--quiet", "time.end=600", "time.output=50", "tether.elements=10",
-                           "remesh.standard_length=1000", "remesh.max_length=1650", "remesh.min_length=490"],
-                          capture_output=True, text=True, timeout=300)
+    proc = run(program(CASE2, "-o", out, "--quiet", "time.end=600", "time.output=50", "tether.elements=10",
+                       "remesh.standard_length=1000", "remesh.max_length=1650", "remesh.min_length=490"),
+               timeout=300)
     assert proc.returncode == 0, proc.stderr
     probe, _ = run_probe(out / "tether.xdmf", "Xdmf3ReaderS", tmp_path)
     with h5py.File(out / "result.h5") as f:

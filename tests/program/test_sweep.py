@@ -9,7 +9,6 @@ import csv
 import json
 import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -25,24 +24,19 @@ from tts_petsc.physics.profiles import climber_path
 from tts_petsc.scene import parse_override, scene_from_dict
 from tts_petsc.sweep import SweepError, load_sweep
 from tts_petsc.sweep.spec import toml_value
-from test_faults import mpi_env, our_errors, small_disk  # noqa: F401 (a fixture)
+from commands import CASE2, FREE_FALL, LIBRATION, REPO, mpiexec, program, program_env, script
+from commands import error_lines as our_errors
 
-REPO = Path(__file__).resolve().parents[1]
-CASE2 = REPO / "runs" / "paper" / "case2_up.toml"
 DISCRETIZATION_10 = REPO / "runs" / "paper" / "discretization_10.toml"
-LIBRATION = REPO / "tests" / "data" / "libration_4el.toml"
-FREE_FALL = REPO / "tests" / "data" / "free_fall.toml"
 TIMEOUT = 240
-needs_mpi = [pytest.mark.mpi, pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")]
 
 
 def sweep_command(*args, ranks=None):
-    command = [sys.executable, "-m", "tts_petsc", "sweep", *map(str, args)]
-    return ["mpiexec", "-n", str(ranks), *command] if ranks and ranks > 1 else command
+    return mpiexec(program(*args, command="sweep"), ranks or 1)
 
 
 def run(command, timeout=TIMEOUT):
-    return subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=mpi_env(), cwd=REPO)
+    return subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=program_env(), cwd=REPO)
 
 
 def write(path: Path, text: str) -> Path:
@@ -175,7 +169,7 @@ def test_bad_sweep_files_end_the_program_with_exit_2_and_write_nothing(tmp_path)
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=needs_mpi)])
+@pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_refusals_end_every_rank_with_one_line(tmp_path, ranks):
     out = tmp_path / "out"
     refused(run(sweep_command(bad_sweep(tmp_path, "twice"), "-o", out, ranks=ranks)), "is set in both", ranks)
@@ -308,7 +302,6 @@ def same(a, b, rel=1e-12):
 
 
 @pytest.mark.mpi
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 def test_sweep_on_two_ranks_matches_every_members_result_and_isolates_failures(tmp_path):
     sweep_file = write(tmp_path / "main.toml", MAIN)
     out = tmp_path / "out"
@@ -383,7 +376,6 @@ def test_sweep_on_two_ranks_matches_every_members_result_and_isolates_failures(t
 
 
 @pytest.mark.mpi
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 def test_interrupted_sweep_leaves_a_consistent_summary_and_resumes_only_the_missing_members(tmp_path):
     """SIGTERM to the whole job (a batch system's time limit) once a member has finished: the
     running members stop after their current step, the summary holds what finished; the same
@@ -398,7 +390,7 @@ time.end = [9800.0, 3000.0, 300.0, 300.25, 300.5, 300.75]
 """)
     out = tmp_path / "out"
     proc = subprocess.Popen(sweep_command(sweep_file, "-o", out, ranks=2), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=mpi_env(), cwd=REPO, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, env=program_env(), cwd=REPO, start_new_session=True)
     first = proc.stdout.readline()
     assert "6 to run" in first, first + proc.stderr.read()
     line = proc.stdout.readline()                       # the first member done (3000 s, on rank 1, at under a third of the 9,800 s one)
@@ -441,7 +433,6 @@ time.end = [9800.0, 3000.0, 300.0, 300.25, 300.5, 300.75]
 
 
 @pytest.mark.mpi
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 def test_groups_of_two_ranks_run_each_member_on_both(tmp_path):
     """group_size = 2 on a 2-rank job: each member's 4 elements are split over the two ranks
     (mpi_size 2 in its result.h5) and its numbers are those of one rank to 1e-10."""
@@ -589,28 +580,7 @@ def test_sweep_files_figures_and_summaries_need_no_petsc():
     assert out.stdout.strip() == "schedule needs petsc"
 
 
-# A sweep whose member's figures hook raises on world rank 0 only (a bug that one rank of a
-# group meets): rank 1 then waits for rank 0 inside the member.
-ONE_RANK_BUG = """
-import sys
-from mpi4py import MPI
-import tts_petsc.sweep.schedule as schedule
-from tts_petsc.sweep.figures import SweepFigures
-schedule.GROUP_ERROR_WAIT_SECONDS = float(sys.argv[1])
-original = SweepFigures.output
-def output(self, sim, frame):
-    if MPI.COMM_WORLD.rank == 0 and sim.state.time > 20.0 and sys.argv[2] in ("rank0", "both") \\
-            or MPI.COMM_WORLD.rank == 1 and sim.state.time > 20.0 and sys.argv[2] == "both":
-        raise RuntimeError("injected bug")
-    return original(self, sim, frame)
-SweepFigures.output = output
-from tts_petsc.cli import main
-main(sys.argv[3:])
-"""
-
-
 @pytest.mark.mpi
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 @pytest.mark.parametrize("where", ["rank0", "both"])
 def test_an_internal_error_on_one_rank_of_a_group_ends_the_job_instead_of_hanging(tmp_path, where):
     """Groups of 2 ranks: a member whose run raises on rank 0 only leaves rank 1 waiting in a
@@ -625,8 +595,7 @@ time.end = 60.0
 [grid]
 initial.pitch_deg = [2.0, 4.0]
 """)
-    command = ["mpiexec", "-n", "2", sys.executable, "-c", ONE_RANK_BUG, "3", where,
-               "sweep", str(sweep_file), "-o", str(tmp_path / "out"), "--quiet"]
+    command = mpiexec(script("one_rank_bug.py", "3", where, "sweep", sweep_file, "-o", tmp_path / "out", "--quiet"))
     started = time.perf_counter()
     done = run(command, timeout=120)
     assert done.returncode == 3 or (where == "rank0" and done.returncode != 0), done.stderr[-2000:]
@@ -640,7 +609,6 @@ initial.pitch_deg = [2.0, 4.0]
 
 
 @pytest.mark.mpi
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")
 def test_a_full_disk_fails_each_member_with_its_reason_and_keeps_a_summary(small_disk):
     """4 members of 400 elements with an output every step on an 8 MiB disk, 2 ranks: each member
     that meets the full disk is recorded as failed with "disk full", the committed outputs of

@@ -10,25 +10,25 @@ import signal
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
 import xdmf_crash_writer as crash
+from commands import HELPERS, program_env
 from test_paraview import INDEX, READERS, differences, paraview_test, run_probe
 from tts_petsc.io.xdmf import TetherXdmfWriter, recover
 from xdmf_index import INDEX_NAMES, elements, grids, resolve
 
-WRITER = Path(__file__).with_name("xdmf_crash_writer.py")
+WRITER = HELPERS / "xdmf_crash_writer.py"
 KILL_DELAYS_S = np.random.default_rng(20240611).uniform(0.0, 1.5, 6)
 TIMEOUT_S = 30
 
 
 def start_writer(directory, seed, *die_at):
     proc = subprocess.Popen([sys.executable, str(WRITER), str(directory), str(seed), *die_at],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=program_env())
     try:
         assert proc.stdout.readline() == "ready\n", proc.communicate(timeout=TIMEOUT_S)[1]
     except BaseException:

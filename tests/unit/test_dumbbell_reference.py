@@ -5,14 +5,11 @@ against on the paper's Case 1, so it is itself checked here against exact identi
 the classical libration period, step convergence, the Jacobi integral, and Lagrange's equations by
 finite differences of a Lagrangian written directly from the material positions.
 """
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from reference.dumbbell import DumbbellModel, libration_angles, simulate_dumbbell  # noqa: E402
+from reference.dumbbell import DumbbellModel, libration_angles, simulate_dumbbell  # noqa: E402 (tests/reference)
 
 MU, R0 = 3.986004418e14, 6.6e6
 OMEGA = np.sqrt(MU / R0 ** 3)

@@ -2,20 +2,17 @@
 object reads, and options that contradict the scene raise `OptionsError` with one line naming the
 option, its value and what is allowed, before a run starts; the command line turns that into exit
 code 2 without PETSc's error stack."""
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from petsc4py import PETSc
 
+from commands import CASE2 as CASE2_FILE, run_program
 from scenes import CASE2, make_scene
 from tts_petsc import solver
 from tts_petsc.driver import Simulation
 from tts_petsc.solver import OptionsError
 
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
@@ -337,10 +334,8 @@ def test_supported_integrators_are_accepted(options, command_line):
 # --------------------------------------------------------------------------------------------
 
 
-def run_cli(tmp_path, *extra):
-    return subprocess.run([sys.executable, "-m", "tts_petsc", "run", "runs/paper/case2_up.toml",
-                           "-o", str(tmp_path / "out"), "--quiet", "time.end=3", *extra],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+def run_cli(tmp_path, *extra, ranks=1):
+    return run_program(CASE2_FILE, "-o", tmp_path / "out", "--quiet", "time.end=3", *extra, ranks=ranks)
 
 
 @pytest.mark.parametrize("extra, fragment", [
@@ -389,12 +384,7 @@ def test_cli_allow_unused_options(tmp_path):
     (["petsc.ts_type=true"], "petsc.ts_type = true: names a type"),
 ])
 def test_option_messages_end_both_ranks_with_one_line(tmp_path, extra, fragment):
-    import os
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    proc = subprocess.run(["mpiexec", "-n", "2", sys.executable, "-m", "tts_petsc", "run",
-                           "runs/paper/case2_up.toml", "-o", str(tmp_path / "out"), "--quiet", "time.end=3",
-                           *extra], cwd=REPO, capture_output=True, text=True, timeout=120, env=env)
+    proc = run_cli(tmp_path, *extra, ranks=2)
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.startswith("tts-petsc: error")]
     assert len(lines) == 1 and fragment in lines[0], proc.stderr

@@ -13,7 +13,9 @@ import h5py
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "postprocess" / "plot_result.py"
+from commands import REPO
+
+SCRIPT = REPO / "postprocess" / "plot_result.py"
 FIGURES = {
     "libration.png",
     "climber_trajectory.png",

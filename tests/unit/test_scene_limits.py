@@ -3,12 +3,11 @@
 time.dt."""
 import copy
 import math
-from pathlib import Path
 
 import pytest
 
 from tts_petsc.scene import SceneError, load_scene, scene_from_dict
-from test_scene import CASE2, write_scene
+from scenes import PAPER_CASE2 as CASE2, write_scene
 
 L = CASE2["tether"]["length"]                 # 10 km
 REMESH = {"standard_length": 1000.0, "max_length": 1650.0, "min_length": 490.0}
@@ -189,27 +188,19 @@ def test_end_time_not_a_multiple_of_the_step_shortens_the_last_steps():
     assert result.steps == 11
 
 
-@pytest.mark.parametrize("ranks", [1, 2])
+@pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_a_run_that_will_not_fit_in_memory_is_refused_before_it_allocates(tmp_path, ranks):
     """1e6 elements need ~12.8 GiB a rank (tts_petsc/memory.py); with 4 GiB available the run is
     refused at once, exit 2, one line saying how many elements fit; nothing is written. The
     estimate is checked against a measurement where it matters: 1e5 elements, measured peak
     1.33 GiB (README "Benchmarks"), must be estimated within 15 % of it."""
-    import os
-    import subprocess
-    import sys
+    from commands import CASE2, run_program
     from tts_petsc import memory
     assert memory.needed_bytes(100_000, "compiled", 1) == pytest.approx(1.33 * 2 ** 30, rel=0.15)
     assert memory.refusal(100_000, "compiled", 1, 1, available=4 * 2 ** 30) is None
     out = tmp_path / "run"
-    command = [sys.executable, "-m", "tts_petsc", "run", "runs/paper/case2_up.toml", "-o", str(out),
-               "tether.elements=1000000"]
-    if ranks > 1:
-        command = ["mpiexec", "-n", str(ranks), *command]
-    env = dict(os.environ, TTS_MEMORY_AVAILABLE_GIB="4", OMPI_ALLOW_RUN_AS_ROOT="1",
-               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1")
-    done = subprocess.run(command, capture_output=True, text=True, timeout=120, env=env,
-                          cwd=Path(__file__).resolve().parents[1])
+    done = run_program(CASE2, "-o", out, "tether.elements=1000000", ranks=ranks, timeout=120,
+                       env={"TTS_MEMORY_AVAILABLE_GIB": "4"})
     assert done.returncode == 2, done.stderr[-2000:]
     lines = [line for line in done.stderr.splitlines() if line.startswith("tts-petsc: error")]
     assert len(lines) == 1 and "GiB" in lines[0] and "elements fit" in lines[0], done.stderr[-2000:]

@@ -6,7 +6,6 @@ steps end on the climbers' breakpoints, a speed jump's impulse is delivered whol
 (Newton failures) are rejected and retried shorter; 2 ranks take the same steps as one.
 """
 import sys
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -16,11 +15,9 @@ import tts_petsc
 from tts_petsc import load_scene, scene_from_dict, simulate
 from tts_petsc.physics import profiles
 
-from scenes import make_scene
-from test_extremes import SWING
-
-REPO = Path(__file__).resolve().parents[1]
-CASE2 = REPO / "runs" / "paper" / "case2_up.toml"
+from commands import CASE2, checked, program
+from files import datasets
+from scenes import SWING, make_scene
 
 
 class StepLengths(tts_petsc.Hook):
@@ -116,7 +113,7 @@ def test_speed_jumps_fall_on_step_boundaries_and_the_balance_closes():
 
 
 def test_slack_and_snap_complete_with_newton_failures_retried():
-    """SWING (tests/test_extremes.py) with 20 elements for 20 s: the tether falls slack and snaps
+    """SWING (tests/helpers/scenes.py) with 20 elements for 20 s: the tether falls slack and snaps
     taut; with Newton held to 3 iterations some snaps fail it, and those steps are rejected and
     retried shorter by the adaptor, not fatal.  The energy never rises above its start, the reach
     stays within the stretched tether, tensions never go negative."""
@@ -192,16 +189,12 @@ def test_two_ranks_agree_with_one_within_the_tolerance(tmp_path):
     steps: Newton stops at its tolerance one iteration sooner or later on either side (measured at
     the 5th step), a 1e-11 relative change of the state that the next step's error estimate (of
     ~1e-6 m) sees at 1e-8, so the step lengths part from there (302 and 307 steps to 600 s)."""
-    import shutil
-    if shutil.which("mpiexec") is None:
-        pytest.skip("mpiexec not found")
-    from test_mpi import datasets, run
     tolerance = 0.05
     args = ["--quiet", "time.end=600", f"time.tolerance={tolerance}", "time.dt_max=5"]
     results = {}
     for ranks in (1, 2):
         out = tmp_path / f"np{ranks}"
-        run(["-m", "tts_petsc", "run", str(CASE2), "-o", str(out), *args], ranks)
+        checked(program(CASE2, "-o", out, *args), ranks)
         results[ranks] = datasets(out / "result.h5")
     (one, attrs1), (two, attrs2) = results[1], results[2]
     assert (attrs1["mpi_size"], attrs2["mpi_size"]) == (1, 2)

@@ -71,10 +71,7 @@ Planar start: beta stays zero (|beta| < 1e-12 rad).
 Runtime: ~15-20 s for the three flexible runs (up, down, stiff up) on one core.
 """
 import json
-import os
-import sys
 from contextlib import contextmanager
-from pathlib import Path
 
 import petsc4py
 
@@ -88,12 +85,11 @@ from petsc4py import PETSc  # noqa: E402
 from tts_petsc.driver import simulate  # noqa: E402
 from tts_petsc.scene import load_scene  # noqa: E402
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from reference.dumbbell import simulate_dumbbell  # noqa: E402
+from commands import REPO  # noqa: E402
+from reference.dumbbell import simulate_dumbbell  # noqa: E402 (tests/reference: on sys.path by tests/conftest.py)
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
 L = 1e5
 T_END = 5336.0
 DT, OUTPUT = 4.0, 40.0
@@ -130,7 +126,7 @@ def clean_petsc_options():
 
 def run_flexible(case, out_dir, overrides=()):
     """Run runs/paper/case1_<case>.toml with overrides; return result.h5's datasets as arrays."""
-    scene = load_scene(str(ROOT / "runs" / "paper" / f"case1_{case}.toml"), list(overrides))
+    scene = load_scene(str(REPO / "runs" / "paper" / f"case1_{case}.toml"), list(overrides))
     out_dir.mkdir(parents=True, exist_ok=True)
     with clean_petsc_options():
         result = simulate(scene, output_dir=out_dir)

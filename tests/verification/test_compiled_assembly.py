@@ -8,12 +8,12 @@ and uniform gravity, moving nodes on both climber profiles (accelerating, or sta
 step: the speed jump's impulse), and a remeshed mesh (climber nodes between normal nodes).
 """
 import re
-import shutil
+import sys
 
 import numpy as np
 import pytest
 
-from test_mpi import run
+from commands import checked
 from tts_petsc.physics import compiled, profiles
 from tts_petsc.scene import Climber
 
@@ -27,7 +27,7 @@ import numpy as np
 import petsc4py; petsc4py.init([])
 from petsc4py import PETSc
 from mpi4py import MPI
-sys.path.insert(0, "tests")
+sys.path.insert(0, "tests/helpers")
 from scenes import make_scene
 from tts_petsc.driver import Simulation
 from tts_petsc.layout import P_DOF, W_DOF, X_DOFS
@@ -152,15 +152,14 @@ if comm.rank == 0:
     print("ok")
 """
 
-RANKS = [1, pytest.param(2, marks=[pytest.mark.mpi,
-                                   pytest.mark.skipif(shutil.which("mpiexec") is None, reason="mpiexec not found")])]
+RANKS = [1, pytest.param(2, marks=pytest.mark.mpi)]
 CASES = ("central_damped", "prescribed_jump", "uniform_prescribed", "remeshed")
 
 
 def probe(ranks, tmp_path):
     path = tmp_path / f"probe{ranks}.npz"
     # (Under mpiexec every rank prints an ANSI colour reset at exit.)
-    assert "ok" in re.sub(r"\x1b\[[0-9;]*m", "", run(["-c", PROBE, str(path)], ranks)).split()
+    assert "ok" in re.sub(r"\x1b\[[0-9;]*m", "", checked([sys.executable, "-c", PROBE, str(path)], ranks)).split()
     with np.load(path) as data:
         return {key: data[key] for key in data.files}
 

@@ -4,15 +4,7 @@ import pytest
 
 from tts_petsc import scene_from_dict, simulate
 
-SWING = {
-    "name": "swing",
-    "gravity": {"model": "uniform"},
-    "main": {"fixed": True},
-    "sub": {"mass": 10.0},
-    "tether": {"length": 1000.0, "elements": 100},
-    "initial": {"state": "unstretched", "roll_deg": 90.0},     # horizontal, hanging from the main
-    "time": {"end": 60.0, "dt": 0.01, "output": 0.5},
-}
+from scenes import SWING
 
 
 @pytest.mark.parametrize("integrator", [{}, {"ts_type": "bdf", "ts_bdf_order": 2}], ids=["beuler", "bdf2"])

@@ -1,10 +1,9 @@
 """PCFIELDSPLIT over the state (X, V, p, w) and multiplier (lambda) fields works from options and
 gives the direct solve's answer."""
-import subprocess
-import sys
-
 import h5py
 import numpy as np
+
+from commands import CASE2, run_program
 
 SCHUR = ["-pc_type", "fieldsplit", "-pc_fieldsplit_type", "schur", "-pc_fieldsplit_schur_fact_type", "full",
          "-fieldsplit_state_pc_type", "lu", "-fieldsplit_multiplier_pc_type", "none", "-ksp_type", "gmres",
@@ -13,9 +12,7 @@ SCHUR = ["-pc_type", "fieldsplit", "-pc_fieldsplit_type", "schur", "-pc_fieldspl
 
 def run(tmp_path, name, extra):
     out = tmp_path / name
-    proc = subprocess.run([sys.executable, "-m", "tts_petsc", "run", "runs/paper/case2_up.toml", "-o", str(out),
-                           "--quiet", "time.end=60", "time.output=10", *extra],
-                          capture_output=True, text=True, timeout=120)
+    proc = run_program(CASE2, "-o", out, "--quiet", "time.end=60", "time.output=10", *extra)
     assert proc.returncode == 0, proc.stderr
     return out / "result.h5", proc.stdout
 

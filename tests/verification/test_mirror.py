@@ -4,14 +4,13 @@ are the same motion turned by 180 deg about the orbit normal (Hill's equations a
 under (x, z) -> (-x, -z)), up to the O(L/R) asymmetry of the exact gravity field.  So line k of
 one is line q - k of the other: a test that single-climber scenes cannot make, since it needs
 the lines in tether order whatever order the scene lists the climbers in."""
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tts_petsc import load_scene, simulate
 
-REPO = Path(__file__).resolve().parents[1]
+from commands import REPO
 L_OVER_R = 1e4 / 6.6e6
 
 

@@ -13,8 +13,10 @@ import h5py
 import numpy as np
 import pytest
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE / "regression"))
+from commands import REPO
+
+REGRESSION = REPO / "tests" / "regression"
+sys.path.insert(0, str(REGRESSION))
 import make_regression  # noqa: E402
 
 from tts_petsc.driver import simulate  # noqa: E402
@@ -55,7 +57,7 @@ def test_paper_scene_matches_regression_file(path, kernels):
     and the compiled kernels with the default options reproduce the stored numbers to :data:`TOL`
     relative, each dataset on its own scale, the energies on the largest energy's."""
     tol = TOL
-    stored_path = HERE / "regression" / f"{path.stem}.h5"
+    stored_path = REGRESSION / f"{path.stem}.h5"
     end = load_scene(path).time.end
     scene = load_scene(path, make_regression.overrides(path.stem, end))
     with tempfile.TemporaryDirectory() as tmp:

@@ -5,7 +5,6 @@ Backward Euler is a one-step method, so its restart differs from the uninterrupt
 the Newton tolerance and round-off (the node reference positions are reset); BDF2 loses its
 history at the restart and takes one first-order step, so it is compared against its own
 time-step error (the uninterrupted run against a run at dt / 2)."""
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -15,9 +14,9 @@ from tts_petsc import load_scene
 from tts_petsc.driver import Simulation, restart
 from tts_petsc.io.results import open_result
 
+from commands import REPO
 from events import StopAt
 
-REPO = Path(__file__).resolve().parents[1]
 SCENE = REPO / "runs" / "paper" / "discretization_10.toml"     # remeshing: a merge at 435 s
 SPAN = ["time.end=600", "time.output=10"]
 

@@ -1,5 +1,4 @@
 """Outputs land on the ``time.output`` grid, however many steps accumulate round-off."""
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -7,6 +6,7 @@ import pytest
 
 from tts_petsc import load_scene, simulate
 from tts_petsc.driver import Simulation, restart
+from commands import CASE2
 from events import StopAt
 from scenes import make_scene
 
@@ -41,7 +41,7 @@ def test_output_rule_keeps_the_grid_over_many_steps():
 # Step times are products k dt, not sums: no sliver step, every output on the grid to the bit
 # --------------------------------------------------------------------------------------------
 
-CASE2_FILE = Path(__file__).resolve().parents[1] / "runs" / "paper" / "case2_up.toml"
+CASE2_FILE = CASE2
 
 
 def on_the_grid(output, end):

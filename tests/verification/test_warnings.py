@@ -6,9 +6,7 @@ the inertial kinetic and gravity energies (~1e6-1e7 J in Case 2), which hid resi
 the drive work.  A theta method that does not damp a speed jump is warned about up front; a
 -snes_type ksponly step left unsolved is warned about; a Newton solve that "converges" by step size
 with its residual untouched is a failed step (exit 3)."""
-import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +14,9 @@ import pytest
 from tts_petsc import simulate
 from tts_petsc.scene import load_scene
 
-REPO = Path(__file__).resolve().parents[1]
-CASE2 = str(REPO / "runs" / "paper" / "case2_up.toml")
+from commands import CASE2, error_lines as our_errors, run_program
+
+CASE2 = str(CASE2)
 MIDPOINT = {"ts_type": "theta", "ts_theta_theta": "0.5"}
 
 
@@ -99,11 +98,9 @@ def test_newton_stopped_by_step_size_with_its_residual_untouched_fails_on_both_r
     step size (CONVERGED_SNORM_RELATIVE) with the residual where it started, 4.4e-4, 4e6 times the
     tolerance.  Each such step is rejected and retried shorter; at time.dt = 10 s every halving
     fails the same way (mg solves only below ~4 ms), and the run ends with exit 3 and one line."""
-    from test_faults import mpi_env, our_errors, program
-    done = subprocess.run(["mpiexec", "-n", "2", *program(
+    done = run_program(
         CASE2, "-o", tmp_path / "run", "--quiet", "climbers=[]", "tether.elements=1000", "time.end=10",
-        "time.dt=10", "time.output=10", "-pc_type", "mg", "-ksp_type", "gmres")],
-        capture_output=True, text=True, timeout=180, env=mpi_env())
+        "time.dt=10", "time.output=10", "-pc_type", "mg", "-ksp_type", "gmres", ranks=2)
     assert done.returncode == 3, done.stderr[-3000:]
     (error,) = our_errors(done.stderr, 2)
     assert "CONVERGED_SNORM_RELATIVE" in error and "(10 halvings)" in error and "PC mg" in error, error
@@ -115,7 +112,7 @@ def test_a_falling_tether_under_uniform_gravity_is_not_warned():
     so backward Euler's 3.3 kJ lag of the fall is 0.3 % of it, not a false alarm against the ~0 J
     of motion about the centre of mass."""
     from tts_petsc import scene_from_dict
-    from test_extremes import SWING
+    from scenes import SWING
     scene = scene_from_dict(dict(SWING, main={"mass": 10.0}, initial={"state": "unstretched"},
                                  tether={"length": 1000.0, "elements": 20}, petsc={"ts_type": "beuler"},
                                  time={"end": 30.0, "dt": 0.1, "output": 0.5}))
