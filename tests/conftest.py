@@ -35,29 +35,26 @@ NEEDS_MARKER = {"mpiexec": "mpi", "mpirun": "mpi", "pvbatch": "paraview"}
 #: What each marker needs on PATH (the test is skipped without it).
 NEEDS_PROGRAM = {"mpi": ("mpiexec",), "paraview": ("pvbatch", "xvfb-run")}
 
-_started = None     # the markers needed by the processes started in the current test, or None
+_started = None     # the programs of NEEDS_MARKER started in the current test, or None
 
 
-def _markers_needed(args):
-    """The markers that starting ``args`` (a Popen argument) needs: any word of the command line
-    naming mpiexec or pvbatch (so ``bash -c ... mpiexec ...`` and ``xvfb-run pvbatch`` count)."""
+def _programs_named(args):
+    """The programs of NEEDS_MARKER that ``args`` (a Popen argument) starts: any word of the command
+    line naming one (so ``bash -c "... mpiexec ..."`` and ``xvfb-run pvbatch`` count)."""
     words = [args] if isinstance(args, (str, bytes, os.PathLike)) else list(args)
     found = set()
     for word in words:
         word = os.fsdecode(word) if isinstance(word, (bytes, os.PathLike)) else str(word)
-        for part in word.split():
-            marker = NEEDS_MARKER.get(os.path.basename(part))
-            if marker:
-                found.add(marker)
+        found.update(name for name in map(os.path.basename, word.split()) if name in NEEDS_MARKER)
     return found
 
 
 class _WatchedPopen(subprocess.Popen):
-    """subprocess.Popen that notes which markers the programs it starts need."""
+    """subprocess.Popen that notes the programs of NEEDS_MARKER it starts."""
 
     def __init__(self, args, *rest, **kwargs):
         if _started is not None:
-            _started.update(_markers_needed(args))
+            _started.update(_programs_named(args))
         super().__init__(args, *rest, **kwargs)
 
 
@@ -89,10 +86,10 @@ def pytest_runtest_setup(item):
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_call(item):
     yield
-    missing = sorted(marker for marker in _started or () if item.get_closest_marker(marker) is None)
-    if missing:
-        pytest.fail(f"this test starts {' and '.join(p for p, m in NEEDS_MARKER.items() if m in missing)} "
-                    f"but is not marked {', '.join(missing)}: add @pytest.mark.{missing[0]}", pytrace=False)
+    unmarked = sorted(name for name in _started or () if item.get_closest_marker(NEEDS_MARKER[name]) is None)
+    if unmarked:
+        pytest.fail(f"this test starts {unmarked[0]} but is not marked {NEEDS_MARKER[unmarked[0]]}: "
+                    f"add @pytest.mark.{NEEDS_MARKER[unmarked[0]]}", pytrace=False)
 
 
 @pytest.hookimpl(hookwrapper=True)

@@ -22,7 +22,7 @@ from typing import Callable
 import pytest
 
 from commands import ERROR, REPO, mpiexec, program_env
-from scenes import PAPER_CASE2, to_toml
+from scene_files import PAPER_CASE2, to_toml
 
 BASE = copy.deepcopy(PAPER_CASE2)
 BASE["time"] = {"end": 2.0, "dt": 1.0}

@@ -78,6 +78,7 @@ def test_local_vertical_is_an_equilibrium_at_rest(l1_0):
     assert np.abs(moving["alpha"]).max() > 1e-3
 
 
+@pytest.mark.slow
 def test_libration_period_classical_short_tether():
     """(2) Speed 0, both pieces tilted 2 deg, climber at mid-length: in-plane period within 1 % of
     the classical rigid-dumbbell value 2 pi / (sqrt(3) omega).
@@ -94,6 +95,7 @@ def test_libration_period_classical_short_tether():
     assert np.all(np.abs(P / T_CLASSICAL - 1) < 0.01), P / T_CLASSICAL - 1
 
 
+@pytest.mark.slow
 def test_libration_period_exact_gravity_case1_tether():
     """(2b) L = 100 km: the period agrees within 0.1 % with the exact-gravity small-amplitude value
     (Legendre series, plus the alpha_0^2/4 amplitude correction) and is 1.3 % shorter than the
@@ -125,6 +127,7 @@ def test_linearised_frequency_matches_exact_gravity_series():
     assert freqs[1] == pytest.approx(2.0, rel=0.02)
 
 
+@pytest.mark.slow
 def test_rk4_step_halving_case1_up():
     """(3) Case 1 up over 5336 s: halving the RK4 step (1 s -> 0.5 s) changes alpha < 1e-8 rad."""
     t = np.array([1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 5336.0])
@@ -135,6 +138,7 @@ def test_rk4_step_halving_case1_up():
     assert np.abs(a1 - a05).max() < 1e-8
 
 
+@pytest.mark.slow
 def test_jacobi_integral_conserved_at_rest():
     """(4) Speed 0, tilted 3-D start: the Jacobi integral (energy in the rotating frame) is conserved
     to 1e-10 relative (of |h|, h measured without the additive constants -mu m/r0 and |V0|^2 m/2).

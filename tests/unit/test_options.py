@@ -338,6 +338,7 @@ def run_cli(tmp_path, *extra, ranks=1):
     return run_program(CASE2_FILE, "-o", tmp_path / "out", "--quiet", "time.end=3", *extra, ranks=ranks)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("extra, fragment", [
     (["-ts_type", "nosuch"], "-ts_type nosuch: unknown TS type"),
     (["petsc.ts_type=nosuch"], "petsc.ts_type = 'nosuch'"),
@@ -360,6 +361,7 @@ def test_cli_refuses_with_one_line_and_exit_2(tmp_path, extra, fragment):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_cli_accepts_program_options_and_viewers(tmp_path):
     log = tmp_path / "log.txt"
     proc = run_cli(tmp_path, "-log_view", f":{log}", "-options_left", "0", "-on_error_abort",
@@ -371,12 +373,14 @@ def test_cli_accepts_program_options_and_viewers(tmp_path):
     assert "Performance Summary" in log.read_text() and (tmp_path / "ts.txt").exists()
 
 
+@pytest.mark.slow
 def test_cli_allow_unused_options(tmp_path):
     proc = run_cli(tmp_path, "-ts_typo", "bdf", "--allow-unused-options")
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out" / "result.h5").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 @pytest.mark.parametrize("extra, fragment", [
     (["-ts_type", " bdf"], "-ts_type ' bdf': the value has a space before or after it"),

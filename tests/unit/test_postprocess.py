@@ -104,6 +104,7 @@ def plot_result():
     del sys.modules["plot_result"]
 
 
+@pytest.mark.slow
 def test_writes_every_figure(tmp_path):
     result = write_fake_result(tmp_path / "result.h5")
     out = tmp_path / "figures"
@@ -115,6 +116,7 @@ def test_writes_every_figure(tmp_path):
     assert sorted(Path(line).name for line in proc.stdout.split()) == sorted(FIGURES)
 
 
+@pytest.mark.slow
 def test_default_outdir_is_next_to_the_result(tmp_path):
     result = write_fake_result(tmp_path / "result.h5")
     proc = run_script(result)
@@ -138,6 +140,7 @@ def test_compare_overlays_libration_labelled_by_scene(tmp_path, plot_result, mon
     assert "case A" in figures["libration.png"]._suptitle.get_text()
 
 
+@pytest.mark.slow
 def test_compare_on_the_command_line(tmp_path):
     result = write_fake_result(tmp_path / "a.h5", name="case A")
     other = write_fake_result(tmp_path / "b.h5", name="case B")
@@ -155,6 +158,7 @@ def test_tension_profile_at_element_midpoints(tmp_path, plot_result):
         np.testing.assert_allclose(res.element_tensions(k), [100.0 + res.time[k], 90.0 + res.time[k]])
 
 
+@pytest.mark.slow
 def test_climber_trajectory_has_z_down(tmp_path, plot_result, monkeypatch):
     res = plot_result.load_result(write_fake_result(tmp_path / "result.h5"))
     figures = {}
@@ -168,6 +172,7 @@ def test_climber_trajectory_has_z_down(tmp_path, plot_result, monkeypatch):
     np.testing.assert_allclose(residual, 1e-3 * res.time, atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("missing", ["/energy/drive_work", "/tether/element_offset", "/libration/beta"])
 def test_missing_dataset_is_a_clear_error(tmp_path, missing):
     result = write_fake_result(tmp_path / "result.h5", drop=(missing,))
@@ -179,6 +184,7 @@ def test_missing_dataset_is_a_clear_error(tmp_path, missing):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_wrong_shape_is_a_clear_error(tmp_path):
     result = write_fake_result(tmp_path / "result.h5", drop=("/climbers/tension_adjacent",))
     with h5py.File(result, "a") as f:

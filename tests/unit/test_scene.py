@@ -9,7 +9,7 @@ from tts_petsc.scene import (Climber, SceneError, Tether, load_scene, parse_over
                              scene_from_dict)
 
 from commands import REPO, run_program
-from scenes import PAPER_CASE2 as CASE2, write_scene
+from scene_files import PAPER_CASE2 as CASE2, write_scene
 
 
 @pytest.fixture
@@ -295,6 +295,7 @@ def assert_one_line_error(completed, expected):
     assert "Traceback" not in completed.stderr + completed.stdout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", CLI_KINDS)
 def test_cli_bad_scene_exits_2_with_one_line(tmp_path, kind):
     data, expected = bad_scene(kind)
@@ -303,6 +304,7 @@ def test_cli_bad_scene_exits_2_with_one_line(tmp_path, kind):
     assert not (tmp_path / "out" / "result.h5").exists()
 
 
+@pytest.mark.slow
 def test_cli_missing_and_broken_files(tmp_path):
     assert_one_line_error(run_cli(tmp_path / "nope.toml", tmp_path / "out"),
                           "no such scene file")
@@ -311,6 +313,7 @@ def test_cli_missing_and_broken_files(tmp_path):
     assert_one_line_error(run_cli(broken, tmp_path / "out"), "not valid TOML")
 
 
+@pytest.mark.slow
 def test_cli_bad_override(case2_file, tmp_path):
     completed = run_cli(case2_file, tmp_path / "out", "tether.elements=0")
     assert_one_line_error(completed, "tether.elements = 0")

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from tts_petsc.scene import SceneError, load_scene, scene_from_dict
-from scenes import PAPER_CASE2 as CASE2, write_scene
+from scene_files import PAPER_CASE2 as CASE2, write_scene
 
 L = CASE2["tether"]["length"]                 # 10 km
 REMESH = {"standard_length": 1000.0, "max_length": 1650.0, "min_length": 490.0}
@@ -188,6 +188,7 @@ def test_end_time_not_a_multiple_of_the_step_shortens_the_last_steps():
     assert result.steps == 11
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_a_run_that_will_not_fit_in_memory_is_refused_before_it_allocates(tmp_path, ranks):
     """1e6 elements need ~12.8 GiB a rank (tts_petsc/memory.py); with 4 GiB available the run is
