@@ -16,7 +16,8 @@ import pytest
 from commands import CASE2, LIBRATION, checked
 from files import datasets
 
-pytestmark = pytest.mark.mpi
+#: A case runs the program 3 times (the probe, 1 rank, 2 ranks); remesh_10 took 130 s on a loaded machine.
+pytestmark = [pytest.mark.mpi, pytest.mark.slow, pytest.mark.timeout(900)]
 
 CASES = {
     # 2 elements, the climber's node shared by the ranks (owned by rank 1).
@@ -36,7 +37,7 @@ CASES = {
                          "climbers.0.distance=7000.0", "remesh.standard_length=1000", "remesh.max_length=1650",
                          "remesh.min_length=490"]),
 }
-TIMEOUT = 120   # s per subprocess; a case takes ~1-3 s
+TIMEOUT = 600   # s per subprocess (a hang): a case takes ~1-3 s alone, remesh_10 over 120 s on a loaded machine
 
 # Per dataset: max |a - b| <= 1e-10 * max |a| (the acceptance's relative 1e-10), every dataset and
 # every case, remeshing included, with the program's defaults on both but for the LU ordering

@@ -362,11 +362,14 @@ def test_corpus_is_large_and_unique():
     assert len({c.id for c in CASES}) == len(CASES)
 
 
+@pytest.mark.timeout(600)
+@pytest.mark.slow
 def test_every_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path):
     problems = run_all(CASES, tmp_path, 1)
     assert not problems, f"{len(problems)} of {len(CASES)} cases misbehaved:\n" + "\n".join(problems)
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_refusals_end_every_rank_with_the_message_once(tmp_path):
     cases = [c for c in CASES if c.mpi]

@@ -41,6 +41,7 @@ def test_tradeoff_prints_one_table_per_study(capsys, monkeypatch):
         float(r[6]), float(r[7])
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_sweep_prints_wall_times_and_speedup_of_1_and_2_ranks(capsys):
     """A tiny `bench sweep` (8 members of 10 .. 98 s): both mpiexec runs complete and their
@@ -60,6 +61,7 @@ def test_case2_splits_the_time_outside_tsstep(capsys):
         assert re.search(rf"^\s+{label}\s+(\d+\s+)?[\d.]+\s+[\d.-]+", out, re.M), label
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks", [(1,), pytest.param((1, 2), marks=pytest.mark.mpi)])
 def test_scaling_prints_one_row_per_point(capsys, ranks):
     points = bench.scaling(scale=0.01, elements=(20, 60), ranks=ranks)     # 20 and 10 steps

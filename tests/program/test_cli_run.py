@@ -6,6 +6,7 @@ import subprocess
 import xml.etree.ElementTree as ET
 
 import h5py
+import pytest
 
 from commands import CASE2, REPO, program
 from events import wait_for_outputs
@@ -15,6 +16,7 @@ def command(out, *extra):
     return program(CASE2, "-o", out, "--quiet", *extra)
 
 
+@pytest.mark.slow
 def test_existing_result_is_not_overwritten_without_force(tmp_path):
     out = tmp_path / "run"
     first = subprocess.run(command(out, "time.end=20"), capture_output=True, text=True, timeout=120, cwd=REPO)
@@ -30,6 +32,7 @@ def test_existing_result_is_not_overwritten_without_force(tmp_path):
         assert f["time"][-1] == 10.0
 
 
+@pytest.mark.slow
 def test_sigterm_leaves_readable_outputs(tmp_path):
     out = tmp_path / "run"
     # An output every second, committed in batches; 196,000 steps of 0.05 s.  The signal comes

@@ -54,6 +54,8 @@ def check_consistent(path, climbers=True):
         return dict(f.attrs), t, f["heartbeat"][()]
 
 
+@pytest.mark.timeout(600)
+@pytest.mark.slow
 def test_kill_9_at_random_times_leaves_readable_files_and_restart_completes(tmp_path):
     rng = random.Random(20261215)
     for trial in range(4):
@@ -84,6 +86,7 @@ def test_kill_9_at_random_times_leaves_readable_files_and_restart_completes(tmp_
             assert len(f["time"]) == 9801
 
 
+@pytest.mark.slow
 def test_a_live_run_beats_and_a_killed_one_does_not(tmp_path):
     out = tmp_path / "run"
     # 490,000 steps (~50 s with the compiled assembly, ~0.1 ms a step): still running at the kill.
@@ -103,6 +106,7 @@ def test_a_live_run_beats_and_a_killed_one_does_not(tmp_path):
     assert time.time() - beat[0] >= 1.0
 
 
+@pytest.mark.slow
 def test_repeated_signals_leave_a_consistent_interrupted_result(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.output=1", "time.dt=0.05"),
@@ -124,6 +128,7 @@ def test_repeated_signals_leave_a_consistent_interrupted_result(tmp_path):
         assert f.attrs["outputs"] == n
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_full_disk_gives_one_line_exit_4_and_keeps_what_was_written(small_disk, ranks):
     out = small_disk / "run"
@@ -139,6 +144,7 @@ def test_full_disk_gives_one_line_exit_4_and_keeps_what_was_written(small_disk, 
     assert attrs["status"] in ("failed", "running")          # "failed" when the attribute fitted
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_two_ranks_then_restart_on_one_rank(tmp_path):
     """A run on 2 ranks that ends at 300 s, extended on 1 rank to 600 s, equals a 1-rank run to
@@ -162,6 +168,7 @@ def test_two_ranks_then_restart_on_one_rank(tmp_path):
         assert np.abs(alpha_b).max() > 1e-3                    # a librating tether, not a constant
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_solver_failure_under_mpi_ends_both_ranks_with_one_line(tmp_path):
     done = subprocess.run(mpiexec(program(CASE2, "-o", tmp_path / "run", "--quiet", "-snes_max_it", "1")),
@@ -171,6 +178,7 @@ def test_solver_failure_under_mpi_ends_both_ranks_with_one_line(tmp_path):
     assert len(errors) == 1 and "DIVERGED_MAX_IT" in errors[0], done.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_sigterm_to_an_mpi_job_stops_both_ranks_after_the_same_step(tmp_path):
     out = tmp_path / "run"
@@ -198,6 +206,7 @@ def test_sigterm_to_an_mpi_job_stops_both_ranks_after_the_same_step(tmp_path):
         assert f.attrs["outputs"] == n
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
     """Every rank killed at once (a node lost): result.h5 and, after recover, every XDMF grid
@@ -219,6 +228,7 @@ def test_kill_9_of_an_mpi_job_leaves_readable_files(tmp_path):
     assert steps >= 1 and grids == steps and steps >= len(t) - 1
 
 
+@pytest.mark.slow
 def test_full_disk_then_free_space_then_restart_completes(small_disk):
     """The disk fills within seconds (long before the 60 s checkpoint interval): the checkpoint
     written after the first step is there, so freeing space (here: a larger tmpfs) and

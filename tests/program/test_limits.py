@@ -41,6 +41,7 @@ def fits_in(line):
     return int(line.split("at most ~")[1].split(" elements fit")[0].replace(",", ""))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_a_run_beyond_ulimit_v_is_refused_before_it_allocates(tmp_path, ranks):
     """3e5 elements need ~3.7 GiB (4.7 GiB a rank on two ranks): under ulimit -v of 2.4 GiB the
@@ -71,6 +72,7 @@ def fake_cgroup(root, version, limit, usage, cache=0):
     return {"TTS_CGROUP_ROOT": str(root)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version, ranks", [(2, 1), (1, 1), pytest.param(2, 2, marks=pytest.mark.mpi)])
 def test_a_run_beyond_the_cgroup_limit_is_refused(tmp_path, version, ranks):
     """A batch job's 3 GiB (Slurm --mem) with 1 GiB in use: 3e5 elements (3.7 GiB) are refused,
@@ -86,6 +88,7 @@ def test_a_run_beyond_the_cgroup_limit_is_refused(tmp_path, version, ranks):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_run_that_fits_the_cgroup_limit_runs(tmp_path):
     """The same limit with its page cache counted as in use by the kernel (2.9 GiB, 2 GiB of it
     cache that can be dropped) refuses nothing that fits: Case 2 runs."""
@@ -152,6 +155,8 @@ def final_datasets(path):
     return {k: np.asarray(v) for k, v in out.items()}
 
 
+@pytest.mark.timeout(600)
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_a_read_only_installation_and_home_run_with_the_kernels_cached_elsewhere(tmp_path, ranks):
     """No writable __pycache__ beside the package, HOME read-only: numba found no place for its
@@ -205,6 +210,7 @@ def test_no_writable_place_for_the_cache_compiles_without_one(monkeypatch):
     assert compiled._cache is False and "NUMBA_CACHE_DIR" in compiled.CACHE_NOTE
 
 
+@pytest.mark.slow
 def test_numba_disable_jit_runs_the_numpy_kernels_and_says_so(tmp_path):
     """NUMBA_DISABLE_JIT=1 made the numba kernels run as Python (11x slower) while the
     provenance said ``compiled``: the numpy kernels run, a note says why, the provenance says

@@ -14,6 +14,7 @@ def run(out, *extra):
     return run_program(CASE2, "-o", out, "--quiet", "time.end=2", *extra)
 
 
+@pytest.mark.slow
 def test_missing_parents_are_created(tmp_path):
     out = tmp_path / "a" / "b" / "c"
     proc = run(out)
@@ -38,6 +39,7 @@ def unwritable_directory(tmp_path):
     return None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("below", [False, True])
 def test_unwritable_directory_is_refused(tmp_path, below):
     locked = unwritable_directory(tmp_path)

@@ -80,6 +80,7 @@ def resume_and_end(proc, kill=True):
 # -- two owners --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("trial", range(3))
 def test_a_second_run_into_a_live_directory_is_refused_and_the_first_completes(tmp_path, trial):
     out = tmp_path / "same"
@@ -101,6 +102,7 @@ def test_a_second_run_into_a_live_directory_is_refused_and_the_first_completes(t
         assert f["time"][-1] == 2000.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("trial", range(3))
 def test_two_runs_started_back_to_back_leave_one_consistent_run(tmp_path, trial):
     """The issue's race without any wait: both started at once, without --force; one is refused
@@ -130,6 +132,7 @@ climbers.0.speed = [1.0, 1.5]
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("trial", range(2))
 def test_a_second_sweep_or_run_into_a_live_sweep_directory_is_refused(tmp_path, trial):
     sweep_file = tmp_path / "s.toml"
@@ -151,6 +154,7 @@ def test_a_second_sweep_or_run_into_a_live_sweep_directory_is_refused(tmp_path, 
             assert f.attrs["status"] == "completed"
 
 
+@pytest.mark.slow
 def test_a_run_into_a_running_sweep_member_is_refused(tmp_path):
     sweep_file = tmp_path / "s.toml"
     sweep_file.write_text(SWEEP.format(scene=json.dumps(CASE2)).replace("[1.0, 1.5]", "[1.0]"))
@@ -171,6 +175,7 @@ def test_a_run_into_a_running_sweep_member_is_refused(tmp_path):
     assert proc.returncode == 0, proc.stderr.read()
 
 
+@pytest.mark.slow
 def test_restart_of_a_live_run_is_refused_and_changes_nothing(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.dt=0.05"), stdout=subprocess.DEVNULL,
@@ -186,6 +191,7 @@ def test_restart_of_a_live_run_is_refused_and_changes_nothing(tmp_path):
         resume_and_end(proc)
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_a_refused_second_owner_ends_both_ranks_with_one_line(tmp_path):
     out = tmp_path / "same"
@@ -200,6 +206,7 @@ def test_a_refused_second_owner_ends_both_ranks_with_one_line(tmp_path):
         resume_and_end(first)
 
 
+@pytest.mark.slow
 def test_a_lock_left_by_a_killed_run_is_no_obstacle(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(program(CASE2, "-o", out, "--quiet", "time.dt=0.05", "time.end=2000"),
@@ -318,6 +325,7 @@ def corpus_case(base_runs, tmp_path, case):
     return out, extra, fragment, snapshot(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(CORPUS))
 def test_restart_corpus_is_refused_with_one_line_and_nothing_changed(base_runs, tmp_path, case):
     out, extra, fragment, before = corpus_case(base_runs, tmp_path, case)
@@ -336,6 +344,7 @@ def test_restart_of_what_is_not_a_run_directory_is_refused(tmp_path, case):
     assert (case == "a-file") == target.exists()
 
 
+@pytest.mark.slow
 def test_the_corpus_base_restarts_when_nothing_is_wrong(base_runs, tmp_path):
     """The control of the corpus: the same copy, unchanged, extends to 300 s."""
     out = tmp_path / "run"
@@ -346,6 +355,7 @@ def test_the_corpus_base_restarts_when_nothing_is_wrong(base_runs, tmp_path):
         assert f.attrs["status"] == "completed" and f["time"][-1] == 300.0
 
 
+@pytest.mark.slow
 def test_restart_of_a_run_killed_after_its_last_step_finishes_its_bookkeeping(base_runs, tmp_path):
     """The last checkpoint precedes the status: a run killed between them (status still
     "running") is finished by --restart without a step."""
@@ -358,6 +368,7 @@ def test_restart_of_a_run_killed_after_its_last_step_finishes_its_bookkeeping(ba
         assert f.attrs["status"] == "completed" and f["time"][-1] == 200.0 and len(f["time"]) == 41
 
 
+@pytest.mark.slow
 def test_force_removes_the_old_checkpoint_so_a_restart_cannot_splice(base_runs, tmp_path):
     """A --force rerun of another scene that fails at its first step (before any checkpoint):
     the old run's checkpoint is gone, so --restart finds none instead of splicing two runs."""
@@ -378,6 +389,7 @@ def alpha(path):
         return f["time"][()], f["libration/alpha"][()], dict(f.attrs)
 
 
+@pytest.mark.slow
 def test_restart_keeps_the_original_command_line_options(tmp_path):
     """-ts_type beuler given to the run, not to its restart: the restart continues with backward
     Euler (a one-step method), equal to the uninterrupted beuler run to the Newton tolerance
@@ -399,6 +411,7 @@ def test_restart_keeps_the_original_command_line_options(tmp_path):
     assert json.loads(attrs["command_options"])["ts_type"] == "beuler"
 
 
+@pytest.mark.slow
 def test_the_first_checkpoint_comes_after_the_first_step(tmp_path):
     """Not only after 60 s of wall time: a run killed (or meeting a full disk) at any later
     moment can be continued."""
@@ -455,6 +468,7 @@ def numba_loaded(pid):
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("phase", ["start", "set-up"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_set_up_is_one_line_exit_130_and_leaves_nothing(tmp_path, sig, phase):
@@ -484,6 +498,7 @@ def test_a_signal_during_set_up_is_one_line_exit_130_and_leaves_nothing(tmp_path
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 @pytest.mark.parametrize("case", ["bit-flip-state", "edited-scene", "foreign-checkpoint", "no-result", "garbage-result",
                                   "other-ts-type"])
@@ -494,6 +509,7 @@ def test_restart_refusals_end_both_ranks_with_one_line(base_runs, tmp_path, case
     assert snapshot(out) == before
 
 
+@pytest.mark.slow
 def test_a_leftover_temporary_checkpoint_does_not_stop_a_restart(base_runs, tmp_path):
     """A run killed while it wrote a checkpoint leaves checkpoint.h5.tmp (half written): the
     restart goes on from checkpoint.h5 and overwrites it."""
@@ -506,6 +522,7 @@ def test_a_leftover_temporary_checkpoint_does_not_stop_a_restart(base_runs, tmp_
         assert f.attrs["status"] == "completed" and f["time"][-1] == 300.0
 
 
+@pytest.mark.slow
 def test_a_scene_file_whose_name_is_not_utf8_runs_and_restarts(tmp_path):
     """Its name (the provenance's ``source``, the scene name from the stem) is stored with the
     bytes that are not UTF-8 shown as \\xNN (HDF5 cannot store the surrogates Python reads them as)."""
@@ -521,6 +538,7 @@ def test_a_scene_file_whose_name_is_not_utf8_runs_and_restarts(tmp_path):
         assert f.attrs["status"] == "completed" and f.attrs["source"].endswith("scene\\xff.toml")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["symlink", "directory"])
 @pytest.mark.parametrize("command", ["run", "restart"])
 def test_a_lock_file_that_is_not_a_regular_file_is_refused_and_not_written_through(base_runs, tmp_path, kind, command):
@@ -540,6 +558,7 @@ def test_a_lock_file_that_is_not_a_regular_file_is_refused_and_not_written_throu
     assert target.read_text() == "keep me\n" and snapshot(out) == before
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_sigterm_to_both_ranks_during_set_up_is_one_line_exit_130(tmp_path):
     """As a batch system signals its tasks: both ranks, stopped in set-up and signalled there,

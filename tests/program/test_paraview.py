@@ -170,6 +170,7 @@ def series(tmp_path_factory):
     return steps, write_series(tmp_path_factory.mktemp("series"), steps)
 
 
+@pytest.mark.slow
 @paraview_test
 @pytest.mark.parametrize("reader", READERS)
 def test_reader_sees_every_step_as_written(series, reader, tmp_path):
@@ -179,6 +180,7 @@ def test_reader_sees_every_step_as_written(series, reader, tmp_path):
     assert "ERR|" not in stderr, stderr
 
 
+@pytest.mark.slow
 @paraview_test
 @pytest.mark.parametrize("reader", READERS)
 def test_each_reader_needs_its_own_index(series, reader, tmp_path):
@@ -198,6 +200,7 @@ STALE_FILES = {
 }
 
 
+@pytest.mark.slow
 @paraview_test
 @pytest.mark.parametrize("reader", READERS)
 @pytest.mark.parametrize("corruption", list(STALE_FILES))
@@ -308,6 +311,7 @@ def test_heavy_data_is_not_locked_between_writes(tmp_path):
         assert (result.returncode, result.stdout.strip()) == (0, "1"), result.stderr
 
 
+@pytest.mark.slow
 @paraview_test
 def test_paraview_reads_a_remeshed_simulation_exactly(tmp_path):
     """End to end: a real run whose mesh is merged (12 -> 11 nodes at 435 s) and divided; ParaView

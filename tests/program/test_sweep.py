@@ -162,6 +162,7 @@ def refused(done, fragment, ranks):
     assert len(errors) == 1 and fragment in errors[0], done.stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_bad_sweep_files_end_the_program_with_exit_2_and_write_nothing(tmp_path):
     for case in ("grid-not-array", "zip-lengths", "scene-missing"):
         done = run(sweep_command(bad_sweep(tmp_path, case), "-o", tmp_path / "out"))
@@ -169,6 +170,7 @@ def test_bad_sweep_files_end_the_program_with_exit_2_and_write_nothing(tmp_path)
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_refusals_end_every_rank_with_one_line(tmp_path, ranks):
     out = tmp_path / "out"
@@ -301,6 +303,7 @@ def same(a, b, rel=1e-12):
     return (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, rel=rel, abs=1e-300)
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_sweep_on_two_ranks_matches_every_members_result_and_isolates_failures(tmp_path):
     sweep_file = write(tmp_path / "main.toml", MAIN)
@@ -375,6 +378,8 @@ def test_sweep_on_two_ranks_matches_every_members_result_and_isolates_failures(t
     assert (out / "summary.csv").read_text() == text
 
 
+@pytest.mark.timeout(600)
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_interrupted_sweep_leaves_a_consistent_summary_and_resumes_only_the_missing_members(tmp_path):
     """SIGTERM to the whole job (a batch system's time limit) once a member has finished: the
@@ -432,6 +437,7 @@ time.end = [9800.0, 3000.0, 300.0, 300.25, 300.5, 300.75]
         assert f["time"][-1] == 9800.0 and f.attrs["status"] == "completed"
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_groups_of_two_ranks_run_each_member_on_both(tmp_path):
     """group_size = 2 on a 2-rank job: each member's 4 elements are split over the two ranks
@@ -458,6 +464,7 @@ initial.pitch_deg = [2.0, 4.0]
             assert float(rows2[name][key]) == pytest.approx(float(rows1[name][key]), rel=1e-10)
 
 
+@pytest.mark.slow
 def test_a_member_over_its_time_limit_fails_and_the_others_complete(tmp_path):
     sweep_file = write(tmp_path / "limit.toml", f"""
 scene = {q(CASE2)}
@@ -486,6 +493,7 @@ time.end = [9800.0, 20.0]
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_plot_sweep_draws_lines_and_a_heat_map_from_the_summary(tmp_path):
     from tts_petsc.sweep.summary import write_summary
     rows = []
@@ -509,6 +517,7 @@ def test_plot_sweep_draws_lines_and_a_heat_map_from_the_summary(tmp_path):
     assert bad.returncode == 2 and "nosuch" in bad.stderr and "residual_tether_alpha_deg" in bad.stderr
 
 
+@pytest.mark.slow
 def test_shipped_sweeps_expand_to_valid_scenes():
     import importlib.util
     sweeps = REPO / "runs" / "sweeps"
@@ -580,6 +589,7 @@ def test_sweep_files_figures_and_summaries_need_no_petsc():
     assert out.stdout.strip() == "schedule needs petsc"
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 @pytest.mark.parametrize("where", ["rank0", "both"])
 def test_an_internal_error_on_one_rank_of_a_group_ends_the_job_instead_of_hanging(tmp_path, where):
@@ -608,6 +618,7 @@ initial.pitch_deg = [2.0, 4.0]
         assert all("injected bug" in r["reason"] for r in rows.values())
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_a_full_disk_fails_each_member_with_its_reason_and_keeps_a_summary(small_disk):
     """4 members of 400 elements with an output every step on an 8 MiB disk, 2 ranks: each member

@@ -128,6 +128,7 @@ def plain_open_works(path):
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("trial", range(len(KILL_DELAYS_S)))
 def test_files_survive_kill_at_a_random_time(tmp_path, trial):
     """Kill the writer after a random delay; even trials then recover, odd ones resume
@@ -192,6 +193,7 @@ def test_killed_inside_a_write_is_recovered(tmp_path, stage):
     assert before == {name: (tmp_path / name).read_bytes() for name in INDEX_NAMES}
 
 
+@pytest.mark.slow
 @paraview_test
 def test_paraview_reads_a_killed_run_only_after_recover(tmp_path):
     seed, k = 11, 3

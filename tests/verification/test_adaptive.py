@@ -37,6 +37,7 @@ def body_positions(result):
                            result.series["climbers/position_orbital"]], axis=1)
 
 
+@pytest.mark.slow
 def test_case2_meets_its_tolerance_against_a_converged_run():
     """Case 2 for 3,000 s at time.tolerance = 0.05 m: the satellites and the climber stay within
     0.05 m of a converged run (BDF2 at dt = 0.125 s; measured 0.035 m), in half the steps of the
@@ -165,6 +166,7 @@ def test_options_that_contradict_the_tolerance_are_refused(options, fragment):
         simulate(scene, options=options)
 
 
+@pytest.mark.slow
 def test_remeshed_run_with_error_controlled_steps():
     """Remeshing between adaptive steps (10 elements, the climber merging its way up): the events
     of a fine fixed-step run (dt = 0.25 s: merges at 431.5 and 1425.2 s, a divide at 1550.2 s), at
@@ -182,6 +184,7 @@ def test_remeshed_run_with_error_controlled_steps():
     assert residual < 1e-3 * abs(adaptive.drive_work[-1])
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_two_ranks_agree_with_one_within_the_tolerance(tmp_path):
     """`mpiexec -n 2` (the climber's node shared by the ranks): the same output times and results

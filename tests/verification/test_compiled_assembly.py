@@ -169,6 +169,7 @@ def results(tmp_path_factory):
     return {}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks", RANKS)
 def test_compiled_residual_and_jacobian_equal_numpy(ranks, tmp_path, results):
     out = probe(ranks, tmp_path)
@@ -199,6 +200,7 @@ def test_compiled_residual_and_jacobian_equal_numpy(ranks, tmp_path, results):
             assert (np.abs(J2 - J1) / s).max() < TOL, case
 
 
+@pytest.mark.slow
 def test_compiled_climber_paths_equal_profiles():
     """Both profiles, with delays, on a time grid through every breakpoint, and the impulses of
     the constant profile's speed jumps (start after a delay, arrival) for steps containing them."""

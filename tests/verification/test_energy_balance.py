@@ -28,6 +28,7 @@ def run(profile, dt, speed, distance, delay, direction="up", end_after=20.0, out
     return r, r.energy_total - r.energy_total[0] - r.drive_work
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("profile, speed, distance, delay, direction, dts, order, fraction", [
     # Moving from t = 0 into an abrupt stop: the trapezoid alone left ~420 J of 520 J at every dt.
     ("constant", 10.0, 500.0, 0.0, "up", (0.1, 0.025, 0.01), 1, 0.05),
@@ -51,6 +52,7 @@ def test_energy_balance_past_arrival_shrinks_with_dt(profile, speed, distance, d
     assert errors[-1] < fraction * work, (errors, work)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("what", ["start", "stop"])
 def test_a_jump_step_closes_at_first_order_with_no_transient(what):
     """Every step around a jump that falls late in its step (phase 0.95, the largest first-order

@@ -7,6 +7,7 @@ from tts_petsc import scene_from_dict, simulate
 from scenes import SWING
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator", [{}, {"ts_type": "bdf", "ts_bdf_order": 2}], ids=["beuler", "bdf2"])
 def test_slack_tether_released_horizontal_swings_and_snaps_to_60_s(integrator):
     """A 1 km tether released horizontal and unstretched under uniform gravity falls slack, snaps
@@ -96,6 +97,7 @@ def test_fast_climber_to_a_metre_from_the_satellite_with_remeshing():
     assert "smaller time.dt makes the drive work larger" in energy[0]      # no advice that fails
 
 
+@pytest.mark.slow
 def test_a_climber_reeled_in_to_a_satellite_keeps_its_angular_momentum_about_it():
     """The cause of the test above, where dt resolves it: Case 2's 20 m/s climber (start-stop,
     tau 0.3) to 1 m from the main satellite on the fixed 2-element mesh, BDF2 at dt = 0.025 s.
@@ -129,6 +131,7 @@ def test_a_climber_reeled_in_to_a_satellite_keeps_its_angular_momentum_about_it(
     assert any("whirls about the main satellite" in w for w in result.warnings), result.warnings
 
 
+@pytest.mark.slow
 def test_ten_climbers_keep_their_order_and_the_balance():
     """Ten climbers queued 50 m apart (start-stop, 2 m/s, delays 30 s apart) over a remeshed
     tether: lines in tether order, every climber arrives, the balance closes."""
@@ -145,6 +148,7 @@ def test_ten_climbers_keep_their_order_and_the_balance():
     assert balance(result) < 0.01 * abs(result.drive_work).max()
 
 
+@pytest.mark.slow
 def test_ten_orbits_of_a_free_librating_tether_keep_period_amplitude_and_momentum():
     """A long run: the Case 2 tether without a climber, pitched 5 deg, for 10 orbits (53,360 s;
     BDF2, dt = 20 s, 2,668 steps).  Any straight body in a circular orbit librates in pitch at

@@ -2,6 +2,7 @@
 gives the direct solve's answer."""
 import h5py
 import numpy as np
+import pytest
 
 from commands import CASE2, run_program
 
@@ -17,6 +18,7 @@ def run(tmp_path, name, extra):
     return out / "result.h5", proc.stdout
 
 
+@pytest.mark.slow
 def test_schur_fieldsplit_matches_direct_solve(tmp_path):
     direct, _ = run(tmp_path, "lu", [])
     split, log = run(tmp_path, "schur", SCHUR)

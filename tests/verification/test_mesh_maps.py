@@ -5,6 +5,7 @@ import pytest
 from commands import checked, script
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_mesh_maps_match_petsc_point_queries(ranks):
     """tests/helpers/mesh_maps_probe.py checks every rank's maps and prints "ok" and the ranks that got there."""

@@ -23,6 +23,7 @@ def pair():
     return runs["up"], runs["down"]
 
 
+@pytest.mark.slow
 def test_mirrored_scenes_give_the_same_lines_in_reverse_order(pair):
     up, down = pair
     amplitude = np.abs(up.alpha).max()
@@ -31,6 +32,7 @@ def test_mirrored_scenes_give_the_same_lines_in_reverse_order(pair):
     assert np.abs(up.beta).max() == 0.0 and np.abs(down.beta).max() == 0.0   # planar start
 
 
+@pytest.mark.slow
 def test_mirrored_scenes_give_opposite_drive_forces_and_swapped_tensions(pair):
     up, down = pair
     force = np.abs(up.drive_force).max()

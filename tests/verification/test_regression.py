@@ -50,7 +50,7 @@ def datasets(h5):
     return out
 
 
-@pytest.mark.parametrize("kernels", ["numpy", "compiled"])
+@pytest.mark.parametrize("kernels", [pytest.param("numpy", marks=pytest.mark.slow), "compiled"])
 @pytest.mark.parametrize("path", make_regression.scenes(), ids=lambda p: p.stem)
 def test_paper_scene_matches_regression_file(path, kernels):
     """The numpy reference kernels (with which the files were made, and the LU ordering of then)

@@ -28,6 +28,7 @@ def crossing_run():
     return scene, sim, result
 
 
+@pytest.mark.slow
 def test_divide_is_exact_on_a_simulated_state(crossing_run):
     """Splitting any element at a material point with the material-point velocity keeps strain
     and kinetic energy to round-off, and the tether mass exactly."""
@@ -44,6 +45,7 @@ def test_divide_is_exact_on_a_simulated_state(crossing_run):
         np.testing.assert_allclose((q[:, 7] - q[:, 6]).sum() * MU_L, MU_L * 10000.0, rtol=1e-15)
 
 
+@pytest.mark.slow
 def test_divides_and_merges_happen_where_expected(crossing_run):
     """Merges remove the grid node ahead of the climber once the element ahead is shorter than
     L_min; divides insert a node L_s from the far node once the element behind is longer than
@@ -94,6 +96,7 @@ def test_divides_and_merges_happen_where_expected(crossing_run):
     assert abs(f1["energy/total"] - f0["energy/total"] - f1["energy/drive_work"]) < 0.5
 
 
+@pytest.mark.slow
 def test_ten_elements_agree_with_two_element_trajectory(crossing_run):
     """The climber's trajectory on the remeshed 10-element tether stays within the paper's
     discretisation differences (Table 3: R_{2,4} up to 9 %, R_{4,10} ~1 %) of the 2-element

@@ -46,6 +46,7 @@ def uninterrupted(tmp, overrides):
     return datasets(tmp / "result.h5")[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator, overrides", [
     ("beuler", ["petsc.ts_type=beuler", "petsc.ts_bdf_order=false"]),
     ("bdf2", []),

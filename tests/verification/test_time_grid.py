@@ -51,6 +51,7 @@ def on_the_grid(output, end):
     return grid if grid[-1] == end else np.append(grid, end)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dt, end, output", [(0.05, 660.0, 5.0), (0.01, 171.0, 1.0)])
 def test_fixed_steps_make_no_sliver_step_and_write_every_output_on_the_grid(dt, end, output):
     """A sum of 13,200 steps of 0.05 s is 659.99999999995 s: a run adding its steps took a
@@ -77,6 +78,7 @@ def test_a_time_end_a_hair_past_the_grid_makes_no_sliver_step():
     assert len(result.times) == 11 and result.times[-1] == 10.000000001
 
 
+@pytest.mark.slow
 def test_error_controlled_outputs_are_on_the_grid_to_the_bit():
     scene = load_scene(CASE2_FILE, ["time.end=500", "time.tolerance=0.05", "time.dt_max=5",
                                     "time.output=0.7", "time.dt=0.3"])
@@ -84,6 +86,7 @@ def test_error_controlled_outputs_are_on_the_grid_to_the_bit():
     np.testing.assert_array_equal(times, on_the_grid(0.7, 500.0))
 
 
+@pytest.mark.slow
 def test_a_restarted_run_goes_on_on_the_same_grid(tmp_path):
     """Stopped at 300 s and continued from its checkpoint, a run at dt = 0.05 s still takes
     13,200 steps to 660 s and writes every output on the grid."""

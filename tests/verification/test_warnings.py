@@ -24,6 +24,7 @@ def energy_warnings(result):
     return [w for w in result.warnings if "energy balance is off" in w]
 
 
+@pytest.mark.slow
 def test_an_abrupt_10_m_s_stop_at_dt_1_s_is_warned():
     """Case 2's climber at 10 m/s, stopped 100 m from the main satellite (as the paper scene with
     climbers.0.speed=10 time.end=1000, started 500 m before the stop): BDF2 at dt = 1 s cannot
@@ -54,6 +55,7 @@ def test_implicit_midpoint_across_a_stop_is_warned_up_front_and_at_the_end():
     assert energy_warnings(result), result.warnings
 
 
+@pytest.mark.slow
 def test_paper_case_2_with_bdf2_is_not_warned_and_its_scale_is_the_energy_that_moves():
     """BDF2 at dt = 1 s: the balance closes to 4e-3 J of the 4.8 kJ of drive work; the kinetic
     energy relative to the orbiting frame starts at the climber's (1/2) mu v^2 (mu the reduced
@@ -91,6 +93,7 @@ def test_ksponly_on_the_slack_scene_is_warned():
     assert quiet.warnings == []                                   # the smooth climb: solved in one
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_newton_stopped_by_step_size_with_its_residual_untouched_fails_on_both_ranks(tmp_path):
     """-pc_type mg -ksp_type gmres: the preconditioner returns zero at these steps (KSP
