@@ -87,6 +87,7 @@ def jump_scene(tolerance, end=75.0):
                                                 "dt_max": 0.5})
 
 
+@pytest.mark.slow
 def test_speed_jumps_fall_on_step_boundaries_and_the_balance_closes():
     """Steps end on the start (5.3 s) and the arrival (55.3 s), off the output grid; the impulse's
     step is tolerance / (4 x 10 m/s) long; the energy balance past both jumps shrinks with the tolerance
@@ -209,6 +210,7 @@ def test_two_ranks_agree_with_one_within_the_tolerance(tmp_path):
     assert abs(len(one["solver/dt"]) - len(two["solver/dt"])) <= 0.05 * len(one["solver/dt"])
 
 
+@pytest.mark.slow
 def test_restart_continues_with_the_proposed_step(tmp_path):
     """A run to 300 s, continued from its checkpoint to 600 s: the proposed step comes back with
     it, and the whole agrees with the uninterrupted run within the tolerance (measured 0.012 m at

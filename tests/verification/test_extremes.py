@@ -38,6 +38,7 @@ def test_steps_too_long_for_the_libration_are_warned_about():
     assert any("libration" in w for w in coarse.warnings), coarse.warnings
 
 
+@pytest.mark.slow
 def test_a_dissipating_integrator_is_warned_about():
     """The swinging tether, 30 s at dt = 0.1 s, exchanges ~112 kJ between gravity and kinetic
     energy: backward Euler loses 8 % of it (warned), BDF2 at the same step 0.4 % (not warned:
@@ -75,6 +76,7 @@ def test_very_soft_and_very_stiff_tethers(factor):
     assert balance(result) < 0.01 * abs(result.drive_work[-1]) + 1e-3
 
 
+@pytest.mark.slow
 def test_fast_climber_to_a_metre_from_the_satellite_with_remeshing():
     """100 m/s over 9,899 m to 1 m from the main satellite, remeshed every 1 km: the run completes
     past the arrival with the climber at rest where its path ends, and it says why its energy
@@ -178,6 +180,7 @@ def test_ten_orbits_of_a_free_librating_tether_keep_period_amplitude_and_momentu
     assert min(f["tether/element_tension"].min() for f in result.frames) > 0.0
 
 
+@pytest.mark.slow
 def test_steps_far_below_the_axial_wave_period_follow_a_mass_on_a_spring():
     """dt = 1e-4 s, far below the axial wave transit of an element (5 m / 7,071 m/s = 0.7 ms): a
     10 kg mass released at the end of a 10 m unstretched vertical tether under uniform gravity

@@ -69,6 +69,7 @@ def test_paper_case_2_with_bdf2_is_not_warned_and_its_scale_is_the_energy_that_m
     assert 4000.0 < result.figures["energy_scale"] < 5000.0
 
 
+@pytest.mark.slow
 def test_a_free_librating_tether_is_not_warned():
     """No climber, 5 deg of initial roll: the only energy that moves is the libration's (~1 kJ),
     closed to 4e-3 J by BDF2; and a free tether at rest moves nothing (its scale is ~0, its
