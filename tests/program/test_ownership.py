@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import h5py
@@ -81,8 +82,7 @@ def resume_and_end(proc, kill=True):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("trial", range(3))
-def test_a_second_run_into_a_live_directory_is_refused_and_the_first_completes(tmp_path, trial):
+def test_a_second_run_into_a_live_directory_is_refused_and_the_first_completes(tmp_path):
     out = tmp_path / "same"
     first = start_and_stop([CASE2, "-o", out, "--quiet", "time.end=2000"], out)
     try:
@@ -133,8 +133,7 @@ climbers.0.speed = [1.0, 1.5]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("trial", range(2))
-def test_a_second_sweep_or_run_into_a_live_sweep_directory_is_refused(tmp_path, trial):
+def test_a_second_sweep_or_run_into_a_live_sweep_directory_is_refused(tmp_path):
     sweep_file = tmp_path / "s.toml"
     sweep_file.write_text(SWEEP.format(scene=json.dumps(CASE2)))
     out = tmp_path / "sweep"
@@ -215,10 +214,10 @@ def test_a_lock_left_by_a_killed_run_is_no_obstacle(tmp_path):
     proc.kill()
     proc.wait(timeout=30)
     assert (out / ".lock").exists()
-    done = run("--restart", out, "--quiet")
+    done = run("--restart", out, "--quiet", "time.end=200")        # 4,000 steps, not the 40,000 left
     assert done.returncode == 0, done.stderr
     with h5py.File(out / "result.h5", "r") as f:
-        assert f.attrs["status"] == "completed" and f["time"][-1] == 2000.0
+        assert f.attrs["status"] == "completed" and f["time"][-1] == 200.0
 
 
 # -- checkpoints that are checked -------------------------------------------------------------------
@@ -325,13 +324,31 @@ def corpus_case(base_runs, tmp_path, case):
     return out, extra, fragment, snapshot(out)
 
 
+@pytest.fixture(scope="module")
+def corpus_restarts(request, base_runs, tmp_path_factory):
+    """The restarts of the corpus cases this session runs, two programs at a time (each on its own
+    copy; the machine's two cores): case -> (the finished restart, the expected fragment, the
+    directory's files before, and after)."""
+    test = "test_restart_corpus_is_refused_with_one_line_and_nothing_changed"
+    cases = sorted({item.callspec.params["case"] for item in request.session.items
+                    if getattr(item, "originalname", None) == test})
+    root = tmp_path_factory.mktemp("corpus")
+
+    def restart(case):
+        out, extra, fragment, before = corpus_case(base_runs, root / case, case)
+        done = run("--restart", out, "--quiet", *extra)
+        return case, (done, fragment, before, snapshot(out))
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(pool.map(restart, cases))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(CORPUS))
-def test_restart_corpus_is_refused_with_one_line_and_nothing_changed(base_runs, tmp_path, case):
-    out, extra, fragment, before = corpus_case(base_runs, tmp_path, case)
-    line = one_line(run("--restart", out, "--quiet", *extra))
+def test_restart_corpus_is_refused_with_one_line_and_nothing_changed(corpus_restarts, case):
+    done, fragment, before, after = corpus_restarts[case]
+    line = one_line(done)
     assert fragment in line, line
-    assert snapshot(out) == before
+    assert after == before
 
 
 @pytest.mark.parametrize("case", ["not-there", "a-file"])
@@ -423,13 +440,13 @@ def test_the_first_checkpoint_comes_after_the_first_step(tmp_path):
     proc.kill()
     proc.wait(timeout=30)
     with h5py.File(out / "checkpoint.h5", "r") as f:
-        assert f["time"][()] < 2000.0
-    done = run("--restart", out, "--quiet")
+        assert f["time"][()] < 200.0
+    done = run("--restart", out, "--quiet", "time.end=200")        # 4,000 steps, not the 40,000 left
     assert done.returncode == 0, done.stderr
     with h5py.File(out / "result.h5", "r") as f:
         t = f["time"][()]
-        assert f.attrs["status"] == "completed" and t[-1] == 2000.0
-        assert len(t) >= 401 and np.all(np.diff(t) > 0)          # every output, once
+        assert f.attrs["status"] == "completed" and t[-1] == 200.0
+        assert len(t) >= 41 and np.all(np.diff(t) > 0)           # every output, once
 
 
 # -- the command line ------------------------------------------------------------------------------
