@@ -23,6 +23,7 @@ def test_case2_prints_cost_breakdown_and_accuracy(capsys):
     assert re.search(r"climber-sub\s+[\d.e+-]+ deg\s+[\d.e+-]+ deg", out)
 
 
+@pytest.mark.slow
 def test_tradeoff_prints_one_table_per_study(capsys, monkeypatch):
     monkeypatch.setenv(bench.SCALE_ENV, "0.01")        # 30 s simulated
     bench.tradeoff(dts=(1.0, 5.0), dt_ref=0.5, elements=(2,), elements_ref=4, dt_elements=1.0,
