@@ -178,7 +178,7 @@ def main(out_path):
         sim.problem.ijacobian(_Step(39.0, 1.0), t, U, Ud, 2.0, J, J)
         out[name] = {"F": F.getArray().tolist(), "J": J.convert("dense").getDenseArray().tolist()}
     for name, cls in (("compiled", Simulation), ("oracle", OracleSimulation)):
-        result = cls(scene).run(None, progress=False, keep_frames=True)
+        result = cls(scene).run(None, progress=False, keep_rows=True)
         out[name]["run"] = {key: [np.asarray(f[key]).tolist() for f in result.frames]
                             for key in ("energy/total", "energy/drive_work", "climbers/drive_force",
                                         "tether/position_inertial")}
