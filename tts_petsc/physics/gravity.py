@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from .orbital import orbital_axes
+from .registry import Registry
 
 #: Parameter slots a model may pack (:meth:`GravityModel.pack`).
 PARAMETER_SLOTS = 4
@@ -93,28 +94,12 @@ class UniformGravity(GravityModel):
 
 
 #: The gravity models a scene may name (``gravity.model``); the scene loader accepts these only.
-MODELS = {}
-
-
-def register(model_class):
-    """Add a model class to :data:`MODELS` (its name and code must be new); returns the class."""
-    model = model_class()
-    if model.name in MODELS or any(m.code == model.code for m in MODELS.values()):
-        raise ValueError(f"gravity model {model.name!r} (code {model.code}): name or code already registered")
-    MODELS[model.name] = model
-    return model_class
-
+MODELS = Registry("gravity model", "gravity.model", "models")
+register = MODELS.register
+model_for = MODELS.named
 
 for _model in (CentralGravity, UniformGravity):
     register(_model)
-
-
-def model_for(name):
-    """The registered model called ``name``; an unknown name is an error, never a default."""
-    try:
-        return MODELS[name]
-    except KeyError:
-        raise ValueError(f"gravity.model = {name!r}: unknown; models: {', '.join(MODELS)}") from None
 
 
 def packed(model, values):

@@ -33,6 +33,8 @@ import functools
 
 import numpy as np
 
+from .registry import Registry
+
 #: Parameter slots a profile may pack (:meth:`Profile.pack`).
 PARAMETER_SLOTS = 3
 
@@ -102,17 +104,8 @@ class StartStop(Profile):
 
 
 #: The profiles a climber may name (``profile``).
-PROFILES = {}
-
-
-def register(profile_class):
-    """Add a profile class to :data:`PROFILES` (its name and code must be new); returns the class."""
-    profile = profile_class()
-    if profile.name in PROFILES or any(p.code == profile.code for p in PROFILES.values()):
-        raise ValueError(f"climber profile {profile.name!r} (code {profile.code}): name or code already registered")
-    PROFILES[profile.name] = profile
-    return profile_class
-
+PROFILES = Registry("climber profile", "profile", "profiles")
+register = PROFILES.register
 
 for _profile in (ConstantSpeed, StartStop):
     register(_profile)
@@ -120,10 +113,7 @@ for _profile in (ConstantSpeed, StartStop):
 
 def profile_of(climber):
     """The registered profile a climber names; an unknown name is an error, never a default."""
-    try:
-        return PROFILES[climber.profile]
-    except KeyError:
-        raise ValueError(f"profile = {climber.profile!r}: unknown; profiles: {', '.join(PROFILES)}") from None
+    return PROFILES.named(climber.profile)
 
 
 #: Columns of a climber's row (:func:`climber_row`): the profile's code, start p0 (m), sign of
