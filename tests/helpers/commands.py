@@ -13,6 +13,7 @@ Every test that starts a process goes through :func:`run` or builds its command 
   no ``mpiexec`` and fails any unmarked test that starts one.
 """
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -69,10 +70,11 @@ def run(command, ranks=1, timeout=TIMEOUT, env=None, **kwargs):
 
 
 def checked(command, ranks=1, **kwargs):
-    """:func:`run` that fails the test unless ``command`` exits 0; its standard output."""
+    """:func:`run` that fails the test unless ``command`` exits 0; its standard output, without
+    terminal colour codes (a colour reset may come on a line of its own under mpiexec)."""
     done = run(command, ranks, **kwargs)
     assert done.returncode == 0, f"{' '.join(mpiexec(command, ranks))} failed:\n{done.stdout}\n{done.stderr}"
-    return done.stdout
+    return re.sub(r"\x1b\[[0-9;]*m", "", done.stdout)
 
 
 def run_program(*args, ranks=1, command="run", **kwargs):

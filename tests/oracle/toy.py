@@ -179,7 +179,7 @@ def main(out_path):
         out[name] = {"F": F.getArray().tolist(), "J": J.convert("dense").getDenseArray().tolist()}
     for name, cls in (("compiled", Simulation), ("oracle", OracleSimulation)):
         result = cls(scene).run(None, progress=False, keep_rows=True)
-        out[name]["run"] = {key: [np.asarray(f[key]).tolist() for f in result.frames]
+        out[name]["run"] = {key: [np.asarray(f[key]).tolist() for f in result.rows]
                             for key in ("energy/total", "energy/drive_work", "climbers/drive_force",
                                         "tether/position_inertial")}
     with open(out_path, "w") as f:

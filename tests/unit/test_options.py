@@ -3,11 +3,14 @@ object reads, and options that contradict the scene raise `OptionsError` with on
 option, its value and what is allowed, before a run starts; the command line turns that into exit
 code 2 without PETSc's error stack."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from petsc4py import PETSc
 
-from commands import CASE2 as CASE2_FILE, run_program
+from commands import CASE2 as CASE2_FILE, REPO, run_program
 from scenes import CASE2, make_scene
 from tts_petsc import options as petsc_options, options_unused
 from tts_petsc.driver import Simulation

@@ -7,7 +7,6 @@ multipliers, one element made slack, random dU/dt; scenes with damping, a prescr
 and uniform gravity, moving nodes on both climber profiles (accelerating, or starting inside the
 step: the speed jump's impulse), and a remeshed mesh (climber nodes between normal nodes).
 """
-import re
 import sys
 
 import numpy as np
@@ -29,7 +28,7 @@ import numpy as np
 import petsc4py; petsc4py.init([])
 from petsc4py import PETSc
 from mpi4py import MPI
-sys.path.insert(0, "tests/helpers")
+sys.path[:0] = ["tests/helpers", "tests"]
 from scenes import make_scene
 from oracle.problem import OracleSimulation
 from tts_petsc.driver import Simulation
@@ -162,7 +161,7 @@ CASES = ("central_damped", "prescribed_jump", "uniform_prescribed", "remeshed")
 def probe(ranks, tmp_path):
     path = tmp_path / f"probe{ranks}.npz"
     # (Under mpiexec every rank prints an ANSI colour reset at exit.)
-    assert "ok" in re.sub(r"\x1b\[[0-9;]*m", "", checked([sys.executable, "-c", PROBE, str(path)], ranks)).split()
+    assert "ok" in checked([sys.executable, "-c", PROBE, str(path)], ranks).split()
     with np.load(path) as data:
         return {key: data[key] for key in data.files}
 

@@ -9,4 +9,5 @@ from commands import checked, script
 @pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_mesh_maps_match_petsc_point_queries(ranks):
     """tests/helpers/mesh_maps_probe.py checks every rank's maps and prints "ok" and the ranks that got there."""
-    assert checked(script("mesh_maps_probe.py"), ranks).splitlines()[-1] == f"ok {list(range(ranks))}"
+    lines = checked(script("mesh_maps_probe.py"), ranks).split("\n")
+    assert [line for line in lines if line.strip()][-1] == f"ok {list(range(ranks))}"

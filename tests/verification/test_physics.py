@@ -75,11 +75,11 @@ def test_static_tension_under_uniform_gravity_is_exact():
     elements with consistent gravity)."""
     scene = make_scene(gravity={"model": "uniform", "g": 9.81}, main={"mass": 1000.0, "fixed": True},
                        climbers=[], tether={"elements": 8, "length": 1000.0})
-    frame = run(scene.__class__(**{**scene.__dict__, "time": scene.time.__class__(end=1.0, dt=1.0)})).rows[0]
-    p = frame["tether/material_coordinate"]
+    rows = run(scene.__class__(**{**scene.__dict__, "time": scene.time.__class__(end=1.0, dt=1.0)})).rows[0]
+    p = rows["tether/material_coordinate"]
     mid = 0.5 * (p[1:] + p[:-1])
     expected = 9.81 * (1000.0 + 2.88e-3 * (1000.0 - mid))
-    np.testing.assert_allclose(frame["tether/element_tension"], expected, rtol=1e-9)
+    np.testing.assert_allclose(rows["tether/element_tension"], expected, rtol=1e-9)
 
 
 def test_static_tension_in_orbit_matches_gravity_gradient():

@@ -17,7 +17,7 @@ TESTS = Path(__file__).resolve().parents[1]
 def test_a_toy_gravity_model_and_climber_profile_run_compiled_and_in_the_oracle(tmp_path):
     out = tmp_path / "toy.json"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))      # nothing cached without the toys
-    done = subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, sys.argv[1]); "
+    done = subprocess.run([sys.executable, "-c", "import sys; sys.path[:0] = [sys.argv[1], sys.argv[1] + '/helpers']; "
                            "from oracle import toy; toy.main(sys.argv[2])", str(TESTS), str(out)],
                           capture_output=True, text=True, timeout=900, cwd=TESTS.parent, env=env)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -63,8 +63,8 @@ class SweepFigures(Hook):
         self.sample_times = np.asarray(samples, float)
         self.figures, self.samples, self.result = {}, {}, None
 
-    def start(self, sim):
-        climbers = sim.scene.climbers
+    def start(self, view):
+        climbers = view.scene.climbers
         self.last_arrival = max((arrival_time(c) for c in climbers), default=0.0)
         lines, q = len(climbers) + 1, len(climbers)
         self.residual_alpha = np.full(lines, np.nan)
@@ -79,37 +79,37 @@ class SweepFigures(Hook):
         self.sample_alpha = np.full((ns, lines), np.nan)
         self.sample_beta = np.full((ns, lines), np.nan)
 
-    def output(self, sim, frame):
-        if frame is None:
+    def output(self, view, rows):
+        if rows is None:
             return
-        t = sim.time
-        satellites = np.asarray(frame["satellites/position_orbital"], float)
+        t = view.time
+        satellites = np.asarray(rows["satellites/position_orbital"], float)
         if self.first_satellites is None:
             self.first_satellites = satellites.copy()
         self.last_satellites = satellites.copy()
-        if self.previous_time is not None and float(np.min(frame["tether/element_tension"])) <= 0.0:
+        if self.previous_time is not None and float(np.min(rows["tether/element_tension"])) <= 0.0:
             self.slack_time += t - self.previous_time
         self.previous_time = t
-        alpha, beta = np.asarray(frame["libration/alpha"]), np.asarray(frame["libration/beta"])
+        alpha, beta = np.asarray(rows["libration/alpha"]), np.asarray(rows["libration/beta"])
         if t >= self.last_arrival - SAMPLE_TOLERANCE:
             chord = np.array(libration_angles(satellites[1] - satellites[0]))
             self.residual_alpha = np.fmax(self.residual_alpha, np.abs(alpha))
             self.residual_beta = np.fmax(self.residual_beta, np.abs(beta))
             self.residual_chord = np.fmax(self.residual_chord, np.abs(chord))
-        force = np.asarray(frame["climbers/drive_force"], float)
+        force = np.asarray(rows["climbers/drive_force"], float)
         if force.size:
-            rate = np.array([climber_path(c, t)[1] for c in sim.scene.climbers])
+            rate = np.array([climber_path(c, t)[1] for c in view.scene.climbers])
             self.power_max = np.maximum(self.power_max, np.abs(force * rate))
         for k in np.flatnonzero(np.abs(self.sample_times - t) <= SAMPLE_TOLERANCE):
-            self.sample_position[k] = frame["climbers/position_orbital"]
+            self.sample_position[k] = rows["climbers/position_orbital"]
             self.sample_alpha[k], self.sample_beta[k] = alpha, beta
 
-    def finish(self, sim, result):
+    def finish(self, view, result):
         self.result = result
         figures = result.figures
         if "max_abs_alpha_deg" not in figures:          # no output at all (rank > 0, or none made)
             return
-        q = len(sim.scene.climbers)
+        q = len(view.scene.climbers)
         moved = (self.last_satellites - self.first_satellites) if self.first_satellites is not None \
             else np.full((2, 3), np.nan)
         self.figures = {

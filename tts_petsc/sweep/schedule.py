@@ -93,13 +93,13 @@ class TimeLimit(Hook):
     def __init__(self, seconds, started):
         self.seconds, self.started = seconds, started
 
-    def step(self, sim):
+    def step(self, view):
         over = wallclock.perf_counter() - self.started > self.seconds
-        if sim.comm.size > 1:
-            over = sim.comm.tompi4py().allreduce(over, op=MPI.LOR)
+        if view.size > 1:
+            over = view.comm.tompi4py().allreduce(over, op=MPI.LOR)
         if over:
             raise MemberTimeLimit(f"member time limit of {self.seconds:g} s wall reached at t = "
-                                  f"{sim.time:g} s; raise member_time_limit (or --member-time-limit)")
+                                  f"{view.time:g} s; raise member_time_limit (or --member-time-limit)")
 
 
 class Serve(Hook):
@@ -108,7 +108,7 @@ class Serve(Hook):
     def __init__(self, run):
         self.run = run
 
-    def step(self, sim):
+    def step(self, view):
         if self.run.world.rank == 0:
             self.run.serve()
 
