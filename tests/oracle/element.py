@@ -43,7 +43,6 @@ import functools
 
 import numpy as np
 
-from tts_petsc.physics.vectors import cross
 
 #: Local dof order of the 8 element coordinates: X_a (0:3), X_b (3:6), p_a (6), p_b (7).
 XA, XB, PA, PB = slice(0, 3), slice(3, 6), 6, 7
@@ -136,23 +135,6 @@ def kinetic_energy(mu_l, q, v):
     """Kinetic energy of each element, J."""
     l, Xa, Xb, Ua, Ub = _nodal_material_velocities(q, v)
     return mu_l * l / 6.0 * (_dot(Ua, Ua) + _dot(Ua, Ub) + _dot(Ub, Ub))
-
-
-def momentum(mu_l, q, v):
-    """Linear momentum of each element's material, (ne, 3), kg m/s."""
-    l, Xa, Xb, Ua, Ub = _nodal_material_velocities(q, v)
-    return (mu_l * l)[:, None] * 0.5 * (Ua + Ub)
-
-
-def angular_momentum(mu_l, q, v):
-    """Angular momentum of each element's material about the origin, (ne, 3), kg m^2/s.
-
-    Exact for the linear fields: int (N1 Xa + N2 Xb) x (N1 Ua + N2 Ub) rho A dp.
-    """
-    l, Xa, Xb, Ua, Ub = _nodal_material_velocities(q, v)
-    c = (mu_l * l / 6.0)[:, None]
-    # 2 Xa x Ua + Xa x Ub + Xb x Ua + 2 Xb x Ub, in two products
-    return c * (cross(Xa, 2 * Ua + Ub) + cross(Xb, Ua + 2 * Ub))
 
 
 def strain(q):

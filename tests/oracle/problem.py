@@ -229,3 +229,17 @@ class OracleProblem(TetherProblem):
 class OracleSimulation(Simulation):
     """A :class:`~tts_petsc.driver.Simulation` whose DAE callbacks are the oracle's."""
     problem_class = OracleProblem
+
+
+class StepStandIn:
+    """A TS stand-in for the callbacks: the step's start t0 and length h (s); a speed jump inside
+    the step is an impulse spread over it."""
+
+    def __init__(self, t0, h):
+        self.t0, self.h = t0, h
+
+    def getTime(self):
+        return self.t0
+
+    def getTimeStep(self):
+        return self.h

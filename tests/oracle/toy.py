@@ -160,7 +160,7 @@ def main(out_path):
     install()
     from scenes import make_scene
     from tts_petsc.driver import Simulation
-    from .problem import OracleSimulation
+    from .problem import OracleSimulation, StepStandIn
     scene = toy_scene(make_scene)
     fast, ref = Simulation(scene), OracleSimulation(scene)
     rng = np.random.default_rng(3)
@@ -173,9 +173,9 @@ def main(out_path):
     t = 39.5                    # the climber accelerating; the arrival (t = 40) inside the step
     for name, sim in (("compiled", fast), ("oracle", ref)):
         F = U.duplicate()
-        sim.problem.ifunction(_Step(39.0, 1.0), t, U, Ud, F)
+        sim.problem.ifunction(StepStandIn(39.0, 1.0), t, U, Ud, F)
         J = sim.mesh.create_matrix()
-        sim.problem.ijacobian(_Step(39.0, 1.0), t, U, Ud, 2.0, J, J)
+        sim.problem.ijacobian(StepStandIn(39.0, 1.0), t, U, Ud, 2.0, J, J)
         out[name] = {"F": F.getArray().tolist(), "J": J.convert("dense").getDenseArray().tolist()}
     for name, cls in (("compiled", Simulation), ("oracle", OracleSimulation)):
         result = cls(scene).run(None, progress=False, keep_rows=True)
@@ -184,18 +184,6 @@ def main(out_path):
                                         "tether/position_inertial")}
     with open(out_path, "w") as f:
         json.dump(out, f)
-
-
-class _Step:
-    """A TS stand-in: the step's start and length."""
-    def __init__(self, t0, h):
-        self.t0, self.h = t0, h
-
-    def getTime(self):
-        return self.t0
-
-    def getTimeStep(self):
-        return self.h
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ from petsc4py import PETSc
 from mpi4py import MPI
 sys.path[:0] = ["tests/helpers", "tests"]
 from scenes import make_scene
-from oracle.problem import OracleSimulation
+from oracle.problem import OracleSimulation, StepStandIn
 from tts_petsc.driver import Simulation
 from tts_petsc.layout import P_DOF, W_DOF, X_DOFS
 
@@ -50,19 +50,6 @@ CASES = {
                       climbers=[dict(climb, profile="start-stop", speed=4.0, distance=5000.0),
                                 dict(climb, start=4321.0, distance=3000.0, speed=2.0)]), 42.0, 0.5),
 }
-
-
-class Step:
-    \"\"\"A TS stand-in for the callbacks: the step's start and length (a speed jump inside it is an
-    impulse).\"\"\"
-    def __init__(self, t0, h):
-        self.t0, self.h = t0, h
-
-    def getTime(self):
-        return self.t0
-
-    def getTimeStep(self):
-        return self.h
 
 
 def node_order_dofs(mesh):
@@ -114,7 +101,7 @@ for name, (changes, t, h) in CASES.items():
     U, Ud = fast.U.duplicate(), fast.U.duplicate()
     mesh.scatter(state, U)
     mesh.scatter(rate, Ud)
-    ts = Step(t - h, h)
+    ts = StepStandIn(t - h, h)
     F = {}
     for kernels, sim in sims.items():
         Fk = U.duplicate()
