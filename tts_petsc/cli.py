@@ -84,7 +84,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("overrides", nargs="*", metavar="section.key=value",
                        help="scene overrides for every member (as [set] in the sweep file)")
     bench = commands.add_parser("bench", help="benchmarks (see README 'Benchmarks')")
-    bench.add_argument("which", choices=["case2", "tradeoff", "sweep", "scaling"], help="which benchmark")
+    bench.add_argument("which", choices=["case2", "tradeoff", "sweep", "scaling", "hanging"], help="which benchmark")
     return parser
 
 

@@ -79,3 +79,17 @@ def test_scaling_prints_one_row_per_point(capsys, ranks):
         assert point["rss_sum_bytes"] >= point["ranks"] * 50 * 2 ** 20
         assert len(row) == 15
         float(row[5]), float(row[6])
+
+
+def test_hanging_prints_cost_per_step_and_its_parts(capsys):
+    """A tiny `bench hanging` (0.3 s: 15 steps, 4 outputs with t = 0): one line a run, and the
+    parts of the split add up to the total."""
+    runs = bench.hanging(scale=0.01, repeats=2)
+    out = capsys.readouterr().out
+    assert [(r["steps"], r["outputs"]) for r in runs] == [(15, 4), (15, 4)]
+    assert len(re.findall(r"^run \d: 15 steps, 4 outputs, [\d.]+ s wall: [\d.]+ ms a step", out, re.M)) == 2
+    parts = [float(m) for m in re.findall(r"^  (?:residual|linear|rest|stepper|outputs)[^\n]*?\s([\d.]+)\s+[\d.]+$",
+                                          out, re.M)]
+    total = float(re.search(r"^  total \(outputs included\)\s+([\d.]+)", out, re.M).group(1))
+    assert len(parts) == 7 and abs(sum(parts) - total) <= 1e-3 + 1e-3 * total
+    assert all(r["residuals"] >= r["jacobians"] + 1 >= 2 for r in runs)      # Newton: F after each J

@@ -1,4 +1,5 @@
-"""Benchmarks: ``tts-petsc bench case2``, ``tradeoff``, ``sweep`` and ``scaling`` (README "Benchmarks").
+"""Benchmarks: ``tts-petsc bench case2``, ``tradeoff``, ``sweep``, ``scaling`` and ``hanging`` (README
+"Benchmarks").
 
 ``case2``
     The paper's Case 2 scene (``runs/paper/case2_up.toml``: BDF2, dt = 1 s, 9,800 s) without
@@ -21,6 +22,11 @@
     Cost per time step, set-up time and peak memory from 1e2 to 1e5 elements on 1 and 2 ranks (a
     Case 2 tether without climbers), each point a fresh process (``mpiexec -n 2`` for 2 ranks).
 
+``hanging``
+    A small scene's step, outputs and files included: a 20-element tether hanging from a fixed
+    point under uniform gravity, swinging (BDF2, dt = 0.02 s, an output every 0.1 s); wall time
+    per step and per output, and where a step's time goes.
+
 The environment variable ``TTS_BENCH_SCALE`` (default 1) multiplies every simulated time span
 (and the steps of ``scaling``; the tests run a tiny version).  Output times are common to all runs of a study, so errors are
 differences at equal times.  PETSc options given on the command line apply to every run except
@@ -28,13 +34,14 @@ the ones a study sets (the integrator).
 
 The pieces: :mod:`.runs` (one run in memory, its error measures), :mod:`.tables` (what is
 printed: machine lines, table rows), and one module a benchmark: :mod:`.case2_bench`,
-:mod:`.tradeoff_bench`, :mod:`.sweep_bench`, :mod:`.scaling_bench`.
+:mod:`.tradeoff_bench`, :mod:`.sweep_bench`, :mod:`.scaling_bench`, :mod:`.hanging_bench`.
 """
 from __future__ import annotations
 
 import sys
 
 from .case2_bench import CASE2_NEAR_MAIN, CASE2_TOLERANCE, LOG_EVENTS, case2
+from .hanging_bench import HANGING_SCENE, hanging
 from .runs import (CASE2_SCENE, INTEGRATORS, SCALE_ENV, Run, alpha_error, position_error, run_scene,
                    time_scale)
 from .scaling_bench import (SCALING_ELEMENTS, SCALING_EVENTS, SCALING_RANKS, run_scaling_point, scaling,
@@ -43,8 +50,8 @@ from .sweep_bench import SWEEP_DT, SWEEP_ENDS, sweep
 from .tables import ADAPT_COLUMNS, COLUMNS, adapt_header, adapt_row, machine_lines, table_header, table_row
 from .tradeoff_bench import ADAPT_DT_MAX, TRADEOFF_TOLERANCES, tradeoff
 
-__all__ = ["case2", "tradeoff", "sweep", "scaling", "main", "Run", "run_scene", "alpha_error",
-           "position_error", "time_scale", "machine_lines", "table_header", "table_row", "adapt_header",
+__all__ = ["case2", "tradeoff", "sweep", "scaling", "hanging", "main", "Run", "run_scene", "alpha_error",
+           "HANGING_SCENE", "position_error", "time_scale", "machine_lines", "table_header", "table_row", "adapt_header",
            "adapt_row", "scaling_point", "run_scaling_point", "scaling_steps", "SCALE_ENV", "CASE2_SCENE",
            "INTEGRATORS", "COLUMNS", "ADAPT_COLUMNS", "LOG_EVENTS", "CASE2_NEAR_MAIN", "CASE2_TOLERANCE",
            "TRADEOFF_TOLERANCES", "ADAPT_DT_MAX", "SWEEP_ENDS", "SWEEP_DT", "SCALING_ELEMENTS",
@@ -61,6 +68,8 @@ def main(which: str) -> None:
         sweep()
     elif which == "scaling":
         scaling()
+    elif which == "hanging":
+        hanging()
     else:
-        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2, tradeoff, sweep or scaling")
+        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2, tradeoff, sweep, scaling or hanging")
     sys.stdout.flush()
