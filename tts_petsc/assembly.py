@@ -33,10 +33,17 @@ from __future__ import annotations
 import numpy as np
 from petsc4py import PETSc
 
+from .initial import CircularMotion
 from .layout import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, V_DOFS, W_DOF, X_DOFS
 from .physics.kernels.element import params_for
 
 ADD = PETSc.InsertMode.ADD_VALUES
+
+
+def _rotation_z(angle):
+    """The rotation by ``angle`` (rad) about +z, (3, 3)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 class TetherProblem:
@@ -67,6 +74,7 @@ class TetherProblem:
         self.frame = frame
         self.node_reference = np.asarray(node_reference, dtype=float)
         self._Wx = frame.cross_matrix()
+        self._constant = self._constant_prescribed()
         self._build_index_maps()
         self._params = params_for(scene, frame)
         self._assembly = self._make_assembly()
@@ -107,11 +115,35 @@ class TetherProblem:
         return ts.getTime(), ts.getTimeStep()
 
     def _prescribed_rotating(self, node, t):
-        """A prescribed body's position and velocity in rotating axes (position absolute)."""
-        X, V = self.prescribed[node](t)
+        """A prescribed body's position and velocity in rotating axes (position absolute), m and
+        m/s; read-only arrays.  A body that turns with the frame (its circular orbit's rate is
+        the frame's, or both are 0: a fixed point under uniform gravity) is at rest there: its
+        constant values, computed once (:meth:`_constant_prescribed`)."""
+        constant = self._constant.get(node)
+        if constant is not None:
+            return constant
+        motion = self.prescribed[node]
+        if isinstance(motion, CircularMotion):
+            # X(t) = Rz(omega t) X0 seen in axes turning at the frame's rate omega_f:
+            # Rz((omega - omega_f) t) X0, moving at (omega - omega_f) z x X there.
+            rate = motion.omega - self.frame.omega
+            Xr = _rotation_z(rate * t) @ motion.X0
+            return Xr, rate * np.array([-Xr[1], Xr[0], 0.0])
+        X, V = motion(t)
         Rt = self.frame.rotation(t)
         Xr = X @ Rt
         return Xr, V @ Rt - Xr @ self._Wx.T
+
+    def _constant_prescribed(self):
+        """node -> (X, V) in rotating axes of each prescribed body at rest in the rotating frame
+        (a :class:`~tts_petsc.initial.CircularMotion` at the frame's rate): X0 and 0."""
+        out = {}
+        for node, motion in self.prescribed.items():
+            if isinstance(motion, CircularMotion) and motion.omega == self.frame.omega:
+                X, V = motion.X0.copy(), np.zeros(3)
+                X.flags.writeable = V.flags.writeable = False
+                out[node] = (X, V)
+        return out
 
     # -- PETSc callbacks ---------------------------------------------------------------------------
     def ifunction(self, ts, t, U, Udot, F):

@@ -7,6 +7,7 @@ uniform gravity, a 10 kg end mass, released from its static equilibrium tilted b
 files (``result.h5``, ``tether.h5`` and its indexes, the checkpoints) as ``tts-petsc run``
 writes them.  It runs :data:`HANGING_REPEATS` times (``TTS_BENCH_SCALE`` scales the steps), each
 a fresh run in a temporary directory, and prints the wall time per step and per output of each
+(and the process's CPU time per step: on a loaded machine, closer to what the step costs alone)
 and the split of the fastest: the residual and Jacobian callbacks, the linear solve (LU factor
 and solves), the rest of ``TSStep`` (Newton's bookkeeping, the BDF history), the stepper's own
 work around it, the outputs (the diagnostics of the 21-node state, and the hooks that keep and
@@ -66,31 +67,32 @@ def hanging(scale: float | None = None, repeats: int = HANGING_REPEATS):
         runs.append(split)
         print_rank0(f"run {k + 1}: {split['steps']} steps, {split['outputs']} outputs, {split['wall']:.3f} s wall: "
                     f"{1e3 * split['wall'] / split['steps']:.4f} ms a step (outputs included), "
-                    f"{1e3 * split['output'] / split['outputs']:.4f} ms an output")
+                    f"{1e3 * split['output'] / split['outputs']:.4f} ms an output; "
+                    f"{1e3 * split['cpu'] / split['steps']:.4f} ms of CPU a step")
     best = min(runs, key=lambda s: s["wall"])
     _print_split(best)
     return runs
 
 
 def hanging_run(data: dict) -> dict:
-    """One run of the scene ``data`` writing its files to a temporary directory: wall time of
-    the run loop (s), steps, outputs, callbacks per step, and its parts (s)."""
+    """One run of the scene ``data`` writing its files to a temporary directory: wall and CPU
+    time of the run loop (s), steps, outputs, callbacks per step, and its parts (s)."""
     sim = Simulation(scene_from_dict(data))
     timers = {"step": 0.0, "output": 0.0, "diagnostics": 0.0}
     for attr, name in (("step", "step"), ("_output", "output"), ("output_rows", "diagnostics")):
         setattr(sim, attr, _timed(timers, name, getattr(sim, attr)))
     try:
         with tempfile.TemporaryDirectory() as directory:
-            before = event_totals(HANGING_EVENTS)
+            before, cpu = event_totals(HANGING_EVENTS), wallclock.process_time()
             result = sim.run(directory, progress=False)
-            after = event_totals(HANGING_EVENTS)
+            after, cpu = event_totals(HANGING_EVENTS), wallclock.process_time() - cpu
     finally:
         sim.ts.destroy()
     ev = {k: (after[k][0] - before[k][0], after[k][1] - before[k][1]) for k in HANGING_EVENTS}
     callbacks = sum(ev[k][1] for k in CALLBACK_EVENTS)
     linear = sum(ev[k][1] for k in LINEAR_EVENTS)
     steps = max(result.steps, 1)
-    return {"wall": result.wall_time, "steps": steps, "outputs": max(sim.state.outputs, 1),
+    return {"wall": result.wall_time, "cpu": cpu, "steps": steps, "outputs": max(sim.state.outputs, 1),
             "residuals": ev["SNESFunctionEval"][0] / steps, "jacobians": ev["SNESJacobianEval"][0] / steps,
             "callbacks": callbacks, "linear": linear, "tsstep": ev["TSStep"][1] - callbacks - linear,
             "stepper": timers["step"] - ev["TSStep"][1], "diagnostics": timers["diagnostics"],
