@@ -262,7 +262,12 @@ class Simulation:
         t = self.state.time
         rotating = displaced.copy()
         rotating[:, X_DOFS] += self.reference
-        full = self.rotating_frame.to_inertial(t, rotating)
+        frame = self.rotating_frame
+        if frame.omega == 0.0:            # a frame at rest: the inertial state is the origin's shift
+            rotating[:, X_DOFS] += frame.origin
+            full = rotating
+        else:
+            full = frame.to_inertial(t, rotating)
         rows = self.diagnostics.output_rows(full, displaced, self.reference)
         rows["energy/drive_work"] = self.state.drive_work
         return rows

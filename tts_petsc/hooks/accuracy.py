@@ -192,7 +192,7 @@ class AccuracyWatch(Hook):
         against steps of ``step`` s.  h = |d x v| with d, v the climber's inertial position and
         velocity relative to the satellite; m the reduced mass (the climber's own with a ``fixed``
         satellite)."""
-        if "whirl" in self._said:
+        if "whirl" in self._said or not view.scene.climbers:
             return
         nodes, scene, t = view.nodes, view.scene, view.time
         X, V = rows["tether/position_inertial"], rows["tether/velocity_inertial"]

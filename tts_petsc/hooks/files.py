@@ -71,6 +71,7 @@ class OutputFiles(Hook):
         self.writes = RankZeroWrites(directory)     #: rank 0's writes, shared with the checkpoints
         self.checkpoints = None         #: the run's Checkpoints, whose last one precedes the status
         self.last_output = (None, None)  #: (time s, total energy J) of the last output (rank 0)
+        self._kinds = (None, None)       # (node list, its kinds as int32)
 
     @property
     def failed(self) -> bool:
@@ -130,13 +131,19 @@ class OutputFiles(Hook):
             self.xdmf.write(view.time, rows["tether/position_orbital"],
                             {"material_coordinate": rows["tether/material_coordinate"],
                              "velocity": rows["tether/velocity_inertial"],
-                             "node_kind": view.nodes.kind.astype(np.int32)},
+                             "node_kind": self._node_kind(view.nodes)},
                             {"tension": rows["tether/element_tension"], "strain": rows["tether/element_strain"]})
             self.writer.write_steps(self.statistics.take())
             if view.at_end:
                 self.xdmf.flush()
                 self.writer.flush()
         self.writes.run(view, write)
+
+    def _node_kind(self, nodes):
+        """The nodes' kinds as int32 (converted once per node list: once per mesh)."""
+        if self._kinds[0] is not nodes:
+            self._kinds = (nodes, nodes.kind.astype(np.int32))
+        return self._kinds[1]
 
     def finish(self, view, result):
         if self.checkpoints is not None:

@@ -144,10 +144,12 @@ class ResultWriter:
         if resume is None:
             self.file = None            # created complete at the first flush (:meth:`_create_file`)
             self.outputs = self.node_rows = self.element_rows = self.step_rows = self.event_rows = 0
+            self._datasets = False      # the per-output datasets exist (known here: h5py's lookup costs ~50 us)
         else:
             # Opened as an SWMR writer at once (HDF5 can shrink datasets there): an ordinary
             # writer killed before it switched to SWMR would leave a file nothing can open.
             self.file = open_swmr_writer(self.path)
+            self._datasets = "time" in self.file
             self._truncate(*resume)
             for key, value in provenance.items():
                 self.file.attrs[key] = _attribute(value)
@@ -249,11 +251,12 @@ class ResultWriter:
         """Queue one output time, its rows ``output_rows`` (name -> array); written at the next
         flush."""
         self._buffer.append((time, output_rows))
-        self._buffer_bytes += 8 * (1 + sum(np.size(value) for value in output_rows.values()))
+        self._buffer_bytes += 8 * (1 + sum(value.size if isinstance(value, np.ndarray) else np.size(value)
+                                           for value in output_rows.values()))
         self._sim_time = time
         # The first output creates the datasets and turns SWMR on at once.
-        if len(self._buffer) >= self.flush_every or self.flush_due() or self.file is None \
-                or "time" not in self.file or self._buffer_bytes > FLUSH_BYTES:
+        if len(self._buffer) >= self.flush_every or self.flush_due() or not self._datasets \
+                or self._buffer_bytes > FLUSH_BYTES:
             self.flush()
 
     def write_steps(self, steps: dict):
@@ -304,6 +307,7 @@ class ResultWriter:
         if queued_outputs and "time" not in f:          # created before the first output
             self._create(f, queued_outputs[0])
             f.swmr_mode = True
+        self._datasets = self._datasets or bool(queued_outputs)
         if queued_outputs:
             for name in queued_outputs[0]:
                 if name in RAGGED_NODE or name in RAGGED_ELEMENT:

@@ -85,6 +85,7 @@ recovery in :mod:`tts_petsc.io.tether_h5`; this module holds the writer and its 
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import time as wallclock
@@ -130,6 +131,15 @@ def _as_stored_array(name: str, values, n_rows: int, what: str) -> np.ndarray:
     raise TypeError(f"{what} {name!r} has dtype {array.dtype}; expected a float or integer array")
 
 
+@functools.lru_cache(maxsize=4)
+def _segments(n):
+    """The polyline's segments i -> i + 1 of n points, (n - 1, 2) int64, read-only (made once per
+    node count)."""
+    segments = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1).astype(np.int64)
+    segments.flags.writeable = False
+    return segments
+
+
 def _check_mesh(points, point_data, cell_data):
     """Validated (points, segments, point arrays, cell arrays) of one tether polyline."""
     points = np.asarray(points)
@@ -139,7 +149,7 @@ def _check_mesh(points, point_data, cell_data):
         raise TypeError(f"points must be a real array, got dtype {points.dtype}")
     points = np.ascontiguousarray(points, dtype=np.float64)
     n = points.shape[0]
-    segments = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1).astype(np.int64)
+    segments = _segments(n)
     point_arrays = {k: _as_stored_array(k, v, n, "point_data") for k, v in point_data.items()}
     cell_arrays = {k: _as_stored_array(k, v, n - 1, "cell_data") for k, v in cell_data.items()}
     return points, segments, point_arrays, cell_arrays
