@@ -213,7 +213,7 @@ class Simulation:
                                                    adaptive_defaults(scene.time), self.options_prefix)
         self.options["tts_kernels"] = self.kernels          # provenance: which kernels ran
         try:
-            self.ts = create_ts(self.problem, self.mesh, scene, comm, self.problem.create_jacobian())
+            self.ts = create_ts(self.problem, self.mesh, scene, comm)
         finally:
             remove_options(inserted)
         self.options.update(read_back(self.ts, scene))

@@ -255,6 +255,48 @@ def allow_unused() -> bool:
     return PETSc.Options().getBool(ALLOW_UNUSED, False) or ALLOW_UNUSED in run_view()
 
 
+#: ``-tts_linear_solve``: how a Newton step's linear system is solved (README "Command line and
+#: solver options"): ``condensed`` (:mod:`tts_petsc.condensed`: exact, through the positions only;
+#: the default where it applies) or ``assembled`` (the full 9-dof Jacobian and the KSP/PC options).
+LINEAR_SOLVE = "tts_linear_solve"
+LINEAR_SOLVES = ("condensed", "assembled")
+#: Options that ask for the assembled Jacobian: a linear solver of the user's (the outer KSP and PC
+#: and their sub-solvers), the Jacobian test, matrix-free and finite-difference Jacobians.
+_WANTS_ASSEMBLED = re.compile(r"^(pc_|ksp_type$|ksp_[a-z]*tol$|ksp_max_it$|redundant_|fieldsplit_|sub_"
+                              r"|snes_test_jacobian|snes_mf|snes_fd)")
+
+
+def linear_solve(comm, condensable=True) -> str:
+    """The linear solve of the run being set up (`LINEAR_SOLVES`): ``-tts_linear_solve`` (the
+    run's, else the command line's), by default ``condensed`` unless the run has more than one
+    rank, is not ``condensable`` (a problem without the compiled passes) or an option asks for
+    the assembled Jacobian (`_WANTS_ASSEMBLED`: given by the scene, the command line or the run,
+    not the code's defaults).  Raises `OptionsError` for another value, or for ``condensed``
+    where it does not apply."""
+    opts = PETSc.Options()
+    name = _active.prefix + LINEAR_SOLVE
+    if not opts.hasName(name):
+        name = LINEAR_SOLVE
+    given = opts.getString(name, None) if opts.hasName(name) else None
+    if given is not None and given not in LINEAR_SOLVES:
+        close = difflib.get_close_matches(given, LINEAR_SOLVES, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise OptionsError(f"-{LINEAR_SOLVE} {given}: must be condensed or assembled{hint}", key=LINEAR_SOLVE)
+    wanting = [key for key, source in _active.sources.items() if source != "default" and _WANTS_ASSEMBLED.match(key)]
+    if given == "assembled":
+        return given
+    if comm.size > 1 or not condensable or wanting:
+        if given == "condensed":
+            why = ("runs on one rank only (under MPI the assembled solve runs)" if comm.size > 1 else
+                   "needs the compiled passes" if not condensable else
+                   f"is its own linear solver, and -{wanting[0]} asks for the assembled Jacobian")
+            raise OptionsError(f"-{LINEAR_SOLVE} condensed: the condensed solve {why}: drop one of them "
+                               f"(the inner solver of the condensed system takes -condensed_ksp_* and "
+                               f"-condensed_pc_* options)", key=LINEAR_SOLVE)
+        return "assembled"
+    return "condensed"
+
+
 def adaptive_defaults(time) -> dict:
     """The defaults a scene's ``[time]`` adds: with ``tolerance``, `ADAPTIVE_DEFAULTS`; without,
     none.  (The longest step ``time.dt_max`` is set on the adaptor, not as an option.)"""

@@ -33,16 +33,19 @@ def longest_step(time) -> float:
     return float(time.dt_max if time.dt_max is not None else time.dt)
 
 
-def create_ts(problem, mesh, scene, comm, jacobian, *, check_unused=None):
+def create_ts(problem, mesh, scene, comm, jacobian=None, *, check_unused=None):
     """A TS for ``problem`` with the options database applied and checked, under the prefix of
     the run whose layers are in the database (:func:`tts_petsc.options.effective_options`; its
-    SNES, KSP and PC inherit it).
+    SNES, KSP and PC inherit it).  The linear solve is :func:`tts_petsc.options.linear_solve`'s:
+    the condensed one (:mod:`tts_petsc.condensed`: a Python PC under KSP preonly, the TS's
+    matrix a shell) or the assembled Jacobian with the KSP/PC of the options.
 
     Parameters
     ----------
-    jacobian : PETSc.Mat
-        The Jacobian (and preconditioner) matrix, of the problem's pattern
-        (:meth:`tts_petsc.assembly.TetherProblem.create_jacobian`); the TS keeps a reference.
+    jacobian : PETSc.Mat, optional
+        For the assembled solve: the Jacobian (and preconditioner) matrix, of the problem's
+        pattern (default :meth:`tts_petsc.assembly.TetherProblem.create_jacobian`); the TS
+        keeps a reference.
     check_unused : bool or None
         Refuse options that no solver object read.  None: unless ``-tts_allow_unused_options``
         is given (:func:`tts_petsc.options.allow_unused`).
@@ -55,36 +58,57 @@ def create_ts(problem, mesh, scene, comm, jacobian, *, check_unused=None):
     """
     scene_options = scene.petsc_options()
     check_options(scene_options, adaptive=scene.time.tolerance is not None)
+    condensed = _condensed_solve(problem, comm)
+    if condensed is None and jacobian is None:
+        jacobian = problem.create_jacobian()
     ts = PETSc.TS().create(comm=comm)
     try:
-        _configure(ts, problem, mesh, scene, jacobian)
+        if condensed is None:
+            _configure(ts, problem, mesh, scene, problem.ijacobian, jacobian)
+        else:
+            _configure(ts, problem, mesh, scene, condensed.ijacobian, condensed.operator)
         with _petsc_refusal(scene_options):
             ts.setFromOptions()
         pc = ts.getSNES().getKSP().getPC()
+        if condensed is not None:
+            from .condensed import attach
+            attach(ts, condensed)
         if pc.getType() == PETSc.PC.Type.FIELDSPLIT:
             state, multiplier = mesh.field_index_sets()
             pc.setFieldSplitIS(("state", state), ("multiplier", multiplier))
         if check_unused is None:
             check_unused = not options.allow_unused()
         refuse_unused(ts, comm, scene_options, check_unused,
-                      lambda: _set_up_sub_solvers(ts, jacobian))
+                      condensed.set_up_stand_in if condensed is not None else lambda: _set_up_sub_solvers(ts, jacobian))
     except BaseException:
         ts.destroy()
         raise
     return ts
 
 
-def _configure(ts, problem, mesh, scene, jacobian):
+def _condensed_solve(problem, comm):
+    """The :class:`~tts_petsc.condensed.CondensedSolve` of the run being set up, or None for the
+    assembled solve (:func:`tts_petsc.options.linear_solve`)."""
+    from .compiled_assembly import CompiledAssembly
+    assembly = getattr(problem, "_assembly", None)
+    if options.linear_solve(comm, isinstance(assembly, CompiledAssembly)) != "condensed":
+        return None
+    from .condensed import CondensedSolve
+    return CondensedSolve(assembly, options.prefix())
+
+
+def _configure(ts, problem, mesh, scene, ijacobian, jacobian):
     """Set what the program decides on a new TS, before ``setFromOptions``: the run's prefix,
-    the DAE's callbacks, and the scene's numbers (``time.dt``, ``time.end``, with
-    ``time.tolerance`` the adaptor's longest step, which ``-ts_adapt_dt_max`` overrides)."""
+    the DAE's callbacks (the residual, ``ijacobian`` into the matrix ``jacobian``), and the
+    scene's numbers (``time.dt``, ``time.end``, with ``time.tolerance`` the adaptor's longest
+    step, which ``-ts_adapt_dt_max`` overrides)."""
     ts.setOptionsPrefix(options.prefix() or None)
     ts.setDM(mesh.dm)
     ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
     ts.setEquationType(PETSc.TS.EquationType.DAE_IMPLICIT_INDEX1)
     F = mesh.create_global_vector()
     ts.setIFunction(problem.ifunction, F)
-    ts.setIJacobian(problem.ijacobian, jacobian, jacobian)
+    ts.setIJacobian(ijacobian, jacobian, jacobian)
     ts.setTime(0.0)
     ts.setTimeStep(scene.time.dt)
     ts.setMaxTime(scene.time.end)
@@ -96,9 +120,12 @@ def _configure(ts, problem, mesh, scene, jacobian):
 
 def read_back(ts, scene) -> dict:
     """Values the run uses, read from its PETSc objects after ``setFromOptions`` (for the
-    options in force: provenance and the step planner): with ``time.tolerance`` the adaptor's
-    longest step ``ts_adapt_dt_max`` (s, as ``repr``)."""
-    out = {}
+    options in force: provenance and the step planner): the linear solve (``tts_linear_solve``)
+    and with ``time.tolerance`` the adaptor's longest step ``ts_adapt_dt_max`` (s, as ``repr``)."""
+    from .condensed import CondensedPC
+    pc = ts.getSNES().getKSP().getPC()
+    condensed = pc.getType() == PETSc.PC.Type.PYTHON and isinstance(pc.getPythonContext(), CondensedPC)
+    out = {options.LINEAR_SOLVE: "condensed" if condensed else "assembled"}
     if scene.time.tolerance is not None:
         out["ts_adapt_dt_max"] = repr(petsc_shim.adapt_step_limits(ts)[1])
     return out

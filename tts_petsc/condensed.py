@@ -1,0 +1,164 @@
+"""The condensed Newton solve (``-tts_linear_solve condensed``, the default on one rank): the
+Newton system of the DAE solved exactly through a 3 x 3-block tridiagonal system in the node
+positions only (the elimination is in :mod:`tts_petsc.condensed_kernels`).
+
+It is a preconditioner of Python type (:class:`CondensedPC`, under KSP ``preonly``) that solves
+J x = b for the full 9-dof vectors: the reduced matrix K is an assembled PETSc AIJ matrix (3 rows a
+node, ~27 entries a node, its pattern made once per mesh and its values written in place by the
+Jacobian pass), solved by an inner KSP with the options prefix ``condensed_`` under the run's
+(default ``-condensed_ksp_type preonly -condensed_pc_type lu``, natural ordering: K is banded in
+tether order, its LU has no fill), which users can tune.  The full 9-dof Jacobian is not
+assembled: the TS's matrix only stands for it (an AIJ matrix of its size without entries).
+
+Where it does not apply the assembled solve runs (:func:`tts_petsc.solver.create_ts`): a
+``-pc_type`` or ``-ksp_type`` of the user's, ``-snes_test_jacobian``, matrix-free or
+finite-difference Jacobians, ``-tts_linear_solve assembled``, and more than one rank.
+"""
+from __future__ import annotations
+
+import atexit
+import weakref
+
+import numpy as np
+from petsc4py import PETSc
+
+from .condensed_kernels import condensed_back, condensed_jacobian_pass, condensed_rhs, reduced_pattern
+
+#: Options prefix of the inner solver of K, after the run's.
+INNER_PREFIX = "condensed_"
+
+
+class CondensedSolve:
+    """The condensed Newton solve on one :class:`~tts_petsc.compiled_assembly.CompiledAssembly`'s
+    mesh (one rank): K and the element blocks (per Jacobian), the inner KSP, the TS's shell
+    matrix and the PC's context.  Built once per mesh (a remesh builds a new one)."""
+
+    def __init__(self, assembly, prefix=""):
+        self.assembly = a = assembly
+        mesh = assembly.mesh
+        if mesh.comm.size != 1 or not assembly.serial:
+            raise ValueError("the condensed solve runs on one rank")
+        self.kdof = np.ascontiguousarray(3 * (a.vert_i[:, 0] // 9), dtype=np.int64)
+        indptr, indices, self.cell_kpos, self.node_kpos = reduced_pattern(a.cells, a.vert_i[:, 0] // 9)
+        n = 3 * len(a.vert_i)
+        self.kvals = np.zeros(len(indices))
+        it = PETSc.IntType
+        self.K = PETSc.Mat().createAIJWithArrays((n, n), (indptr.astype(it), indices.astype(it), self.kvals),
+                                                 comm=PETSc.COMM_SELF)
+        kept = self.K.getAttr("__csr__")
+        self._in_place = kept is not None and np.shares_memory(kept[2], self.kvals)
+        self._csr = None if self._in_place else (indptr.astype(it), indices.astype(it))
+        self.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        nc = len(a.cells)
+        self.BV = np.zeros((nc, 6, 10))
+        self.BL = np.zeros((nc, 2, 16))
+        self.S = np.zeros((len(a.vert_i), 3))
+        self.shift = 0.0
+        self.rhs, self.y = self.K.createVecs()
+        self.ksp = PETSc.KSP().create(comm=PETSc.COMM_SELF)
+        self.ksp.setOptionsPrefix((prefix or "") + INNER_PREFIX)
+        self.ksp.setType("preonly")
+        pc = self.ksp.getPC()
+        pc.setType("lu")
+        pc.setFactorOrdering("natural")
+        self.ksp.setOperators(self.K, self.K)
+        self.ksp.setFromOptions()
+        # The TS's matrix only stands for the Jacobian (the PC solves with K): an AIJ matrix of
+        # its size without entries (a MATPYTHON shell alive at exit crashes petsc4py 3.18).
+        N = mesh.create_global_vector().getSize()
+        self.operator = PETSc.Mat().createAIJ((N, N), nnz=0, comm=mesh.comm)
+        self.operator.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        self.operator.assemble()
+
+    # -- the TS's Jacobian callback ----------------------------------------------------------------
+    def ijacobian(self, ts, t, U, Udot, shift, J, P):
+        """K and the element blocks at (t, U, dU/dt) for ``shift`` (the full Jacobian's
+        :meth:`~tts_petsc.compiled_assembly.CompiledAssembly.ijacobian`, condensed)."""
+        a = self.assembly
+        t0, h = a.problem.step_of(ts)
+        u, ud = U.getArray(readonly=True), Udot.getArray(readonly=True)
+        condensed_jacobian_pass(u, ud, self.kvals, self.BV, self.BL, t, t0, h, shift, a.cells, a.cell_f, a.vert_i,
+                                a.vert_f, a.params, a.climbers, a.jumps, self.cell_kpos, self.node_kpos)
+        self.shift = float(shift)
+        if not self._in_place:
+            self.K.setValuesCSR(*self._csr, self.kvals)
+        self.K.assemble()
+        P.assemble()
+        if J != P:
+            J.assemble()
+        return True
+
+    # -- the solve -------------------------------------------------------------------------------
+    def solve(self, b, x):
+        """x = J^-1 b for the Jacobian of the last :meth:`ijacobian` (exact: module docstring)."""
+        a = self.assembly
+        barr = b.getArray(readonly=True)
+        condensed_rhs(barr, self.rhs.getArray(), self.S, self.shift, a.cells, a.vert_i, a.vert_f, a.params,
+                      self.kdof, self.BV)
+        self.ksp.solve(self.rhs, self.y)
+        if self.ksp.getConvergedReason() < 0:
+            x.set(np.nan)            # a failed inner solve (a zero pivot): the Newton step fails
+            return
+        condensed_back(barr, self.y.getArray(readonly=True), x.getArray(), self.S, self.shift, a.cells, a.vert_i,
+                       self.kdof, self.BL)
+
+    def set_up_stand_in(self):
+        """Set the inner KSP up on the identity in K's pattern, so that its sub-solvers read their
+        options now (as :func:`tts_petsc.solver._set_up_sub_solvers` does for the assembled
+        matrix); the first Jacobian sets it up again on K."""
+        stand_in = self.K.duplicate()
+        stand_in.shift(1.0)
+        try:
+            self.ksp.setOperators(stand_in, stand_in)
+            self.ksp.setUp()
+        finally:
+            self.ksp.setOperators(self.K, self.K)
+            stand_in.destroy()
+
+    def destroy(self):
+        for obj in (self.ksp, self.K, self.rhs, self.y, self.operator):
+            obj.destroy()
+
+
+#: The TSs whose PC is a :class:`CondensedPC`: id -> weak reference (petsc4py objects are not hashable).
+_LIVE = {}
+
+
+def attach(ts, solve):
+    """Make the preconditioner of ``ts`` the condensed solve ``solve`` (KSP preonly)."""
+    pc = ts.getSNES().getKSP().getPC()
+    pc.setType(PETSc.PC.Type.PYTHON)
+    pc.setPythonContext(CondensedPC(solve))
+    key = id(ts)
+    _LIVE[key] = weakref.ref(ts, lambda _, key=key: _LIVE.pop(key, None))
+
+
+@atexit.register
+def _release_at_exit():
+    """A Python PC still alive when the interpreter shuts down crashes petsc4py 3.18 (a
+    segmentation fault at exit): the PCs of the TSs still alive drop their contexts first."""
+    for ref in list(_LIVE.values()):
+        ts = ref()
+        if ts is None:
+            continue
+        try:
+            ts.getSNES().getKSP().getPC().setType(PETSc.PC.Type.NONE)
+        except PETSc.Error:
+            pass
+
+
+class CondensedPC:
+    """Context of the Python preconditioner: the exact solve of :class:`CondensedSolve`."""
+
+    def __init__(self, solve):
+        self.solve = solve
+
+    def setUp(self, pc):
+        pass
+
+    def apply(self, pc, b, x):
+        self.solve.solve(b, x)
+
+    def view(self, pc, viewer):
+        viewer.printfASCII("  condensed Newton solve: 3x3-block tridiagonal system in the positions, "
+                           f"inner KSP prefix {self.solve.ksp.getOptionsPrefix()}\n")
