@@ -139,7 +139,7 @@ def _release_at_exit():
     segmentation fault at exit): the PCs of the TSs still alive drop their contexts first."""
     for ref in list(_LIVE.values()):
         ts = ref()
-        if ts is None:
+        if ts is None or not ts.handle:          # gone, or destroyed (a null TS would crash PETSc)
             continue
         try:
             ts.getSNES().getKSP().getPC().setType(PETSc.PC.Type.NONE)

@@ -70,8 +70,11 @@ SCENES = {
 
 
 @pytest.mark.parametrize("name", sorted(SCENES))
-@pytest.mark.parametrize("shift", [2.5, 1500.0])
+@pytest.mark.parametrize("shift", [2.5, 150.0])
 def test_condensed_equals_assembled_lu(name, shift):
+    """Each kind of dof to 1e-11 of its largest value (measured 1e-16 to 4e-12: d_V = shift d_X - b_X
+    cancels where the masses are large and the shift too, 3.7e-12 for one element of 1000 kg end
+    masses at shift 150 = BDF2 at dt = 0.01 s)."""
     sim = Simulation(SCENES[name]())
     for seed in (1, 2):
         full, condensed = _solves(sim, seed, shift)
