@@ -119,6 +119,14 @@ class Simulation:
     #: The DAE's callbacks (the tests' oracle substitutes its own numpy class).
     problem_class = TetherProblem
 
+    def __new__(cls, scene, *args, **kwargs):
+        """A scene of another fidelity level (``tether.model``) gets that level's simulation
+        (:class:`tts_petsc.rigid.RigidSimulation`)."""
+        if cls is Simulation and scene.tether.model != "elastic":
+            from .rigid import RigidSimulation
+            cls = RigidSimulation
+        return super().__new__(cls)
+
     def __init__(self, scene, comm=None, options=None, run_state=None, prefix=None):
         self.scene = scene
         self.comm = PETSc.COMM_WORLD if comm is None else comm

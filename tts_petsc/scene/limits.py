@@ -13,7 +13,7 @@ import numpy as np
 
 from ..physics.gravity import MODELS as GRAVITY_MODELS
 from ..physics import profiles
-from .schema import Body, Climber, Gravity, Orbit, Remesh, Tether, Time
+from .schema import Body, Climber, Gravity, Orbit, Remesh, SceneError, Tether, Time
 from .specs import bad_value, format_number
 
 
@@ -291,3 +291,20 @@ def check_remesh(remesh: Remesh, length: float) -> None:
     if remesh.max_length >= length:
         raise bad_value("remesh.max_length", remesh.max_length,
                         f"must be shorter than the tether ({format_number(length)} m)")
+
+
+def check_model(tether: Tether, remesh: Remesh | None, time: Time) -> None:
+    """Refuse what the rigid levels (``tether.model = "rigid"`` / ``"rigid_massless"``) cannot
+    represent: remeshing (no elements), damping (no strain rate), error-controlled steps."""
+    if tether.model == "elastic":
+        return
+    fix = "remove it or use tether.model = \"elastic\""
+    if remesh is not None:
+        raise SceneError(f"[remesh] with tether.model = {tether.model!r}: the rigid level has no elements to "
+                         f"divide or merge; {fix}", key="remesh")
+    if tether.damping > 0.0:
+        raise bad_value("tether.damping", tether.damping, f"must be 0 with tether.model = {tether.model!r} "
+                        f"(inextensible pieces have no strain rate); {fix}")
+    if time.tolerance is not None:
+        raise bad_value("time.tolerance", time.tolerance, f"is not available with tether.model = "
+                        f"{tether.model!r} (fixed steps of time.dt); {fix}")

@@ -99,6 +99,10 @@ class Tether:
         Number of elements at t = 0.
     damping : float
         Kelvin-Voigt strain-rate time constant, s (0: no damping).
+    model : str
+        Fidelity level: ``"elastic"`` (the paper's NPFEM-ALE elements), ``"rigid"`` (straight
+        inextensible pieces between the bodies, of mass rho A) or ``"rigid_massless"`` (the same,
+        massless): README "Scene files", ``tether.model``.
     """
 
     length: float
@@ -107,6 +111,7 @@ class Tether:
     area: float = 2e-6
     elements: int = 2
     damping: float = 0.0
+    model: str = "elastic"
 
     @property
     def linear_density(self) -> float:

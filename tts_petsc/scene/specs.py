@@ -131,6 +131,7 @@ SECTIONS: dict[str, tuple[type, dict[str, KeySpec]]] = {
         "area": number_spec(">0", "m^2"),
         "elements": integer_spec(1, None, "number of tether elements"),
         "damping": number_spec(">=0", "Kelvin-Voigt time constant, s; 0 = none"),
+        "model": choice_spec("elastic", "rigid", "rigid_massless"),
     }),
     "climbers": (Climber, {
         "mass": number_spec(">0", "kg"),
