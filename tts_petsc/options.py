@@ -380,10 +380,11 @@ def _numeric_rules():
     )
 
 
-def check_options(scene_options=None, adaptive=False):
+def check_options(scene_options=None, adaptive=False, stiff=True):
     """Refuse options in the database that contradict the scene or that this problem, or PETSc,
-    cannot use (module doc); ``adaptive``: the scene sets ``time.tolerance``.  Raises
-    `OptionsError`."""
+    cannot use (module doc); ``adaptive``: the scene sets ``time.tolerance``; ``stiff``: the
+    tether has stiff axial modes (the elastic level; the rigid level has none, and takes BDF
+    orders 3 to 6).  Raises `OptionsError`."""
     scene_options = scene_options or {}
     db = run_view()
     if _active.prefix:              # the program-level options stay unprefixed (a viewer's file)
@@ -433,7 +434,7 @@ def check_options(scene_options=None, adaptive=False):
         if order is None or not 1 <= order <= 6:
             raise OptionsError(f"{show}: must be 1 or 2 (PETSc's BDF has orders 1 to 6; 3 and "
                                f"higher are not A-stable here)", key="ts_bdf_order")
-        if order >= 3:
+        if order >= 3 and stiff:
             raise OptionsError(f"{show}: BDF orders 3 to 6 are not A-stable: the stiff axial "
                                f"modes of the tether blow up (README 'Command line and solver "
                                f"options'); use 1 or 2", key="ts_bdf_order")

@@ -54,7 +54,8 @@ def create_ts(problem, mesh, scene, comm, jacobian, *, check_unused=None):
         `check_unused`) was read by no solver object.  Raised on every rank.
     """
     scene_options = scene.petsc_options()
-    check_options(scene_options, adaptive=scene.time.tolerance is not None)
+    check_options(scene_options, adaptive=scene.time.tolerance is not None,
+                  stiff=scene.tether.model == "elastic")
     ts = PETSc.TS().create(comm=comm)
     try:
         _configure(ts, problem, mesh, scene, jacobian)

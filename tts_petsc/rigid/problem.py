@@ -49,18 +49,14 @@ from __future__ import annotations
 import numpy as np
 from petsc4py import PETSc
 
-from ..physics.profiles import climber_path, jump_in_step, velocity_jumps
-from ..physics.vectors import cross
+from ..physics.kernels.climbers import path_at
+from ..physics.profiles import climber_row, jump_in_step, velocity_jumps
+from .kernels import rigid_rows
 
 #: dofs of a node block (x, u) and their places
 NODE_DOFS = 6
 XS, US = slice(0, 3), slice(3, 6)
 EYE = np.eye(3)
-
-
-def _bmv(M, v):
-    """(..., 3, 3) @ (..., 3) -> (..., 3)."""
-    return np.einsum("...ij,...j->...i", M, v)
 
 
 class RigidProblem:
@@ -98,25 +94,49 @@ class RigidProblem:
         self._fixed[list(self.prescribed)] = True
         self._climber_nodes = np.flatnonzero(nodes.climber >= 0)
         self._climbers = [scene.climbers[j] for j in nodes.climber[self._climber_nodes]]
+        self._rows_of = [np.asarray(climber_row(c), float) for c in self._climbers]
         self._jumps = [velocity_jumps(c) for c in self._climbers]
         self._material = np.asarray(nodes.material, float).copy()
         xi, w = np.polynomial.legendre.leggauss(scene.gravity.quadrature)
         self._xi, self._w = 0.5 * (1.0 + xi), 0.5 * w
         self._prescribed_cache = (None, None)
+        self._paths_cache = (None, None)
+        self._steady = self._steady_prescribed()
+        self._F = np.zeros(self.size)
+        self._J = np.zeros((self.size, self.size))
+        self._Q = np.zeros((self.P, 2, 3))         #: the pieces' (Q_a, Q_b) of the last pass
+        self._u_rows = (np.arange(self.N)[:, None] * NODE_DOFS + np.arange(3, 6)).ravel()
+        self._x_cols = (np.arange(self.N)[:, None] * NODE_DOFS + np.arange(3)).ravel()
+        self._fixed_acc = np.flatnonzero(np.repeat(self._fixed, 3))
 
     # -- prescribed data ----------------------------------------------------------------------------
     def paths(self, t, t0=0.0, h=0.0):
         """Material coordinate p (m), rate (m/s) and acceleration (m/s^2) of every node at t; with
         the step (t0, h), a climber's speed jump inside it is an impulse spread over the step."""
+        key = (t, t0, h)
+        if self._paths_cache[0] == key:
+            return self._paths_cache[1]
         p, pd, pdd = self._material.copy(), np.zeros(self.N), np.zeros(self.N)
-        for k, c, jumps in zip(self._climber_nodes, self._climbers, self._jumps):
-            p[k], pd[k], pdd[k] = climber_path(c, t)
+        for k, row, jumps in zip(self._climber_nodes, self._rows_of, self._jumps):
+            p[k], pd[k], pdd[k] = path_at(row, t)
             if h > 0.0:
-                pdd[k] += sum(dv for tj, dv, side in jumps if jump_in_step(tj, side, t0, t0 + h)) / h
+                pdd[k] += sum(dv for tj, dv, side in jumps
+                              if t0 - h <= tj <= t0 + 2 * h and jump_in_step(tj, side, t0, t0 + h)) / h
+        self._paths_cache = (key, (p, pd, pdd))
         return p, pd, pdd
+
+    def _steady_prescribed(self):
+        """x_p, u_p of prescribed bodies that turn with the frame (a circular orbit at the frame's
+        rate, or a fixed point without rotation): constant in the rotating frame; else None."""
+        if not all(getattr(m, "omega", None) == self.frame.omega for m in self.prescribed.values()):
+            return None
+        self._steady = None
+        return self.prescribed_rotating(0.0)
 
     def prescribed_rotating(self, t):
         """(N, 3) x_p and u_p of the prescribed bodies at t (rows of free nodes unused)."""
+        if self._steady is not None:
+            return self._steady
         if self._prescribed_cache[0] == t:
             return self._prescribed_cache[1]
         xp, up = np.zeros((self.N, 3)), np.zeros((self.N, 3))
@@ -135,182 +155,58 @@ class RigidProblem:
         Y = U[:NODE_DOFS * self.N].reshape(self.N, NODE_DOFS)
         return Y[:, XS], Y[:, US], U[NODE_DOFS * self.N:]
 
-    def _geometry(self, x, p, pd, pdd):
-        D = self._dref + (x[1:] - x[:-1])
-        l = p[1:] - p[:-1]
-        ld, ldd = pd[1:] - pd[:-1], pdd[1:] - pdd[:-1]
-        c0, c1 = -pd[:-1] / l, -ld / l
-        d0 = -pdd[:-1] / l - 2.0 * c0 * ld / l
-        d1 = -ldd / l - 2.0 * c1 * ld / l
-        return D, l, c0, c1, d0, d1
-
-    def piece_forces(self, x, u, ud, paths):
-        """(Q_a, Q_b): (P, 3) each, the pieces' inertia and gravity forces on their end nodes, N."""
-        if self.mu == 0.0:
-            z = np.zeros((self.P, 3))
-            return z, z
-        p, pd, pdd = paths
-        D, l, c0, c1, d0, d1 = self._geometry(x, p, pd, pdd)
-        R = self._base + x
-        du = u[1:] - u[:-1]
-        Om = self.frame.omega_vec
-        A0 = ud[:-1] + 2 * c0[:, None] * du + d0[:, None] * D + 2 * cross(Om, u[:-1] + c0[:, None] * D) \
-            + R[:-1] @ self._WW.T
-        A1 = ud[1:] - ud[:-1] + 2 * c1[:, None] * du + d1[:, None] * D + 2 * cross(Om, du + c1[:, None] * D) \
-            + D @ self._WW.T
-        pts = R[:-1, None, :] + self._xi[None, :, None] * D[:, None, :]
-        grad = self.field.gradient(pts)                               # (P, nq, 3)
-        Ga = np.einsum("q,pqi->pi", self._w * (1 - self._xi), grad)
-        Gb = np.einsum("q,pqi->pi", self._w * self._xi, grad)
-        ml = (self.mu * l)[:, None]
-        return ml * (A0 / 2 + A1 / 6 + Ga), ml * (A0 / 2 + A1 / 3 + Gb)
-
-    def _mass_flow(self, D, l, pd):
-        """B_k (N, 3), the mass-flow term at each node (zero at the satellites), N."""
-        B = np.zeros((self.N, 3))
-        if self.mu:
-            e = D / l[:, None]
-            B[1:-1] = -self.mu * (pd[1:-1] ** 2)[:, None] * (e[:-1] - e[1:])
-        return B
-
-    def residual(self, t, U, Ud, t0=0.0, h=0.0):
-        """F(t, U, dU/dt) as a flat array (module docstring)."""
+    def _rows(self, t, U, Ud, shift, t0, h, jacobian):
+        """The compiled pass (:func:`tts_petsc.rigid.kernels.rigid_rows`) at (t, U, dU/dt):
+        F, and J (dF/dU + shift dF/d(dU/dt)) if ``jacobian``, in this problem's work arrays."""
         x, u, T = self.split(U)
         xd, ud, _ = self.split(Ud)
-        paths = self.paths(t, t0, h)
-        p, pd, _ = paths
-        D = self._dref + (x[1:] - x[:-1])
-        dist = np.sqrt((D * D).sum(1))
-        e = D / dist[:, None]
-        R = self._base + x
-        m = self.node_mass[:, None]
-        fv = m * (ud + 2 * cross(self.frame.omega_vec, u) + R @ self._WW.T + self.field.gradient(R))
-        Qa, Qb = self.piece_forces(x, u, ud, paths)
-        fv[:-1] += Qa - T[:, None] * e
-        fv[1:] += Qb + T[:, None] * e
-        fv += self._mass_flow(D, p[1:] - p[:-1], pd)
-        fx = xd - u
-        if self.prescribed:
-            xp, up = self.prescribed_rotating(t)
-            fx[self._fixed] = x[self._fixed] - xp[self._fixed]
-            fv[self._fixed] = u[self._fixed] - up[self._fixed]
-        F = np.empty(self.size)
-        Fn = F[:NODE_DOFS * self.N].reshape(self.N, NODE_DOFS)
-        Fn[:, XS], Fn[:, US] = fx, fv
-        F[NODE_DOFS * self.N:] = dist - (p[1:] - p[:-1])
-        return F
-
-    # -- the Jacobian -------------------------------------------------------------------------------
-    def jacobian(self, t, U, Ud, shift, t0=0.0, h=0.0):
-        """dF/dU + shift dF/d(dU/dt), dense (size, size)."""
-        N, P = self.N, self.P
-        x, u, T = self.split(U)
         p, pd, pdd = self.paths(t, t0, h)
-        Jn = np.zeros((N, NODE_DOFS, N, NODE_DOFS))
-        JnT = np.zeros((N, NODE_DOFS, P))
-        JTn = np.zeros((P, N, NODE_DOFS))
-        k = np.arange(N)
-        a, b = np.arange(P), np.arange(1, N)
-        Jn[k, XS, k, XS] = shift * EYE
-        Jn[k, XS, k, US] = -EYE
-        R = self._base + x
-        m = self.node_mass[:, None, None]
-        Jn[k, US, k, US] = m * (shift * EYE + 2 * self._Wx)
-        Jn[k, US, k, XS] = m * (self._WW + self.field.hessian(R))
-        D = self._dref + (x[1:] - x[:-1])
-        dist = np.sqrt((D * D).sum(1))
-        e = D / dist[:, None]
-        K = T[:, None, None] * (EYE - e[:, :, None] * e[:, None, :]) / dist[:, None, None]
-        Jn[a, US, a, XS] += K
-        Jn[a, US, b, XS] -= K
-        Jn[b, US, b, XS] += K
-        Jn[b, US, a, XS] -= K
-        JnT[a, US, a] = -e
-        JnT[b, US, a] = e
-        JTn[a, a, XS] = -e
-        JTn[a, b, XS] = e
-        if self.mu:
-            self._piece_jacobian(Jn, x, shift, (p, pd, pdd))
-        if self.prescribed:
-            fixed = np.flatnonzero(self._fixed)
-            Jn[fixed] = 0.0
-            JnT[fixed] = 0.0
-            Jn[fixed, XS, fixed, XS] = EYE
-            Jn[fixed, US, fixed, US] = EYE
-        n6 = NODE_DOFS * N
-        return np.block([[Jn.reshape(n6, n6), JnT.reshape(n6, P)], [JTn.reshape(P, n6), np.zeros((P, P))]])
+        xp, up = self.prescribed_rotating(t)
+        rigid_rows(self._base, self._dref, self.node_mass, self._fixed, xp, up, self.frame.omega, self.mu,
+                   self.field.params, self._xi, self._w, x, u, ud, T, p, pd, pdd, float(shift),
+                   self._F, self._J, self._Q, jacobian)
+        Fn = self._F[:NODE_DOFS * self.N].reshape(self.N, NODE_DOFS)
+        Fn[~self._fixed, :3] += xd[~self._fixed]
+        return self._F, self._J
 
-    def _piece_jacobian(self, Jn, x, shift, paths):
-        """Add the massive pieces' blocks (inertia, gravity, mass flow) to Jn."""
-        p, pd, pdd = paths
-        D, l, c0, c1, d0, d1 = self._geometry(x, p, pd, pdd)
-        P = self.P
-        a, b = np.arange(P), np.arange(1, self.N)
-        Wx, WW = self._Wx, self._WW
-        ml = (self.mu * l)[:, None, None]
-        C0, C1 = c0[:, None, None] * EYE, c1[:, None, None] * EYE
-        # velocity columns: dA0/du_a, dA0/du_b, dA1/du_a, dA1/du_b (+ shift x mass)
-        A0ua, A0ub = -2 * C0 + 2 * Wx, 2 * C0
-        A1ua, A1ub = -2 * C1 - 2 * Wx, 2 * C1 + 2 * Wx
-        Jn[a, US, a, US] += ml * (A0ua / 2 + A1ua / 6 + shift * EYE / 3)
-        Jn[a, US, b, US] += ml * (A0ub / 2 + A1ub / 6 + shift * EYE / 6)
-        Jn[b, US, a, US] += ml * (A0ua / 2 + A1ua / 3 + shift * EYE / 6)
-        Jn[b, US, b, US] += ml * (A0ub / 2 + A1ub / 3 + shift * EYE / 3)
-        # position columns
-        K0 = 2 * c0[:, None, None] * Wx + d0[:, None, None] * EYE
-        K1 = 2 * c1[:, None, None] * Wx + d1[:, None, None] * EYE + WW
-        pts = (self._base + x)[:-1, None, :] + self._xi[None, :, None] * D[:, None, :]
-        H = self.field.hessian(pts)                                   # (P, nq, 3, 3)
-        xi, w = self._xi, self._w
-        Haa = np.einsum("q,pqij->pij", w * (1 - xi) ** 2, H)
-        Hab = np.einsum("q,pqij->pij", w * (1 - xi) * xi, H)
-        Hbb = np.einsum("q,pqij->pij", w * xi ** 2, H)
-        Jn[a, US, a, XS] += ml * ((-K0 + WW) / 2 - K1 / 6 + Haa)
-        Jn[a, US, b, XS] += ml * (K0 / 2 + K1 / 6 + Hab)
-        Jn[b, US, a, XS] += ml * ((-K0 + WW) / 2 - K1 / 3 + Hab)
-        Jn[b, US, b, XS] += ml * (K0 / 2 + K1 / 3 + Hbb)
-        # mass flow B_k = -mu pd_k^2 (D_{k-1}/l_{k-1} - D_k/l_k), interior k
-        if self.N > 2:
-            k = np.arange(1, self.N - 1)
-            s = (self.mu * pd[k] ** 2)[:, None, None] * EYE
-            Jn[k, US, k - 1, XS] += s / l[k - 1, None, None]
-            Jn[k, US, k, XS] -= s * (1 / l[k - 1] + 1 / l[k])[:, None, None]
-            Jn[k, US, k + 1, XS] += s / l[k, None, None]
+    def residual(self, t, U, Ud, t0=0.0, h=0.0):
+        """F(t, U, dU/dt) (module docstring), flat (a work array: copy to keep it)."""
+        return self._rows(t, U, Ud, 0.0, t0, h, False)[0]
+
+    def jacobian(self, t, U, Ud, shift, t0=0.0, h=0.0):
+        """dF/dU + shift dF/d(dU/dt), dense (size, size) (a work array: copy to keep it)."""
+        return self._rows(t, U, Ud, shift, t0, h, True)[1]
 
     # -- consistent accelerations, tensions and drive forces -------------------------------------------
     def accelerations(self, t, U, t0=0.0, h=0.0):
         """(du/dt (N, 3), T (P,)) consistent with the state's positions and velocities at t: the
         u rows with the constraints at acceleration level, d^2|D_i|/dt^2 = l_i'', one linear
         solve (prescribed bodies: du/dt = 0, they move with the frame)."""
-        N, P = self.N, self.P
+        N, P, n6 = self.N, self.P, NODE_DOFS * self.N
         x, u, _ = self.split(U)
-        zero = np.zeros(self.size)
+        Uz = np.array(U, dtype=float)
+        Uz[n6:] = 0.0
         Ud = np.zeros(self.size)
-        Ud[:NODE_DOFS * N].reshape(N, NODE_DOFS)[:, XS] = u
-        Uz = U.copy()
-        Uz[NODE_DOFS * N:] = 0.0
-        F = self.residual(t, Uz, Ud, t0, h)
-        Jm = self.jacobian(t, Uz, zero, 1.0, t0, h) - self.jacobian(t, Uz, zero, 0.0, t0, h)
-        JT = self.jacobian(t, U, zero, 0.0, t0, h)
-        rows = (np.arange(N)[:, None] * NODE_DOFS + np.arange(3, 6)).ravel()
-        free = np.repeat(~self._fixed, 3)
-        n6 = NODE_DOFS * N
+        Ud[:n6].reshape(N, NODE_DOFS)[:, XS] = u
+        J0 = self.jacobian(t, Uz, Ud, 0.0, t0, h).copy()           # also F at du/dt = 0, T = 0
+        F = self._F.copy()
+        self._Q0 = self._Q.copy()                                    # the pieces' Q at du/dt = 0
+        M = self.jacobian(t, Uz, Ud, 1.0, t0, h) - J0               # dF/d(dU/dt)
+        rows = self._u_rows
         A = np.zeros((3 * N + P, 3 * N + P))
-        A[:3 * N, :3 * N] = Jm[np.ix_(rows, rows)]
-        A[:3 * N, 3 * N:] = JT[rows, n6:]
+        A[:3 * N, :3 * N] = M[np.ix_(rows, rows)]
+        A[:3 * N, 3 * N:] = J0[rows, n6:]
         rhs = np.zeros(3 * N + P)
         rhs[:3 * N] = -F[rows]
-        # acceleration-level constraints: e . (a_b - a_a) + (|Ddot|^2 - (e . Ddot)^2) / |D| = l''
+        # constraint rows: e . (a_b - a_a) = l'' - (|Ddot|^2 - (e . Ddot)^2) / |D|
         D = self._dref + (x[1:] - x[:-1])
         dist = np.sqrt((D * D).sum(1))
         e = D / dist[:, None]
         Dd = u[1:] - u[:-1]                                            # rate of D in rotating axes
         pdd = self.paths(t, t0, h)[2]
-        i = np.arange(P)
-        A[(3 * N + i)[:, None], 3 * i[:, None] + np.arange(3)] = -e
-        A[(3 * N + i)[:, None], 3 * (i + 1)[:, None] + np.arange(3)] = e
+        A[3 * N:, :3 * N] = J0[n6:, :n6][:, self._x_cols]              # (-e, e) blocks
         rhs[3 * N:] = (pdd[1:] - pdd[:-1]) - ((Dd * Dd).sum(1) - (e * Dd).sum(1) ** 2) / dist
-        fixed = np.flatnonzero(free == 0)
+        fixed = self._fixed_acc
         A[fixed] = 0.0
         A[:, fixed] = 0.0
         A[fixed, fixed] = 1.0
@@ -322,10 +218,13 @@ class RigidProblem:
         """(N,) drive force lambda of each node (N; zero at the satellites) and (P,) tensions T (N),
         from :meth:`accelerations` (module docstring)."""
         ud, T = self.accelerations(t, U, t0, h)
-        x, u, _ = self.split(U)
+        x = self.split(U)[0]
+        p = self.paths(t, t0, h)[0]
+        ml = (self.mu * (p[1:] - p[:-1]))[:, None]                     # Q is linear in du/dt
+        Qa = self._Q0[:, 0] + ml * (ud[:-1] / 3 + ud[1:] / 6)
+        Qb = self._Q0[:, 1] + ml * (ud[:-1] / 6 + ud[1:] / 3)
         D = self._dref + (x[1:] - x[:-1])
         e = D / np.sqrt((D * D).sum(1))[:, None]
-        Qa, Qb = self.piece_forces(x, u, ud, self.paths(t, t0, h))
         lam = np.zeros(self.N)
         k = self._climber_nodes
         lam[k] = T[k] - T[k - 1] - (e[k - 1] * Qb[k - 1]).sum(1) - (e[k] * Qa[k]).sum(1)
