@@ -172,8 +172,8 @@ class RigidSimulation(Simulation):
         u = self.U.getArray(readonly=True)
         key = (t, u.tobytes())
         if self._drive_cache[0] != key:
-            t0 = self.ts.getPrevTime() if self.ts is not None else t
-            h = t - t0 if t > t0 else 0.0
+            t0 = self.ts.getPrevTime()
+            h = t - t0 if 0.0 < t - t0 <= self.scene.time.dt * (1 + 1e-9) else 0.0    # the step just taken
             self._drive_cache = (key, self.problem.drive_forces(t, u.copy(), t0, h))
         return self._drive_cache[1]
 
