@@ -57,7 +57,8 @@ def create_ts(problem, mesh, scene, comm, jacobian=None, *, check_unused=None):
         `check_unused`) was read by no solver object.  Raised on every rank.
     """
     scene_options = scene.petsc_options()
-    check_options(scene_options, adaptive=scene.time.tolerance is not None)
+    check_options(scene_options, adaptive=scene.time.tolerance is not None,
+                  stiff=scene.tether.model == "elastic")
     condensed = _condensed_solve(problem, comm)
     if condensed is None and jacobian is None:
         jacobian = problem.create_jacobian()
