@@ -28,7 +28,8 @@ class Diagnostics:
         self.EA = scene.tether.axial_stiffness
         self.gravity_model = model_for(scene.gravity.model)
         # the element kernels' parameters, positions relative to the field's origin
-        self._params = element_params(self.mu_l, self.EA, 0.0, scene.gravity.quadrature, field.params)
+        self._params = element_params(self.mu_l, self.EA, 0.0, scene.gravity.quadrature, field.params,
+                                      strain=scene.tether.strain)
         self.fixed_main = 0 in prescribed
         self.climber_nodes = nodes.climber_nodes()          # indexed by climber number
 

@@ -128,7 +128,7 @@ def _radial_forces(scene, nodes, field, mass, r, omega):
     sign = model.line_sign                                         # r grows downward under uniform g
     n = nodes.count
     grad_a, grad_b, H_aa, H_bb, H_ab, H_ba = np.empty((6, n - 1))
-    params = element_params(mu_l, EA, 0.0, scene.gravity.quadrature, field.params)
+    params = element_params(mu_l, EA, 0.0, scene.gravity.quadrature, field.params, strain=scene.tether.strain)
     block = min(n - 1, _ELEMENT_BLOCK)
     g, H, H4 = np.empty((block, 8)), np.empty((block, 8, 8)), np.empty((4, 4))
     for start in range(0, n - 1, _ELEMENT_BLOCK):

@@ -14,7 +14,8 @@ Kinetic energy:   T = (rho A l / 6) (|U_a|^2 + U_a.U_b + |U_b|^2).  Its Hessian 
 8x8 mass matrix of Eq. 14 / App. A (rank 6: U_a = U_b = 0 has a two-dimensional solution).
 
 Strain energy:    E_s = (E A l / 2) max(eps, 0)^2,  eps = (|d|^2 - l^2) / (2 l^2)  (Green strain,
-Eq. 18, element-uniform, zero tension when slack).
+Eq. 18, element-uniform, zero tension when slack), or eps = lambda - 1 with the stretch
+lambda = |d| / l (``law="engineering"``: tension E A eps, as mooring codes).
 
 Gravity:          V_g = rho A l int_0^1 phi(X_a + s d) ds  (Gauss quadrature, Eq. 16 / App. D).
 
@@ -137,33 +138,41 @@ def kinetic_energy(mu_l, q, v):
     return mu_l * l / 6.0 * (_dot(Ua, Ua) + _dot(Ua, Ub) + _dot(Ub, Ub))
 
 
-def strain(q):
-    """Green strain of each element (Eq. 18), computed from the difference vector (no cancellation
-    of orbit-sized coordinates)."""
+def strain(q, law="green"):
+    """Strain of each element, computed from the difference vector (no cancellation of orbit-sized
+    coordinates): Green (Eq. 18), or engineering lambda - 1 = sqrt(1 + 2 eps_G) - 1, written
+    2 eps_G / (1 + sqrt(1 + 2 eps_G)) (no cancellation at small strain either)."""
     Xa, Xb, pa, pb = split(q)
     d = Xb - Xa
     l = pb - pa
-    return (_dot(d, d) - l * l) / (2.0 * l * l)
+    green = (_dot(d, d) - l * l) / (2.0 * l * l)
+    if law == "engineering":
+        return 2.0 * green / (1.0 + np.sqrt(1.0 + 2.0 * green))
+    return green
 
 
-def tension(EA, q):
-    """Axial force of each element, N: E A eps |X'| for eps > 0 (Green strain, 2nd Piola-Kirchhoff
-    stress times the stretch), 0 when slack."""
-    eps = strain(q)
+def tension(EA, q, law="green"):
+    """Axial force of each element, N, for eps > 0, 0 when slack: Green E A eps |X'| (2nd
+    Piola-Kirchhoff stress times the stretch), engineering E A eps."""
+    eps = strain(q, law)
+    if law == "engineering":
+        return EA * np.maximum(eps, 0.0)
     return EA * np.maximum(eps, 0.0) * np.sqrt(1.0 + 2.0 * eps)
 
 
-def strain_energy(EA, q):
+def strain_energy(EA, q, law="green"):
     """Strain energy of each element, J: E A l max(eps, 0)^2 / 2."""
-    eps = np.maximum(strain(q), 0.0)
+    eps = np.maximum(strain(q, law), 0.0)
     l = q[:, PB] - q[:, PA]
     return 0.5 * EA * l * eps * eps
 
 
-def elastic(EA, q, hessian=True):
+def elastic(EA, q, hessian=True, law="green"):
     """Gradient ``dE_s/dq`` (ne, 8) and Hessian (ne, 8, 8; None unless ``hessian``) of the strain
     energy (Eqs. 15, 18, App. C with the transported-energy correction of the module docstring),
     N and N/m."""
+    if law == "engineering":
+        return _elastic_engineering(EA, q, hessian)
     Xa, Xb, pa, pb = split(q)
     d = Xb - Xa
     l = pb - pa
@@ -177,26 +186,59 @@ def elastic(EA, q, hessian=True):
     deps_dl = -dd / (l2 * l)
     g_d = (EA * ep / l)[:, None] * d
     g_l = 0.5 * EA * ep * ep + EA * l * ep * deps_dl
-    ne = q.shape[0]
-    grad = np.empty((ne, 8))
-    grad[:, XA] = -g_d
-    grad[:, XB] = g_d
-    grad[:, PA] = -g_l
-    grad[:, PB] = g_l
     if not hessian:
-        return grad, None
+        return _from_dl(g_d, g_l), None
     # Hessian in (d, l).
     H_dd = (EA * chi / (l2 * l))[:, None, None] * (d[:, :, None] * d[:, None, :]) \
         + (EA * ep / l)[:, None, None] * np.eye(3)
     H_dl = (-EA * (chi * dd / (l2 * l2) + ep / l2))[:, None] * d
     H_ll = EA * (ep * dd / (l2 * l) + chi * dd * dd / (l2 * l2 * l))
-    H = np.zeros((ne, 4, 4))
+    return _from_dl(g_d, g_l), _hessian_from_dl(H_dd, H_dl, H_ll)
+
+
+def _elastic_engineering(EA, q, hessian):
+    """:func:`elastic` of the engineering law, E_s = E A l eps^2 / 2, eps = lambda - 1 > 0 (lambda
+    = |d| / l): with the unit vector n = d / |d|, dE/dd = E A eps n, dE/dl = -E A (lambda^2 - 1) / 2
+    = -E A eps (eps + 2) / 2; d2E/dd2 = E A (n n^T / l + eps (I - n n^T) / |d|),
+    d2E/dd dl = -E A lambda n / l, d2E/dl2 = E A lambda^2 / l."""
+    Xa, Xb, pa, pb = split(q)
+    d = Xb - Xa
+    l = pb - pa
+    r = np.sqrt(_dot(d, d))
+    n = d / r[:, None]
+    eps = strain(q, "engineering")
+    taut = (eps > 0.0).astype(float)
+    eps = taut * eps
+    lam = 1.0 + eps
+    g_d = (EA * eps)[:, None] * n
+    g_l = -0.5 * EA * eps * (eps + 2.0)
+    if not hessian:
+        return _from_dl(g_d, g_l), None
+    nn = n[:, :, None] * n[:, None, :]
+    H_dd = (EA * taut / l)[:, None, None] * nn + (EA * eps / r)[:, None, None] * (np.eye(3) - nn)
+    H_dl = (-EA * taut * lam / l)[:, None] * n
+    H_ll = EA * taut * lam * lam / l
+    return _from_dl(g_d, g_l), _hessian_from_dl(H_dd, H_dl, H_ll)
+
+
+def _from_dl(g_d, g_l):
+    """The (ne, 8) gradient of its (d, l) components."""
+    grad = np.empty((len(g_l), 8), dtype=np.result_type(g_d, g_l))
+    grad[:, XA] = -g_d
+    grad[:, XB] = g_d
+    grad[:, PA] = -g_l
+    grad[:, PB] = g_l
+    return grad
+
+
+def _hessian_from_dl(H_dd, H_dl, H_ll):
+    """The (ne, 8, 8) Hessian of its (d, l) blocks."""
+    H = np.zeros((len(H_ll), 4, 4))
     H[:, 0:3, 0:3] = H_dd
     H[:, 0:3, 3] = H_dl
     H[:, 3, 0:3] = H_dl
     H[:, 3, 3] = H_ll
-    hess = _B_DL.T @ H @ _B_DL
-    return grad, hess
+    return _B_DL.T @ H @ _B_DL
 
 
 #: Maps element coordinates q to (d, l): d = X_b - X_a, l = p_b - p_a.
@@ -207,17 +249,26 @@ _B_DL[3, 6] = -1.0
 _B_DL[3, 7] = 1.0
 
 
-def damping_force(EA, eta, q, v):
+def damping_force(EA, eta, q, v, law="green"):
     """Kelvin-Voigt damping ``dD/dv`` (ne, 8), N, from the Rayleigh function
-    D = eta E A l epsdot^2 / 2, epsdot = e . edot the material strain rate.  Complex-safe."""
+    D = eta E A l epsdot^2 / 2, epsdot the law's material strain rate (Green: e . edot;
+    engineering: d|e|/dt = e . edot / |e|), taut or slack.  Complex-safe."""
     Xa, Xb, pa, pb = split(q)
     l = pb - pa
     e = (Xb - Xa) / l[:, None]
     ldot = v[:, PB] - v[:, PA]
     edot = ((v[:, XB] - v[:, XA]) - ldot[:, None] * e) / l[:, None]
-    epsdot = _dot(e, edot)
-    f_d = (eta * EA * epsdot)[:, None] * e               # dD/d(ddot)
-    f_l = -eta * EA * epsdot * _dot(e, e)                # dD/d(ldot)
+    if law == "engineering":
+        # The Rayleigh function's gradient in (ddot, ldot) is l eta E A epsdot depsdot/d(ddot, ldot),
+        # with depsdot/dddot = e / (|e| l) and depsdot/dldot = -|e| / l.
+        norm_e = np.sqrt(_dot(e, e))
+        epsdot = _dot(e, edot) / norm_e
+        f_d = (eta * EA * epsdot / norm_e)[:, None] * e
+        f_l = -eta * EA * epsdot * norm_e
+    else:
+        epsdot = _dot(e, edot)
+        f_d = (eta * EA * epsdot)[:, None] * e               # dD/d(ddot)
+        f_l = -eta * EA * epsdot * _dot(e, e)                # dD/d(ldot)
     out = np.empty(q.shape, dtype=np.result_type(q, v))
     out[:, XA] = -f_d
     out[:, XB] = f_d

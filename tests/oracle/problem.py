@@ -33,6 +33,7 @@ class OracleProblem(TetherProblem):
         self.mu_l = scene.tether.linear_density
         self.EA = scene.tether.axial_stiffness
         self.eta = scene.tether.damping
+        self.law = scene.tether.strain
         self.quadrature = scene.gravity.quadrature
         self._origin = frame.origin
         self._Wx2 = self._Wx @ self._Wx
@@ -130,17 +131,17 @@ class OracleProblem(TetherProblem):
         f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a, self._cell_Oa))
         if self._cdot is not None:
             f += fr.frame_forces(self.mu_l, self._cdot, q, self._cell_Oa)
-        f += el.elastic(self.EA, q, hessian=False)[0]
+        f += el.elastic(self.EA, q, hessian=False, law=self.law)[0]
         f += el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin, hessian=False)[1]
         if self.eta > 0.0:
-            f += el.damping_force(self.EA, self.eta, q, v)
+            f += el.damping_force(self.EA, self.eta, q, v, self.law)
         return f
 
     def element_jacobians(self, q, v, a):
         """d(element forces)/dq, d/dv (without the mass term) and the mass matrix, (nc, 8, 8) each."""
         x = np.concatenate([q, v], axis=1)
         d = el.complex_step_jacobian(self._velocity_dependent, x, a, self._cell_Oa)
-        Jq = d[:, :, :8] + el.elastic(self.EA, q)[1] \
+        Jq = d[:, :, :8] + el.elastic(self.EA, q, law=self.law)[1] \
             + el.gravity(self.mu_l, self.field, q, self.quadrature, self._cell_gravity_origin)[2]
         if self._cdot is not None:
             Jq += self._frame_hessian
@@ -155,7 +156,7 @@ class OracleProblem(TetherProblem):
         q, v = x[:, :8], x[:, 8:]
         f = el.inertia(self.mu_l, q, *self.shifted_motion(q, v, a, Oa))
         if self.eta > 0.0:
-            f = f + el.damping_force(self.EA, self.eta, q, v)
+            f = f + el.damping_force(self.EA, self.eta, q, v, self.law)
         return f
 
     # -- PETSc callbacks ---------------------------------------------------------------------------

@@ -99,6 +99,8 @@ class Tether:
         Number of elements at t = 0.
     damping : float
         Kelvin-Voigt strain-rate time constant, s (0: no damping).
+    strain : str
+        Strain law, ``"green"`` (the paper's) or ``"engineering"`` (:mod:`tts_petsc.physics.strain`).
     """
 
     length: float
@@ -107,6 +109,7 @@ class Tether:
     area: float = 2e-6
     elements: int = 2
     damping: float = 0.0
+    strain: str = "green"
 
     @property
     def linear_density(self) -> float:

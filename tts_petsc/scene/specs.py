@@ -15,6 +15,7 @@ from typing import Any, Callable, Sequence
 
 from ..physics.gravity import MODELS as GRAVITY_MODELS
 from ..physics.profiles import PROFILES
+from ..physics.strain import LAWS as STRAIN_LAWS
 from .schema import Body, Climber, Gravity, Initial, Orbit, Remesh, SceneError, Tether, Time
 
 
@@ -131,6 +132,7 @@ SECTIONS: dict[str, tuple[type, dict[str, KeySpec]]] = {
         "area": number_spec(">0", "m^2"),
         "elements": integer_spec(1, None, "number of tether elements"),
         "damping": number_spec(">=0", "Kelvin-Voigt time constant, s; 0 = none"),
+        "strain": choice_spec(*STRAIN_LAWS),
     }),
     "climbers": (Climber, {
         "mass": number_spec(">0", "kg"),

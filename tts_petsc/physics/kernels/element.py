@@ -8,20 +8,33 @@ reference point ``O_a``, velocities relative to the rotating frame):
 
     f = I(q, V, A)                        inertia (:mod:`.inertia`, Eqs. 12-14, 17, App. A-B)
       + F_frame(q)                        fictitious potential rho A cdot . X of the frame origin
-      + dE_s/dq                           elastic, Green strain, slack -> 0 (Eqs. 15, 18, App. C)
+      + dE_s/dq                           elastic, the scene's strain law, slack -> 0 (Eqs. 15, 18, App. C)
       + dV_g/dq                           gravity, Gauss quadrature (:mod:`.gravity`, Eq. 16, App. D)
       + dD/dv                             Kelvin-Voigt damping, D = eta E A l epsdot^2 / 2 (eta > 0)
 
-Green strain eps = (|d|^2 - l^2) / (2 l^2) (Eq. 18, element-uniform), d = x_b - x_a,
-l = p_b - p_a; strain energy E_s = E A l max(eps, 0)^2 / 2; tension E A eps |d| / l when taut.
+Strain laws (:mod:`tts_petsc.physics.strain`; d = x_b - x_a, l = p_b - p_a, r = |d|): Green
+eps = (r^2 - l^2) / (2 l^2) (Eq. 18, element-uniform), tension E A eps r / l; engineering
+eps = r / l - 1, tension E A eps.  Both: strain energy E_s = E A l max(eps, 0)^2 / 2, no tension
+when slack (r <= l, the same elements in both).  In (d, l) the engineering law's gradient and
+Hessian are
+
+    dE/dd = E A eps d / r,   dE/dl = -E A (r^2 - l^2) / (2 l^2),
+    d2E/dd2 = E A (d d^T / r^3 + eps I / r),   d2E/dd dl = -E A d / l^2,   d2E/dl2 = E A r^2 / l^3.
 
 * Frame potential: forces rho A l cdot / 2 on both nodes' X, -/+ rho A cdot . (x_a + x_b) / 2 + O_a
   on p; a constant Hessian (X-p blocks +-rho A cdot / 2).
 * Damping (raw relative velocities v; the strain rate is the same in the rotating frame since
-  e . (W e) = 0): with epsdot = e . edot, f_d = eta E A epsdot e, f_l = -eta E A epsdot |e|^2 and
+  e . (W e) = 0), of the law's own strain rate, taut or slack: Green epsdot = e . edot,
+  f_d = eta E A epsdot e, f_l = -eta E A epsdot |e|^2 and
 
       d epsdot/d dV = e / l,          d epsdot/d ldot = -|e|^2 / l,
-      d epsdot/d d  = (dV - 2 ldot e) / l^2,    d epsdot/d l = (-2 epsdot + ldot |e|^2 / l) / l.
+      d epsdot/d d  = (dV - 2 ldot e) / l^2,    d epsdot/d l = (-2 epsdot + ldot |e|^2 / l) / l;
+
+  engineering epsdot = n . edot = (rdot - ldot r / l) / l (n = d / r, rdot = n . dV),
+  f_d = eta E A epsdot n, f_l = -eta E A epsdot r / l and
+
+      d epsdot/d dV = n / l,          d epsdot/d ldot = -r / l^2,
+      d epsdot/d d  = (dV - rdot n) / (r l) - ldot n / l^2,    d epsdot/d l = -rdot / l^2 + 2 ldot r / l^3.
 
 Outputs, per element: ``f`` (8,) in N, ``Jq = df/dq`` (8, 8) and ``Jv = df/dv`` (8, 8) (without
 ``shift * M``), and the extended mass matrix ``M`` (8, 8), kg.  The caller adds ``shift * M`` to
@@ -45,6 +58,7 @@ import numpy as np
 from ..element import gauss_points
 from ..gravity import PARAMETER_SLOTS, field_for
 from ..profiles import profile_of
+from ..strain import law_for
 from .gravity import element_gravity
 from .inertia import NZ, frame_chain, inertia, kinetic_energy, mass_matrix, shifted_motion
 from .jit import jit
@@ -54,16 +68,22 @@ __all__ = ["element_params", "params_for", "fused_element_terms", "element_resid
            "fused_element_terms_into", "element_residual_into", "element_terms", "cross_matrix",
            "static_terms_into", "element_outputs"]
 
-#: Offsets in the parameter vector built by :func:`element_params`: tether data, the gravity
-#: model's code and parameters (:func:`tts_petsc.physics.gravity.packed`), the frame, quadrature.
-MU_L, EA, ETA, GRAVITY = range(4)
+#: Offsets in the parameter vector built by :func:`element_params`: tether data (with the strain
+#: law's code), the gravity model's code and parameters (:func:`tts_petsc.physics.gravity.packed`),
+#: the frame, quadrature.
+MU_L, EA, ETA, STRAIN, GRAVITY = range(5)
 ORIGIN = GRAVITY + 1 + PARAMETER_SLOTS
 OMEGA, CDOT, NQ = ORIGIN + 3, ORIGIN + 6, ORIGIN + 9
 QUAD = NQ + 1
 
+#: The strain laws' codes (:mod:`tts_petsc.physics.strain`) that have a branch in :func:`_elastic`
+#: and :func:`_damping`.
+GREEN, ENGINEERING = 0, 1
+COMPILED_LAWS = (GREEN, ENGINEERING)
+
 
 def element_params(mu_l, EA, eta, quadrature, gravity, frame_origin=(0.0, 0.0, 0.0), omega=(0.0, 0.0, 0.0),
-                   frame_acceleration=None):
+                   frame_acceleration=None, strain="green"):
     """Pack the element pass's parameters into the flat float64 vector the kernels take.
 
     Parameters
@@ -86,6 +106,8 @@ def element_params(mu_l, EA, eta, quadrature, gravity, frame_origin=(0.0, 0.0, 0
     frame_acceleration : (3,) array, optional
         cdot, the acceleration of the frame origin, m/s^2, whose fictitious potential
         rho A cdot . X enters the forces; default omega x (omega x X0).
+    strain : str
+        The strain law's name (``tether.strain``, :mod:`tts_petsc.physics.strain`).
 
     Returns
     -------
@@ -98,8 +120,12 @@ def element_params(mu_l, EA, eta, quadrature, gravity, frame_origin=(0.0, 0.0, 0
     w = np.asarray(omega, dtype=float).reshape(3)
     cdot = np.cross(w, np.cross(w, origin)) if frame_acceleration is None \
         else np.asarray(frame_acceleration, dtype=float).reshape(3)
+    law = law_for(strain)
+    if law.code not in COMPILED_LAWS:
+        raise ValueError(f"strain law {law.name!r} (code {law.code}) has no branch in the compiled elastic term "
+                         f"(tts_petsc/physics/kernels/element.py: _elastic, _damping): add it there")
     s, wq = gauss_points(int(quadrature))
-    return np.concatenate([[mu_l, EA, eta], gravity, origin, w, cdot, [float(len(s))], s, wq])
+    return np.concatenate([[mu_l, EA, eta, float(law.code)], gravity, origin, w, cdot, [float(len(s))], s, wq])
 
 
 def params_for(scene, frame):
@@ -120,7 +146,7 @@ def params_for(scene, frame):
     t = scene.tether
     return element_params(t.linear_density, t.axial_stiffness, t.damping, scene.gravity.quadrature,
                           field_for(scene.gravity, scene.orbit).params, frame_origin=frame.origin,
-                          omega=frame.omega_vec)
+                          omega=frame.omega_vec, strain=t.strain)
 
 
 @jit
@@ -154,22 +180,44 @@ def _add_reduced(H4, J, k):
 
 
 @jit
-def _elastic(EA, qk, f, k, jac, Jq, H4):
-    """Gradient dE_s/dq into f[k] (N) and, with ``jac``, Hessian into Jq[k] (N/m) of the strain
-    energy E_s = E A l max(eps, 0)^2 / 2 (Eqs. 15, 18, App. C), including the energy the material
-    carries through a moving node: dE_s/dl = E A eps^2 / 2 + E A l eps deps/dl (README "Model
-    notes").  In (d, l): dE/dd = E A eps d / l; H4 (4, 4) is scratch."""
-    d0, d1, d2 = qk[3] - qk[0], qk[4] - qk[1], qk[5] - qk[2]
-    l = qk[7] - qk[6]
-    dd = d0 * d0 + d1 * d1 + d2 * d2
+def engineering_strain(dd, l):
+    """Engineering strain |d| / l - 1 of an element from |d|^2 = dd and its material length l, as
+    (dd - l^2) / (l (|d| + l)) (no cancellation near eps = 0)."""
+    return (dd - l * l) / (l * (np.sqrt(dd) + l))
+
+
+@jit
+def _law_terms(EA, law, dd, l):
+    """The elastic term of a taut element in (d, l) (module docstring): (gd, g_l, a, hdl, h33) with
+    dE/dd = gd d, dE/dl = g_l, d2E/dd2 = a d d^T + gd I, d2E/dd dl = hdl d, d2E/dl2 = h33."""
     l2 = l * l
-    eps = green_strain(dd, l)
-    if not eps > 0.0:
-        return                                  # slack: no force, no stiffness
-    ep = eps
+    if law == ENGINEERING:
+        r = np.sqrt(dd)
+        gd = EA * engineering_strain(dd, l) / r
+        return gd, -EA * green_strain(dd, l), EA / (r * dd), -EA / l2, EA * dd / (l2 * l)
+    if law != GREEN:
+        raise ValueError("elastic term: a strain-law code without a branch; build params with element_params")
+    ep = green_strain(dd, l)
     deps_dl = -dd / (l2 * l)
     gd = EA * ep / l
     g_l = 0.5 * EA * ep * ep + EA * l * ep * deps_dl
+    hdl = -EA * (dd / (l2 * l2) + ep / l2)
+    h33 = EA * (ep * dd / (l2 * l) + dd * dd / (l2 * l2 * l))
+    return gd, g_l, EA / (l2 * l), hdl, h33
+
+
+@jit
+def _elastic(EA, law, qk, f, k, jac, Jq, H4):
+    """Gradient dE_s/dq into f[k] (N) and, with ``jac``, Hessian into Jq[k] (N/m) of the strain
+    energy E_s = E A l max(eps, 0)^2 / 2 of the strain law ``law`` (a code; Eqs. 15, 18, App. C),
+    including the energy the material carries through a moving node: dE_s/dl = E A eps^2 / 2 +
+    E A l eps deps/dl (README "Model notes").  H4 (4, 4) is scratch."""
+    d0, d1, d2 = qk[3] - qk[0], qk[4] - qk[1], qk[5] - qk[2]
+    l = qk[7] - qk[6]
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    if not green_strain(dd, l) > 0.0:
+        return                                  # slack (|d| <= l, either law): no force, no stiffness
+    gd, g_l, a, hdl, h33 = _law_terms(EA, law, dd, l)
     f[k, 0] -= gd * d0
     f[k, 1] -= gd * d1
     f[k, 2] -= gd * d2
@@ -181,14 +229,12 @@ def _elastic(EA, qk, f, k, jac, Jq, H4):
     if not jac:
         return
     d = (d0, d1, d2)
-    a = EA / (l2 * l)
-    hdl = -EA * (dd / (l2 * l2) + ep / l2)
     for i in range(3):
         for j in range(3):
             H4[i, j] = a * d[i] * d[j]
-        H4[i, i] += EA * ep / l
+        H4[i, i] += gd
         H4[i, 3] = H4[3, i] = hdl * d[i]
-    H4[3, 3] = EA * (ep * dd / (l2 * l) + dd * dd / (l2 * l2 * l))
+    H4[3, 3] = h33
     _add_reduced(H4, Jq, k)
 
 
@@ -218,8 +264,18 @@ def _frame_potential(mu_l, params, qk, Oa, f, k, jac, Jq):
 
 
 @jit
-def _damping(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
-    """Kelvin-Voigt force dD/dv (module docstring) and its q- and v-Jacobians."""
+def _damping(EA, eta, law, qk, vk, f, k, jac, Jq, Jv, H4):
+    """Kelvin-Voigt force dD/dv of the strain law ``law``'s strain rate (module docstring) and
+    its q- and v-Jacobians."""
+    if law == ENGINEERING:
+        _damping_engineering(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4)
+    else:
+        _damping_green(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4)
+
+
+@jit
+def _damping_green(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
+    """Kelvin-Voigt force of the Green strain rate epsdot = e . edot and its Jacobians."""
     l = qk[7] - qk[6]
     il = 1.0 / l
     e = ((qk[3] - qk[0]) / l, (qk[4] - qk[1]) / l, (qk[5] - qk[2]) / l)
@@ -261,6 +317,51 @@ def _damping(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
 
 
 @jit
+def _damping_engineering(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
+    """Kelvin-Voigt force of the engineering strain rate epsdot = (rdot - ldot r / l) / l and its
+    Jacobians (module docstring): f_d = eta E A epsdot n, f_l = -eta E A epsdot r / l."""
+    l = qk[7] - qk[6]
+    il = 1.0 / l
+    d = (qk[3] - qk[0], qk[4] - qk[1], qk[5] - qk[2])
+    r = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    n = (d[0] / r, d[1] / r, d[2] / r)
+    rho = r * il                                   # the stretch |d| / l
+    ldot = vk[7] - vk[6]
+    dV = (vk[3] - vk[0], vk[4] - vk[1], vk[5] - vk[2])
+    rdot = n[0] * dV[0] + n[1] * dV[1] + n[2] * dV[2]
+    epsdot = (rdot - ldot * rho) * il
+    ce = eta * EA
+    for i in range(3):
+        fd = ce * epsdot * n[i]
+        f[k, i] -= fd
+        f[k, 3 + i] += fd
+    fl = -ce * epsdot * rho
+    f[k, 6] -= fl
+    f[k, 7] += fl
+    if not jac:
+        return
+    # In (d, l): rows (f_d, f_l), columns (d, l).
+    dE_dl = (-rdot + 2.0 * ldot * rho) * il * il
+    for j in range(3):
+        dE_dd = (dV[j] - rdot * n[j]) / (r * l) - ldot * n[j] * il * il
+        for i in range(3):
+            H4[i, j] = ce * (n[i] * dE_dd - epsdot * n[i] * n[j] / r)
+        H4[j, j] += ce * epsdot / r
+        H4[3, j] = -ce * (rho * dE_dd + epsdot * n[j] * il)
+        H4[j, 3] = ce * n[j] * dE_dl
+    H4[3, 3] = -ce * (rho * dE_dl - epsdot * rho * il)
+    _add_reduced(H4, Jq, k)
+    # In (dV, ldot).
+    for j in range(3):
+        for i in range(3):
+            H4[i, j] = ce * n[i] * n[j] * il
+        H4[3, j] = -ce * rho * n[j] * il
+        H4[j, 3] = -ce * rho * n[j] * il
+    H4[3, 3] = ce * rho * rho * il
+    _add_reduced(H4, Jv, k)
+
+
+@jit
 def _element_pass(q, v, a, Oa, params, jac, f, Jq, Jv, M):
     """The one loop over elements: f[k] and, with ``jac``, Jq[k], Jv[k], M[k]."""
     # numba does not check bounds: refuse mismatched shapes here rather than write past an array.
@@ -291,7 +392,7 @@ def element_terms(qk, vk, ak, Oak, params, W, jac, f, Jq, Jv, M, k, JI, H4):
     """One element's f[k] and, with ``jac``, Jq[k], Jv[k], M[k] (every entry overwritten), from
     its q, v, a (8-tuples) and O_a (3-tuple); W from :func:`cross_matrix`, JI (8, 12) and H4 (4, 4)
     scratch.  The body of the element loop, also called by :mod:`tts_petsc.compiled_assembly`."""
-    mu_l, EA_, eta = params[MU_L], params[EA], params[ETA]
+    mu_l, EA_, eta, law = params[MU_L], params[EA], params[ETA], params[STRAIN]
     Va, Aa = shifted_motion(qk, vk, ak, Oak, W, 0)
     Vb, Ab = shifted_motion(qk, vk, ak, Oak, W, 1)
     inertia(mu_l, qk, Va, Vb, vk[6], vk[7], Aa, Ab, ak[6], ak[7], f, k, jac, JI)
@@ -299,10 +400,10 @@ def element_terms(qk, vk, ak, Oak, params, W, jac, f, Jq, Jv, M, k, JI, H4):
         mass_matrix(mu_l, qk, M, k)
         frame_chain(JI, M, W, Jq, Jv, k)
     _frame_potential(mu_l, params, qk, Oak, f, k, jac, Jq)
-    _elastic(EA_, qk, f, k, jac, Jq, H4)
+    _elastic(EA_, law, qk, f, k, jac, Jq, H4)
     element_gravity(mu_l, params, GRAVITY, ORIGIN, int(params[NQ]), QUAD, qk, Oak, f, k, jac, Jq)
     if eta > 0.0:
-        _damping(EA_, eta, qk, vk, f, k, jac, Jq, Jv, H4)
+        _damping(EA_, eta, law, qk, vk, f, k, jac, Jq, Jv, H4)
 
 
 
@@ -380,30 +481,38 @@ def static_terms_into(q, params, f, H, H4):
             f[k, i] = 0.0
             for j in range(8):
                 H[k, i, j] = 0.0
-        _elastic(params[EA], qk, f, k, True, H, H4)
+        _elastic(params[EA], params[STRAIN], qk, f, k, True, H, H4)
         element_gravity(params[MU_L], params, GRAVITY, ORIGIN, nq, QUAD, qk, zero, f, k, True, H)
 
 
 @jit
 def element_outputs(q, v, params, with_gravity):
-    """(5, nc): per element the Green strain, tension (N: E A eps |d| / l when taut, 0 slack),
-    strain energy (J), kinetic energy (J, velocities as given) and, ``with_gravity``, the
-    gravitational energy V_g (J; else 0); positions in q relative to the field's origin."""
+    """(5, nc): per element the strain law's strain, tension (N: Green E A eps |d| / l,
+    engineering E A eps, when taut; 0 slack), strain energy (J), kinetic energy (J, velocities as
+    given) and, ``with_gravity``, the gravitational energy V_g (J; else 0); positions in q
+    relative to the field's origin."""
     nc = q.shape[0]
     out = np.empty((5, nc))
     f = np.empty((1, 8))
     dummy = np.zeros((1, 8, 8))
     zero = (0.0, 0.0, 0.0)
     nq = int(params[NQ])
+    engineering = params[STRAIN] == ENGINEERING
     for k in range(nc):
         qk = (q[k, 0], q[k, 1], q[k, 2], q[k, 3], q[k, 4], q[k, 5], q[k, 6], q[k, 7])
         vk = (v[k, 0], v[k, 1], v[k, 2], v[k, 3], v[k, 4], v[k, 5], v[k, 6], v[k, 7])
         d0, d1, d2 = qk[3] - qk[0], qk[4] - qk[1], qk[5] - qk[2]
         l = qk[7] - qk[6]
-        eps = green_strain(d0 * d0 + d1 * d1 + d2 * d2, l)
-        taut = max(eps, 0.0)
+        dd = d0 * d0 + d1 * d1 + d2 * d2
+        if engineering:
+            eps = engineering_strain(dd, l)
+            taut = max(eps, 0.0)
+            out[1, k] = params[EA] * taut
+        else:
+            eps = green_strain(dd, l)
+            taut = max(eps, 0.0)
+            out[1, k] = params[EA] * taut * np.sqrt(1.0 + 2.0 * eps)
         out[0, k] = eps
-        out[1, k] = params[EA] * taut * np.sqrt(1.0 + 2.0 * eps)
         out[2, k] = 0.5 * params[EA] * l * taut * taut
         out[3, k] = kinetic_energy(params[MU_L], qk, vk)
         out[4, k] = 0.0
