@@ -37,8 +37,8 @@ class Reference:
     """The numpy element pass of TetherProblem, written from element.py and the shifted-motion
     formulas (physics/frame.py: shifted_motion, frame_forces, frame_hessian; TetherProblem.ijacobian)."""
 
-    def __init__(self, eta, field, gravity_origin, omega, cdot, Oa):
-        self.eta, self.field, self.Oa = eta, field, Oa
+    def __init__(self, eta, field, gravity_origin, omega, cdot, Oa, law="green"):
+        self.eta, self.field, self.Oa, self.law = eta, field, Oa, law
         self.W = RotatingFrame(np.zeros(3), omega).cross_matrix()
         self.W2 = self.W @ self.W
         self.cdot = np.asarray(cdot, dtype=float)
@@ -59,7 +59,7 @@ class Reference:
         return el.inertia(MU_L, q, *self.shifted(q, v, a, Oa))
 
     def damping(self, x, a, Oa):
-        return el.damping_force(EA, self.eta, x[:, :8], x[:, 8:])
+        return el.damping_force(EA, self.eta, x[:, :8], x[:, 8:], self.law)
 
     def frame(self, x, a, Oa):
         """Forces of the fictitious potential rho A cdot . X (complex-safe)."""
@@ -73,7 +73,7 @@ class Reference:
 
     def forces(self, q, v, a):
         x = np.concatenate([q, v], axis=1)
-        f = self.inertia(x, a, self.Oa) + self.frame(x, a, self.Oa) + el.elastic(EA, q, hessian=False)[0]
+        f = self.inertia(x, a, self.Oa) + self.frame(x, a, self.Oa) + el.elastic(EA, q, False, self.law)[0]
         f += el.gravity(MU_L, self.field, q, NQ, self.gravity_origin, hessian=False)[1]
         if self.eta > 0.0:
             f += self.damping(x, a, self.Oa)
@@ -88,7 +88,7 @@ class Reference:
                 continue
             d = el.complex_step_jacobian(func, x, a, self.Oa)
             parts_q[name], parts_v[name] = d[:, :, :8], d[:, :, 8:]
-        parts_q["elastic"] = el.elastic(EA, q)[1]
+        parts_q["elastic"] = el.elastic(EA, q, law=self.law)[1]
         parts_q["gravity"] = el.gravity(MU_L, self.field, q, NQ, self.gravity_origin)[2]
         return parts_q, parts_v
 
@@ -120,10 +120,11 @@ FRAMES = {
 }
 
 
+@pytest.mark.parametrize("law", ["green", "engineering"])
 @pytest.mark.parametrize("frame", sorted(FRAMES))
 @pytest.mark.parametrize("gravity", ["central", "uniform"])
 @pytest.mark.parametrize("eta", [0.0, 0.5])
-def test_fused_terms_match_numpy_reference(frame, gravity, eta):
+def test_fused_terms_match_numpy_reference(frame, gravity, eta, law):
     rng = np.random.default_rng(zlib.crc32(f"{frame} {gravity} {eta}".encode()))
     q, v, a, Oa = random_state(rng)
     origin, omega = FRAMES[frame]
@@ -132,12 +133,12 @@ def test_fused_terms_match_numpy_reference(frame, gravity, eta):
         # positions relative to the Earth's centre: on the orbit even when the frame origin is 0
         field, go = CentralField(MU_EARTH, R_ORBIT), origin if origin.any() else np.array([R_ORBIT, 0.0, 0.0])
         params = compiled.element_params(MU_L, EA, eta, NQ, CENTRAL, frame_origin=go, omega=(0.0, 0.0, omega),
-                                         frame_acceleration=cdot)
+                                         frame_acceleration=cdot, strain=law)
     else:
         field, go = UniformField(9.81), origin
         params = compiled.element_params(MU_L, EA, eta, NQ, UNIFORM, frame_origin=go, omega=(0.0, 0.0, omega),
-                                         frame_acceleration=cdot)
-    ref = Reference(eta, field, go, omega, cdot, Oa)
+                                         frame_acceleration=cdot, strain=law)
+    ref = Reference(eta, field, go, omega, cdot, Oa, law)
     eps = el.strain(q)
     assert (eps > 0).any() and (eps < 0).any()
     assert (np.abs(v[:, 6:8]) > 0).any() and (v[:, 6:8] == 0).any()
@@ -164,14 +165,17 @@ def test_fused_terms_match_numpy_reference(frame, gravity, eta):
     assert {name for name, part in parts_q.items() if np.abs(part).max() > 0.0} == active
 
 
-@pytest.mark.parametrize("damping, slack, gravity", [(0.0, False, "central"), (0.5, True, "central"),
-                                                      (0.5, True, "uniform")])
-def test_fused_terms_match_tether_problem(damping, slack, gravity):
+@pytest.mark.parametrize("damping, slack, gravity, law", [(0.0, False, "central", "green"),
+                                                           (0.5, True, "central", "green"),
+                                                           (0.5, True, "uniform", "green"),
+                                                           (0.5, True, "central", "engineering"),
+                                                           (0.0, False, "uniform", "engineering")])
+def test_fused_terms_match_tether_problem(damping, slack, gravity, law):
     """On a real scene's TetherProblem (rotating frame on the orbit, or uniform gravity): f equals
     element_forces, Jq and Jv the element part of ijacobian before its mask."""
     climber = {"mass": 100.0, "start": 9900.0, "direction": "up", "speed": 1.0, "distance": 9800.0,
                "profile": "start-stop"}                  # accelerating at t = 37 s
-    changes = {"tether": {"damping": damping}, "climbers": [climber]}
+    changes = {"tether": {"damping": damping, "strain": law}, "climbers": [climber]}
     if gravity == "uniform":
         changes.update(gravity={"model": "uniform", "g": 9.81}, main={"mass": 1000.0, "fixed": True})
     sim = OracleSimulation(make_scene(**changes))                                  # the oracle
@@ -198,6 +202,7 @@ def test_fused_terms_match_tether_problem(damping, slack, gravity):
     assert (v[:, 6:8] != 0).any() and (a[:, 6:8] != 0).any()      # the climber's node moves
     Oa = problem._cell_Oa
     params = compiled.params_for(sim.scene, sim.rotating_frame)
+    assert params[compiled.STRAIN] == {"green": 0, "engineering": 1}[law]
 
     f, Jq, Jv, M = compiled.fused_element_terms(q, v, a, Oa, params)
     assert row_error(f, problem.element_forces(q, v, a)) < TOL
@@ -218,8 +223,30 @@ def test_element_params_layout_and_refusals():
     np.testing.assert_allclose(params[compiled.CDOT:compiled.CDOT + 3], [-1e-6 * R_ORBIT, 0.0, 0.0], rtol=1e-15)
     assert params[compiled.GRAVITY] == models.CentralGravity.code and params[compiled.ETA] == 0.25
     np.testing.assert_array_equal(params[compiled.GRAVITY + 1:compiled.GRAVITY + 3], [MU_EARTH, R_ORBIT])
+    assert params[compiled.STRAIN] == compiled.GREEN
     with pytest.raises(ValueError, match="gravity"):
         compiled.element_params(MU_L, EA, 0.0, 3, CENTRAL[:-1])
+    assert compiled.element_params(MU_L, EA, 0.0, 3, CENTRAL, strain="engineering")[compiled.STRAIN] == 1
+    with pytest.raises(ValueError, match=r"tether.strain = 'hooke': unknown; laws: green, engineering"):
+        compiled.element_params(MU_L, EA, 0.0, 3, CENTRAL, strain="hooke")
+
+
+def test_an_unknown_strain_law_code_is_refused_not_run_as_another_law():
+    """A law code without a branch raises in the element pass (it would have run as Green); a
+    registered law without a branch is refused at set-up, naming it."""
+    from tts_petsc.physics import strain
+    q, v, a, Oa = random_state(np.random.default_rng(4), ne=3)
+    params = compiled.element_params(MU_L, EA, 0.0, NQ, UNIFORM)
+    params[compiled.STRAIN] = 5.0
+    assert 5 not in compiled.COMPILED_LAWS
+    with pytest.raises(ValueError, match="strain-law code without a branch"):
+        compiled.element_residual(q, v, a, Oa, params)
+    strain.register(type("Hooke", (strain.StrainLaw,), {"name": "hooke", "code": 5}))
+    try:
+        with pytest.raises(ValueError, match="'hooke' .*no branch in the compiled elastic term"):
+            compiled.element_params(MU_L, EA, 0.0, NQ, UNIFORM, strain="hooke")
+    finally:
+        del strain.LAWS["hooke"]
 
 
 def test_an_unknown_gravity_code_is_refused_not_run_as_another_model():
@@ -317,3 +344,28 @@ def test_every_kernels_cache_depends_on_all_kernel_sources():
     for kernel in (compiled.element_terms, compiled_gravity.gravity_at, climbers.path_at,
                    compiled_assembly.residual_pass, compiled_assembly.jacobian_pass):
         assert kernel._cache._cache_file._source_stamp[1] == jit._FINGERPRINT
+
+
+@pytest.mark.parametrize("law", ["green", "engineering"])
+def test_element_outputs_and_static_terms_follow_the_strain_law(law):
+    """The outputs' strain, tension and strain energy (element_outputs) and the initial
+    equilibrium's loads (static_terms_into) against the oracle's, in either law; the two laws'
+    tensions differ (by ~1.5 eps relative)."""
+    q, v, _, _ = random_state(np.random.default_rng(6))
+    params = compiled.element_params(MU_L, EA, 0.0, NQ, UNIFORM, strain=law)
+    out = compiled.element_outputs(q, v, params, True)
+    np.testing.assert_allclose(out[0], el.strain(q, law), rtol=1e-12, atol=0.0)
+    np.testing.assert_allclose(out[1], el.tension(EA, q, law), rtol=1e-12, atol=0.0)
+    np.testing.assert_allclose(out[2], el.strain_energy(EA, q, law), rtol=1e-12, atol=0.0)
+    np.testing.assert_allclose(out[3], el.kinetic_energy(MU_L, q, v), rtol=1e-12)
+    other = compiled.element_outputs(q, v, compiled.element_params(
+        MU_L, EA, 0.0, NQ, UNIFORM, strain={"green": "engineering", "engineering": "green"}[law]), False)
+    taut = out[1] > 0
+    assert taut.any() and (~taut).any()
+    assert np.all(np.abs(other[1][taut] / out[1][taut] - 1) > 1e-6)
+    f, H, H4 = np.empty((len(q), 8)), np.empty((len(q), 8, 8)), np.empty((4, 4))
+    compiled.static_terms_into(q, params, f, H, H4)
+    grad, hess = el.elastic(EA, q, law=law)
+    _, g_grad, g_hess = el.gravity(MU_L, UniformField(9.81), q, NQ)
+    assert row_error(f, grad + g_grad) < TOL
+    assert row_error(H, hess + g_hess) < TOL

@@ -41,19 +41,67 @@ def assert_close_rel(A, B, tol=1e-6):
     assert np.abs(A - B).max() <= tol * scale, np.abs(A - B).max() / scale
 
 
+@pytest.mark.parametrize("law", ["green", "engineering"])
 @pytest.mark.parametrize("slack", [False, True])
-def test_elastic_gradient_and_hessian_match_fd(slack):
+def test_elastic_gradient_and_hessian_match_fd(slack, law):
     q, _, _ = random_elements(np.random.default_rng(1), slack=slack)
     # Shift to element-local coordinates for well-conditioned differences.
     q[:, 3:6] -= q[:, 0:3]
     q[:, 0:3] = 0.0
-    grad, hess = el.elastic(EA, q)
-    energy = lambda x: el.strain_energy(EA, x)[:, None]
+    grad, hess = el.elastic(EA, q, law=law)
+    energy = lambda x: el.strain_energy(EA, x, law)[:, None]
     assert_close_rel(grad, fd_jacobian(energy, q, 1e-6)[:, 0, :]) if not slack else None
     if slack:
         assert np.all(grad == 0.0) and np.all(hess == 0.0)
     else:
-        assert_close_rel(hess, fd_jacobian(lambda x: el.elastic(EA, x)[0], q, 1e-6))
+        assert_close_rel(hess, fd_jacobian(lambda x: el.elastic(EA, x, law=law)[0], q, 1e-6))
+
+
+def test_strain_laws_tension_and_energy():
+    """Engineering eps = |d|/l - 1 with tension E A eps; Green eps = (|d|^2 - l^2) / (2 l^2) with
+    tension E A eps |d| / l; each tension is dE_s/d|d| (E_s = E A l eps^2 / 2); the laws differ by
+    E A eps_e^2 (3/2 + eps_e / 2) at the same stretch; slack elements carry nothing in either."""
+    q, _, _ = random_elements(np.random.default_rng(9))
+    d, l = q[:, 3:6] - q[:, 0:3], q[:, 7] - q[:, 6]
+    stretch = np.linalg.norm(d, axis=1) / l
+    eps_e = el.strain(q, "engineering")
+    np.testing.assert_allclose(eps_e, stretch - 1.0, rtol=1e-9)
+    np.testing.assert_allclose(el.strain(q), (stretch ** 2 - 1.0) / 2.0, rtol=1e-9)
+    np.testing.assert_allclose(el.tension(EA, q, "engineering"), EA * eps_e, rtol=1e-15)
+    np.testing.assert_allclose(el.tension(EA, q) - el.tension(EA, q, "engineering"),
+                               EA * eps_e ** 2 * (1.5 + eps_e / 2), rtol=1e-6)
+    for law in ("green", "engineering"):
+        # dE_s/d|d| along the element: scale d by (1 +- h)
+        h = 1e-6
+        scaled = [q.copy(), q.copy()]
+        for x, sign in zip(scaled, (1, -1)):
+            x[:, 3:6] = x[:, 0:3] + (1 + sign * h) * d
+        dE = (el.strain_energy(EA, scaled[0], law) - el.strain_energy(EA, scaled[1], law)) / (2 * h * l * stretch)
+        np.testing.assert_allclose(dE, el.tension(EA, q, law), rtol=1e-6)
+        slack, _, _ = random_elements(np.random.default_rng(9), slack=True)
+        assert np.all(el.tension(EA, slack, law) == 0) and np.all(el.strain_energy(EA, slack, law) == 0)
+        assert np.all(el.strain(slack, law) < 0)
+
+
+@pytest.mark.parametrize("law", ["green", "engineering"])
+@pytest.mark.parametrize("slack", [False, True])
+def test_damping_is_the_gradient_of_its_rayleigh_function(slack, law):
+    """damping_force = dD/dv with D = eta E A l epsdot^2 / 2, epsdot the time derivative of the
+    law's strain along q + t v (complex step in t, differences in v), taut or slack."""
+    q, v, _ = random_elements(np.random.default_rng(10), slack=slack)
+    q[:, 3:6] -= q[:, 0:3]
+    q[:, 0:3] = 0.0
+    v = v * 1e-3                                     # m/s relative velocities, not orbital ones
+    eta = 0.5
+    l = q[:, 7] - q[:, 6]
+
+    def rayleigh(vv):
+        epsdot = el.strain(q + 1e-30j * vv, law).imag / 1e-30
+        return (0.5 * eta * EA * l * epsdot ** 2)[:, None]
+
+    f = el.damping_force(EA, eta, q, v, law)
+    assert_close_rel(f, fd_jacobian(rayleigh, v, 1e-6)[:, 0, :], 1e-7)
+    assert np.abs(f).max() > 0
 
 
 def test_gravity_gradient_and_hessian_match_fd():
@@ -113,9 +161,11 @@ def test_complex_step_inertia_jacobian_matches_fd():
     assert_close_rel(el.complex_step_jacobian(f, x, a), fd_jacobian(lambda y: f(y, a), x, 1e-7), 1e-5)
 
 
-def test_divide_by_linear_interpolation_keeps_strain_and_kinetic_energy():
+@pytest.mark.parametrize("law", ["green", "engineering"])
+def test_divide_by_linear_interpolation_keeps_strain_and_kinetic_energy(law):
     """A straight element split at p* with the material-point state (incl. the convective velocity
-    term) keeps strain and kinetic energy (NOTES: divide is exact)."""
+    term) keeps strain and kinetic energy (NOTES: divide is exact), and the tension, in either
+    strain law (both are functions of the stretch, which the split keeps)."""
     q, v, _ = random_elements(np.random.default_rng(8), ne=1)
     s = 0.37
     Xa, Xb, pa, pb = q[0, 0:3], q[0, 3:6], q[0, 6], q[0, 7]
@@ -125,5 +175,6 @@ def test_divide_by_linear_interpolation_keeps_strain_and_kinetic_energy():
     Us = (1 - s) * (Va - wa * e) + s * (Vb - wb * e)     # material velocity at p*
     q2 = np.array([np.r_[Xa, Xs, pa, ps], np.r_[Xs, Xb, ps, pb]])
     v2 = np.array([np.r_[Va, Us, wa, 0.0], np.r_[Us, Vb, 0.0, wb]])
-    np.testing.assert_allclose(el.strain_energy(EA, q2).sum(), el.strain_energy(EA, q).sum(), rtol=1e-9)
+    np.testing.assert_allclose(el.strain_energy(EA, q2, law).sum(), el.strain_energy(EA, q, law).sum(), rtol=1e-9)
+    np.testing.assert_allclose(el.tension(EA, q2, law), el.tension(EA, q, law)[0], rtol=1e-9)
     np.testing.assert_allclose(el.kinetic_energy(MU_L, q2, v2).sum(), el.kinetic_energy(MU_L, q, v).sum(), rtol=1e-12)

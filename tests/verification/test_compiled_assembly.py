@@ -4,7 +4,7 @@ to 1e-12 relative, on 1 and 2 ranks; and the compiled climber paths against orac
 
 States: the scene's initial state with random displacements, velocities, material rates and
 multipliers, one element made slack, random dU/dt; scenes with damping, a prescribed body, central
-and uniform gravity, moving nodes on both climber profiles (accelerating, or starting inside the
+and uniform gravity, both strain laws, moving nodes on both climber profiles (accelerating, or starting inside the
 step: the speed jump's impulse), and a remeshed mesh (climber nodes between normal nodes).
 """
 import sys
@@ -46,6 +46,9 @@ CASES = {
     "uniform_prescribed": (dict(gravity={"model": "uniform", "g": 9.81}, main={"mass": 1000.0, "fixed": True},
                                 tether={"damping": 0.5, "elements": 3},
                                 climbers=[dict(climb, profile="start-stop", start=9000.0, distance=2000.0)]), 37.0, 1.0),
+    "engineering": (dict(gravity={"model": "uniform", "g": 9.81}, main={"mass": 1000.0, "fixed": True},
+                         tether={"damping": 0.5, "elements": 3, "strain": "engineering"},
+                         climbers=[dict(climb, profile="start-stop", start=9000.0, distance=2000.0)]), 37.0, 1.0),
     "remeshed": (dict(tether={"elements": 6}, remesh=remesh,
                       climbers=[dict(climb, profile="start-stop", speed=4.0, distance=5000.0),
                                 dict(climb, start=4321.0, distance=3000.0, speed=2.0)]), 42.0, 0.5),
@@ -142,7 +145,7 @@ if comm.rank == 0:
 """
 
 RANKS = [1, pytest.param(2, marks=pytest.mark.mpi)]
-CASES = ("central_damped", "prescribed_jump", "uniform_prescribed", "remeshed")
+CASES = ("central_damped", "prescribed_jump", "uniform_prescribed", "engineering", "remeshed")
 
 
 def probe(ranks, tmp_path):
@@ -174,7 +177,8 @@ def test_compiled_residual_and_jacobian_equal_numpy(ranks, tmp_path, results):
         numpy_nnz, compiled_nnz = out[f"{case}/nnz"]
         assert compiled_nnz < 0.6 * numpy_nnz, case           # the structural pattern
     assert out["prescribed_jump/fixed"] == out["uniform_prescribed/fixed"] == 1
-    assert out["central_damped/damping"] > 0 and out["uniform_prescribed/damping"] > 0
+    assert out["central_damped/damping"] > 0 and out["uniform_prescribed/damping"] > 0 \
+        and out["engineering/damping"] > 0
     # The comparison resolves the terms: F and J are far from zero and from each other's rows.
     assert np.abs(out["central_damped/J"]).max() > 1e3
     if ranks == 2 and 1 in results:

@@ -1,5 +1,6 @@
 """The assembled Jacobian dF/dU + shift dF/d(dU/dt) against central finite differences of the
-assembled residual, on perturbed states with a moving node, a slack element and damping."""
+assembled residual, on perturbed states with a moving node, a slack or a just-taut element and
+damping, in both strain laws."""
 import numpy as np
 import pytest
 
@@ -20,16 +21,23 @@ def residual(sim, t, u, ud):
     return F.getArray().copy()
 
 
-@pytest.mark.parametrize("slack, damping", [(False, 0.0), (True, 0.0), (False, 0.5)])
-def test_jacobian_matches_finite_differences(slack, damping):
-    sim = Simulation(make_scene(tether={"damping": damping}))
+@pytest.mark.parametrize("law", ["green", "engineering"])
+@pytest.mark.parametrize("state, damping", [("stretched", 0.0), ("slack", 0.0), ("near_slack", 0.0),
+                                            ("stretched", 0.5), ("slack", 0.5)])
+def test_jacobian_matches_finite_differences(state, damping, law):
+    sim = Simulation(make_scene(tether={"damping": damping, "strain": law}))
     rng = np.random.default_rng(11)
     u = sim.U.getArray().copy().reshape(-1, 9)
     u[:, 0:3] += rng.normal(scale=1e-3, size=(len(u), 3))
     u[:, 3:6] += rng.normal(scale=0.1, size=(len(u), 3))
     u[:, 8] = rng.normal(scale=10.0, size=len(u))
+    slack = state == "slack"
     if slack:
         u[2, 0] += 1.0           # sub satellite 1 m up: the 100 m element below the climber is slack
+    if state == "near_slack":    # the 100 m element below the climber stretched by 2e-3 m only
+        X = u[:, 0:3] + sim.reference
+        d = X[2] - X[1]
+        u[2, 0:3] = X[1] + (1.0 + 2e-5) * 100.0 * d / np.linalg.norm(d) - sim.reference[2]
     u = u.ravel()
     ud = rng.normal(scale=1.0, size=u.shape)
     t, shift = 37.0, 2.5
@@ -56,4 +64,6 @@ def test_jacobian_matches_finite_differences(slack, damping):
     from tts_petsc.layout import element_arrays
     full = u.reshape(-1, 9).copy()
     full[:, 0:3] += sim.reference
-    assert (strain(element_arrays(full)[0])[1] < 0) == slack
+    eps = strain(element_arrays(full)[0], law)
+    assert (eps[1] < 0) == slack
+    assert (0 < eps[1] < 3e-5) == (state == "near_slack")
