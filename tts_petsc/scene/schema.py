@@ -103,6 +103,8 @@ class Tether:
         Fidelity level: ``"elastic"`` (the paper's NPFEM-ALE elements), ``"rigid"`` (straight
         inextensible pieces between the bodies, of mass rho A) or ``"rigid_massless"`` (the same,
         massless): README "Scene files", ``tether.model``.
+    strain : str
+        Strain law, ``"green"`` (the paper's) or ``"engineering"`` (:mod:`tts_petsc.physics.strain`).
     """
 
     length: float
@@ -112,6 +114,7 @@ class Tether:
     elements: int = 2
     damping: float = 0.0
     model: str = "elastic"
+    strain: str = "green"
 
     @property
     def linear_density(self) -> float:
