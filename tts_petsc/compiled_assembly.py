@@ -43,6 +43,9 @@ Per-mesh arrays (built once by :class:`CompiledAssembly`; numba cannot take the 
 * ``climbers`` (n, ROW) and ``jumps`` (m, 4): :func:`~tts_petsc.physics.profiles.climber_table`,
   :func:`~tts_petsc.physics.profiles.jump_table`;
 * ``prescribed`` (n_fixed, 6): X_pres, V_pres of each prescribed body in rotating axes (per call).
+
+A field that the frame's rotation turns (J2 on an inclined orbit: the Earth's pole moves in the
+rotating axes) has its packed direction in ``params`` set in rotating axes at each call's t.
 """
 from __future__ import annotations
 
@@ -358,6 +361,10 @@ class CompiledAssembly:
         self.cells = np.ascontiguousarray(m.cell_vertices, dtype=np.int64).reshape(-1, 2)
         self.cell_f = np.ascontiguousarray(np.column_stack([problem._cell_Oa, problem._cell_dO])).reshape(-1, 6)
         self.params = problem._params
+        field = problem.field
+        #: a field the frame's rotation turns (J2, inclined orbit): its direction is set in rotating
+        #: axes at every call (:meth:`_gravity_at`); None: the packed field holds for every t
+        self._turning_field = None if field.model.rotating_pole(field.params) is None else field
         self.climbers = climber_table(problem.climbers)
         self.jumps = jump_table(problem.climbers)
         self.prescribed = np.zeros((len(self.fixed_nodes), 6))
@@ -426,7 +433,15 @@ class CompiledAssembly:
             self.prescribed[s, :3], self.prescribed[s, 3:] = X, V
         return self.prescribed
 
+    def _gravity_at(self, t):
+        """The packed field in the frame's axes at t (a field the frame's rotation turns)."""
+        field = self._turning_field
+        field.model.in_rotating_axes(field.params, self.problem.frame.rotation(t),
+                                     self.params[GRAVITY:GRAVITY + len(field.params)])
+
     def ifunction(self, ts, t, U, Udot, F):
+        if self._turning_field is not None:
+            self._gravity_at(t)
         t0, h = self.problem.step_of(ts)
         u, ud = self._arrays(U, Udot)
         f = F.getArray() if self.serial else self._local_f.getArray()
@@ -437,6 +452,8 @@ class CompiledAssembly:
             self.mesh.dm.localToGlobal(self._local_f, F, addv=self._PETSc.InsertMode.ADD_VALUES)
 
     def ijacobian(self, ts, t, U, Udot, shift, J, P):
+        if self._turning_field is not None:
+            self._gravity_at(t)
         t0, h = self.problem.step_of(ts)
         u, ud = self._arrays(U, Udot)
         values = self.mesh.matrix_values(P)

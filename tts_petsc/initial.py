@@ -10,7 +10,11 @@ main satellite at the origin.
 Static equilibrium: the radial node positions r_k and the orbital rate omega solve
 ``-dU/dr_k + omega^2 (M r + m r)_k = 0`` (tether strain, exact gravity of every element by
 quadrature and of the lumped masses, centrifugal load with the consistent mass matrix) together
-with ``r_CM = R``; with a fixed main satellite r_0 = R and omega = sqrt(mu/R^3) (Kepler) instead.
+with ``r_CM = R``; with a fixed main satellite r_0 = R and omega the circular rate of the model
+(:meth:`~tts_petsc.physics.gravity.GravityModel.circular_rate`: Kepler's sqrt(mu/R^3), or under
+J2 sqrt(mu/R^3 (1 + 3/2 J2 (R_E/R)^2))) instead.  The tether starts on the inertial x axis, which
+under J2 is the ascending node, on the equator: the field's force is radial there, so the same
+radial equilibrium holds at any inclination (exact at t = 0; :class:`~tts_petsc.physics.gravity.J2Gravity`).
 Newton's method on it costs O(n) time and memory: each element couples only its two nodes, so
 the stiffness K = -df/dr and the mass matrix are tridiagonal (three diagonals), the fixed-top step
 is one tridiagonal solve, and the step with omega unknown (K bordered by the column df/domega and
@@ -245,14 +249,14 @@ def _centre_of_mass_weights(scene, nodes, mass):
 def equilibrium_radii(scene, nodes, field, mass, tol=1e-10, max_iter=50):
     """Radii (or depths) of the nodes and the orbital rate at static equilibrium (module doc)."""
     L = scene.tether.length
-    R, mu = scene.orbit.radius, scene.orbit.mu
+    R = scene.orbit.radius
     uniform = not model_for(scene.gravity.model).orbiting
     fixed_top = scene.main.fixed or uniform
     p = nodes.material
     if uniform:
         omega, top = 0.0, 0.0
     else:
-        omega = np.sqrt(mu / R ** 3)
+        omega = model_for(scene.gravity.model).circular_rate(scene.gravity, scene.orbit)   # Kepler; J2: its own
         M = mass.sum() + scene.tether.linear_density * L
         top = R if fixed_top else R + (mass @ p + scene.tether.linear_density * L * L / 2) / M
     r = _stretched_guess(scene, nodes, mass, top, omega)
@@ -349,7 +353,7 @@ def initial_state(scene, nodes):
             R = scene.orbit.radius
             M = mass.sum() + scene.tether.mass
             top = R if scene.main.fixed else R + (mass @ p + scene.tether.linear_density * scene.tether.length ** 2 / 2) / M
-            r, omega = top - p, np.sqrt(scene.orbit.mu / R ** 3)
+            r, omega = top - p, model_for(scene.gravity.model).circular_rate(scene.gravity, scene.orbit)
     X = _positions(scene, r)
     # Rigid tilt about the pivot (fixed main satellite, or the CM) for libration tests.
     if scene.initial.pitch_deg or scene.initial.roll_deg:

@@ -30,6 +30,7 @@ class OracleProblem(TetherProblem):
     def __init__(self, scene, mesh, field, node_mass, prescribed, frame, node_reference):
         super().__init__(scene, mesh, field, node_mass, prescribed, frame, node_reference)
         self.field = field_for(scene.gravity, scene.orbit)            # the numpy field
+        self._inertial_field = self.field     # a J2 field's pole turns in the rotating axes: _field_at(t)
         self.mu_l = scene.tether.linear_density
         self.EA = scene.tether.axial_stiffness
         self.eta = scene.tether.damping
@@ -158,9 +159,15 @@ class OracleProblem(TetherProblem):
             f = f + el.damping_force(self.EA, self.eta, q, v)
         return f
 
+    def _field_at(self, t):
+        """The numpy field in the rotating axes at t (only a J2 field is not invariant)."""
+        if hasattr(self._inertial_field, "turned"):
+            self.field = self._inertial_field.turned(self.frame.rotation(t))
+
     # -- PETSc callbacks ---------------------------------------------------------------------------
     def ifunction(self, ts, t, U, Udot, F):
         """F(t, U, dU/dt) (rows in :mod:`tts_petsc.assembly`), vectorised over elements."""
+        self._field_at(t)
         m = self.mesh
         u, ud = self._local_arrays(U, Udot)
         t0, h = self.step_of(ts)
@@ -192,6 +199,7 @@ class OracleProblem(TetherProblem):
 
     def ijacobian(self, ts, t, U, Udot, shift, J, P):
         """dF/dU + shift dF/d(dU/dt) into P (complex-step inertia, analytic Hessians)."""
+        self._field_at(t)
         m = self.mesh
         u, ud = self._local_arrays(U, Udot)
         P.zeroEntries()

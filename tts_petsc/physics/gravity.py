@@ -11,6 +11,12 @@ initial geometry).
   but keeps the p-components of element forces (rho A phi, Eq. D.2-D.3) at tens of newtons
   instead of 1e5 N, which would set the Newton residual's round-off floor.
 * ``uniform``: phi = g z, a uniform field of strength g along -z (ground-like tests).
+* ``j2``: central gravity plus the Earth's oblateness, the J2 (degree-2 zonal) term:
+  phi = -mu / r + (mu J2 R_E^2 / (2 r^3)) (3 (k . X)^2 / r^2 - 1) + const, k the Earth's pole.
+  The orbit is inclined by ``orbit.inclination_deg`` to the equator; the program's inertial axes
+  stay those of the orbit (x toward the ascending node, where the system starts, z along the
+  initial orbit normal), so the pole is k = (0, sin i, cos i) there.  The constant makes phi zero
+  on the orbit radius in the equator.
 
 A new model is one class here (registered with :func:`register`) plus its point function's
 branch in the compiled dispatch; a code the dispatch does not know is refused there.
@@ -23,7 +29,13 @@ from .orbital import orbital_axes
 from .registry import Registry
 
 #: Parameter slots a model may pack (:meth:`GravityModel.pack`).
-PARAMETER_SLOTS = 4
+PARAMETER_SLOTS = 6
+
+#: The Earth's J2 and equatorial radius, the defaults of ``gravity.j2`` and
+#: ``gravity.earth_radius``: J2 = -C20 sqrt(5) of the EGM2008 model (NGA, Pavlis et al. 2012,
+#: C20 = -4.84165143790815e-4, tide-free), R_E = 6378137 m (WGS84 semi-major axis).
+EARTH_J2 = 1.08262668e-3
+EARTH_RADIUS = 6378137.0
 
 
 class GravityModel:
@@ -47,6 +59,23 @@ class GravityModel:
 
     def output_axes(self, r_cm, v_cm):
         raise NotImplementedError
+
+    def circular_rate(self, gravity, orbit):
+        """Angular rate of a point mass on the circular orbit of radius ``orbit.radius`` in the
+        frame's plane, rad/s (0 without an orbit): the frame's rate with a fixed main satellite."""
+        return 0.0
+
+    def rotating_pole(self, params):
+        """The slots of packed ``params`` (code at 0) that hold a direction which the frame's
+        rotation about z turns (the field is not invariant under it), or None: the compiled passes
+        then need them in rotating axes at every t (:meth:`in_rotating_axes`)."""
+        return None
+
+    def in_rotating_axes(self, params, rotation, out):
+        """Write into ``out`` the packed ``params`` of the field seen in axes turned by
+        ``rotation`` (X_inertial = rotation @ X_rotating), for a model with a :meth:`rotating_pole`."""
+        slots = self.rotating_pole(params)
+        out[slots] = params[slots] @ rotation
 
 
 class CentralGravity(GravityModel):
@@ -72,6 +101,10 @@ class CentralGravity(GravityModel):
         """Rows X_o, Y_o, Z_o of the orbital frame (Eq. 25): Z_o toward the Earth's centre."""
         return orbital_axes(r_cm, v_cm)
 
+    def circular_rate(self, gravity, orbit):
+        """Kepler: sqrt(mu / R^3)."""
+        return float(np.sqrt(orbit.mu / orbit.radius ** 3))
+
 
 class UniformGravity(GravityModel):
     """Model ``uniform``: a uniform field g along -z (ground-like tests), no orbit.
@@ -93,12 +126,46 @@ class UniformGravity(GravityModel):
         return np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 
 
+class J2Gravity(CentralGravity):
+    """Model ``j2``: central gravity plus the J2 term of the Earth's oblateness (module docstring).
+
+    Frame, outputs and initial geometry as ``central``: the frame rotates about the orbit normal
+    (the inertial z axis) at the rate of the initial relative equilibrium, the tether starts along
+    the inertial x axis, the ascending node, on the equator.  There the J2 force is radial, so the
+    equilibrium of :mod:`tts_petsc.initial` holds at t = 0 with the equatorial J2 rate
+    (omega^2 = mu / R^3 (1 + 3/2 J2 (R_E / R)^2) for a point mass).  In the equatorial orbit
+    (i = 0) the field is symmetric about the frame's axis: a relative equilibrium, as under central
+    gravity.  Inclined, the pole turns in the rotating frame (the packed pole is set in rotating
+    axes at every t, :meth:`in_rotating_axes`) and no relative equilibrium exists: the dynamics
+    resolve the regression of the node, the orbit's O(J2) short-period terms and the drift of the
+    mean motion from the frame's rate."""
+    name = "j2"
+    code = 2
+
+    def pack(self, gravity, orbit):
+        """(mu m^3/s^2, phi0 J/kg, J2 R_E^2 m^2, pole k_x, k_y, k_z) with phi0 making phi zero at
+        radius R in the equator."""
+        mu, R, c2 = orbit.mu, orbit.radius, gravity.j2 * gravity.earth_radius ** 2
+        i = np.radians(orbit.inclination_deg)
+        return (mu, mu / R + 0.5 * mu * c2 / R ** 3, c2, 0.0, np.sin(i), np.cos(i))
+
+    def circular_rate(self, gravity, orbit):
+        """sqrt(mu / R^3 (1 + 3/2 J2 (R_E / R)^2)): the circular orbit in the equator, and the
+        instantaneous one at a node of an inclined orbit."""
+        R = orbit.radius
+        return float(np.sqrt(orbit.mu / R ** 3 * (1.0 + 1.5 * gravity.j2 * (gravity.earth_radius / R) ** 2)))
+
+    def rotating_pole(self, params):
+        """The pole (slots 4-6), unless it lies along the frame's axis z (an equatorial orbit)."""
+        return None if params[4] == 0.0 and params[5] == 0.0 else slice(4, 7)
+
+
 #: The gravity models a scene may name (``gravity.model``); the scene loader accepts these only.
 MODELS = Registry("gravity model", "gravity.model", "models")
 register = MODELS.register
 model_for = MODELS.named
 
-for _model in (CentralGravity, UniformGravity):
+for _model in (CentralGravity, UniformGravity, J2Gravity):
     register(_model)
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from .limits import (MIN_GAP_FRACTION, check_climber, check_climber_order, check_elements,
-                     check_gravity_strain, check_orbit, check_remesh, check_time_grid)
+                     check_gravity_strain, check_j2, check_orbit, check_remesh, check_time_grid)
 from .schema import Body, Climber, Gravity, Initial, Orbit, Remesh, Scene, SceneError, Tether, Time
 from .specs import (SECTIONS, TOP_LEVEL, Reject, bad_value, name_spec, read_petsc, read_table,
                     type_name, unknown_key)
@@ -36,6 +36,7 @@ def build_scene(data: Any, source: str) -> Scene:
     check_elements(tether.elements)
     main, sub = Body(**sections["main"]), Body(**sections["sub"])
     check_gravity_strain(orbit, gravity, tether, main, sub, climbers)
+    check_j2(orbit, gravity, tether)
     time = Time(**sections["time"])
     check_time_grid(time, tether.length)
     remesh = _read_remesh(data, tether.length)

@@ -214,6 +214,34 @@ def check_orbit(orbit_values: dict, gravity: Gravity) -> None:
                                 f"{gravity.model!r} (an orbit)")
 
 
+#: Largest ``gravity.j2``: the J2 term is a correction to the central field (the Earth's is
+#: 1.08e-3, Jupiter's 1.5e-2); beyond this the field is not the oblate body's it stands for.
+MAX_J2 = 0.1
+
+
+def check_j2(orbit: Orbit, gravity: Gravity, tether: Tether) -> None:
+    """Refuse an inclination outside 0..180 degrees, or one under a model without an equator, and
+    under model ``"j2"`` a J2 above `MAX_J2` or a tether that reaches inside the radius R_E."""
+    i = orbit.inclination_deg
+    if gravity.model != "j2":
+        if i != 0.0:
+            raise bad_value("orbit.inclination_deg", i,
+                            f"only gravity.model = 'j2' has an equator to incline the orbit to "
+                            f"(here {gravity.model!r}): remove it or set gravity.model = 'j2'")
+        return
+    if not 0.0 <= i <= 180.0:
+        raise bad_value("orbit.inclination_deg", i, "must be from 0 to 180 degrees (above 90: retrograde)")
+    if gravity.j2 > MAX_J2:
+        raise bad_value("gravity.j2", gravity.j2,
+                        f"at most {MAX_J2:g} (the J2 term corrects the central field; the Earth's "
+                        f"is 1.08e-3)")
+    if orbit.radius - tether.length <= gravity.earth_radius:
+        raise bad_value("gravity.earth_radius", gravity.earth_radius,
+                        f"must be below orbit.radius - tether.length = "
+                        f"{format_number(orbit.radius - tether.length)} m (the J2 field is the "
+                        f"body's outside it only): the tether would reach inside the body")
+
+
 def check_climber(key: str, climber: Climber, tether: Tether) -> None:
     """Refuse a climber (``key`` = ``"climbers[i]"``) whose start or path leaves the tether or
     comes closer than the gap to a satellite, with a bad ``tau``, or faster than the tether's

@@ -7,6 +7,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from ..physics.gravity import EARTH_J2, EARTH_RADIUS
+
 
 class SceneError(ValueError):
     """An invalid scene: the one-line message names the key, the value and what is allowed.
@@ -38,10 +40,14 @@ class Orbit:
         satellite), m.
     mu : float
         Gravitational parameter of the central body, m^3/s^2.
+    inclination_deg : float
+        Inclination of the orbit to the Earth's equator, degrees, 0..180 (gravity model ``"j2"``
+        only: central gravity has no equator).
     """
 
     radius: float = 6.6e6
     mu: float = 3.986004418e14
+    inclination_deg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -51,16 +57,24 @@ class Gravity:
     Attributes
     ----------
     model : str
-        ``"central"`` (inverse-square field of `Orbit.mu`) or ``"uniform"`` (field `g` along -z).
+        ``"central"`` (inverse-square field of `Orbit.mu`), ``"j2"`` (central plus the Earth's
+        oblateness term J2) or ``"uniform"`` (field `g` along -z).
     g : float
         Uniform field strength, m/s^2 (model ``"uniform"`` only).
     quadrature : int
         Gauss points per element for the tether's gravity load, 1..8.
+    j2 : float
+        The central body's J2 (model ``"j2"`` only); default the Earth's (EGM2008).
+    earth_radius : float
+        The central body's equatorial radius R_E of the J2 term, m (model ``"j2"`` only);
+        default the Earth's (WGS84).
     """
 
     model: str = "central"
     g: float = 9.81
     quadrature: int = 3
+    j2: float = EARTH_J2                #: EGM2008 (physics.gravity)
+    earth_radius: float = EARTH_RADIUS  #: WGS84 (physics.gravity)
 
 
 @dataclass(frozen=True)

@@ -110,11 +110,14 @@ SECTIONS: dict[str, tuple[type, dict[str, KeySpec]]] = {
     "orbit": (Orbit, {
         "radius": number_spec("any", "m"),
         "mu": number_spec("any", "m^3/s^2"),
+        "inclination_deg": number_spec("any", "degrees"),
     }),
     "gravity": (Gravity, {
         "model": choice_spec(*GRAVITY_MODELS),
         "g": number_spec(">=0", "m/s^2"),
         "quadrature": integer_spec(1, 8, "Gauss points per element"),
+        "j2": number_spec(">=0", "the J2 zonal coefficient, dimensionless"),
+        "earth_radius": number_spec(">0", "m, the equatorial radius of the J2 term"),
     }),
     "main": (Body, {
         "mass": number_spec(">0", "kg"),

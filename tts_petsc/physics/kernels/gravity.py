@@ -10,19 +10,19 @@ The parameters of a model sit in a float64 vector at an offset ``base``: ``param
 code (:attr:`tts_petsc.physics.gravity.GravityModel.code`), ``params[base + 1 :]`` what the
 model's ``pack`` gave (:func:`tts_petsc.physics.gravity.packed`).  The Hessian is returned as
 ``K I - S`` with a scalar K and a symmetric S (upper triangle 00 01 02 11 12 22): for central
-gravity K = mu / r^3 and S = 3 mu / r^5 X X^T.
+gravity K = mu / r^3 and S = 3 mu / r^5 X X^T; J2 (:func:`_j2`) adds its own K and S.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..gravity import CentralGravity, UniformGravity
+from ..gravity import CentralGravity, J2Gravity, UniformGravity
 from .jit import jit
 from .tuples import add_scaled6
 
-CENTRAL, UNIFORM = CentralGravity.code, UniformGravity.code
+CENTRAL, UNIFORM, J2 = CentralGravity.code, UniformGravity.code, J2Gravity.code
 #: The codes :func:`gravity_at` has a branch for.
-COMPILED_CODES = (CENTRAL, UNIFORM)
+COMPILED_CODES = (CENTRAL, UNIFORM, J2)
 _ZERO6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -49,6 +49,45 @@ def _uniform(params, base, X0, X1, X2, hessian):
 
 
 @jit
+def _j2(params, base, X0, X1, X2, hessian):
+    """phi = -mu / r + phi0 + c (3 z^2 / r^5 - 1 / r^3), c = mu J2 R_E^2 / 2, z = k . X (params:
+    mu, phi0, J2 R_E^2, k).  With a = 6 c z / r^5 and b = c (3 / r^5 - 15 z^2 / r^7) the J2 part's
+    gradient is a k + b X and its Hessian
+    b I + 6 c / r^5 k k^T - 30 c z / r^7 (k X^T + X k^T) + c (105 z^2 / r^9 - 15 / r^7) X X^T."""
+    gmu = params[base + 1]
+    c = 0.5 * gmu * params[base + 3]
+    k0, k1_, k2_ = params[base + 4], params[base + 5], params[base + 6]
+    r2 = X0 * X0 + X1 * X1 + X2 * X2
+    r = np.sqrt(r2)
+    z = k0 * X0 + k1_ * X1 + k2_ * X2
+    ir2 = 1.0 / r2
+    ir3 = 1.0 / (r2 * r)
+    ir5 = ir3 * ir2
+    ir7 = ir5 * ir2
+    zz = z * z
+    phi = -gmu / r + params[base + 2] + c * (3.0 * zz * ir5 - ir3)
+    a = 6.0 * c * z * ir5
+    b = c * (3.0 * ir5 - 15.0 * zz * ir7)
+    kc = gmu * ir3 + b                               # central mu / r^3 plus J2's b
+    G0, G1, G2 = kc * X0 + a * k0, kc * X1 + a * k1_, kc * X2 + a * k2_
+    if not hessian:
+        return phi, G0, G1, G2, 0.0, _ZERO6
+    # S = 3 mu / r^5 X X^T - (the J2 Hessian's non-isotropic part)
+    sxx = 3.0 * gmu * ir5 - c * (105.0 * zz * ir7 * ir2 - 15.0 * ir7)
+    skk = -6.0 * c * ir5
+    skx = 30.0 * c * z * ir7
+    X = (X0, X1, X2)
+    k = (k0, k1_, k2_)
+    S = (sxx * X[0] * X[0] + skk * k[0] * k[0] + skx * 2.0 * k[0] * X[0],
+         sxx * X[0] * X[1] + skk * k[0] * k[1] + skx * (k[0] * X[1] + X[0] * k[1]),
+         sxx * X[0] * X[2] + skk * k[0] * k[2] + skx * (k[0] * X[2] + X[0] * k[2]),
+         sxx * X[1] * X[1] + skk * k[1] * k[1] + skx * 2.0 * k[1] * X[1],
+         sxx * X[1] * X[2] + skk * k[1] * k[2] + skx * (k[1] * X[2] + X[1] * k[2]),
+         sxx * X[2] * X[2] + skk * k[2] * k[2] + skx * 2.0 * k[2] * X[2])
+    return phi, G0, G1, G2, kc, S
+
+
+@jit
 def gravity_at(params, base, X0, X1, X2, hessian):
     """phi (J/kg), grad phi (3 floats, m/s^2) and, with ``hessian``, its Hessian as (K, S) (module
     docstring) at the point X (m) of the model whose code is ``params[base]``.  An unknown code
@@ -58,6 +97,8 @@ def gravity_at(params, base, X0, X1, X2, hessian):
         return _central(params, base, X0, X1, X2, hessian)
     if code == UNIFORM:
         return _uniform(params, base, X0, X1, X2, hessian)
+    if code == J2:
+        return _j2(params, base, X0, X1, X2, hessian)
     raise ValueError("gravity: a model code with no branch in the compiled dispatch (kernels/gravity.py)")
 
 
