@@ -3,9 +3,10 @@
 to 1e-12 relative, on 1 and 2 ranks; and the compiled climber paths against oracle/profiles.py.
 
 States: the scene's initial state with random displacements, velocities, material rates and
-multipliers, one element made slack, random dU/dt; scenes with damping, a prescribed body, central
-and uniform gravity, moving nodes on both climber profiles (accelerating, or starting inside the
-step: the speed jump's impulse), and a remeshed mesh (climber nodes between normal nodes).
+multipliers, one element made slack, random dU/dt; scenes with damping, a prescribed body, central,
+J2 (inclined: the pole turned into the rotating axes) and uniform gravity, moving nodes on both
+climber profiles (accelerating, or starting inside the step: the speed jump's impulse), and a
+remeshed mesh (climber nodes between normal nodes).
 """
 import sys
 
@@ -46,6 +47,9 @@ CASES = {
     "uniform_prescribed": (dict(gravity={"model": "uniform", "g": 9.81}, main={"mass": 1000.0, "fixed": True},
                                 tether={"damping": 0.5, "elements": 3},
                                 climbers=[dict(climb, profile="start-stop", start=9000.0, distance=2000.0)]), 37.0, 1.0),
+    # J2 on an inclined orbit: the pole turned into the rotating axes at t (an orbit's quarter).
+    "j2_inclined": (dict(gravity={"model": "j2"}, orbit={"inclination_deg": 51.6}, tether={"elements": 2},
+                         climbers=[dict(climb, profile="start-stop")]), 1500.0, 1.0),
     "remeshed": (dict(tether={"elements": 6}, remesh=remesh,
                       climbers=[dict(climb, profile="start-stop", speed=4.0, distance=5000.0),
                                 dict(climb, start=4321.0, distance=3000.0, speed=2.0)]), 42.0, 0.5),
@@ -142,7 +146,7 @@ if comm.rank == 0:
 """
 
 RANKS = [1, pytest.param(2, marks=pytest.mark.mpi)]
-CASES = ("central_damped", "prescribed_jump", "uniform_prescribed", "remeshed")
+CASES = ("central_damped", "prescribed_jump", "uniform_prescribed", "j2_inclined", "remeshed")
 
 
 def probe(ranks, tmp_path):
