@@ -90,11 +90,11 @@ def test_failure_can_come_back_as_a_result():
 
 
 def test_unknown_gravity_model_is_refused_everywhere():
-    data = dict(CASE2, gravity={"model": "j2"})
-    with pytest.raises(SceneError, match=r"gravity.model = 'j2': must be one of 'central', 'uniform'"):
+    data = dict(CASE2, gravity={"model": "j4"})
+    with pytest.raises(SceneError, match=r"gravity.model = 'j4': must be one of 'central', 'uniform', 'j2'"):
         scene_from_dict(data)
     with pytest.raises(ValueError, match="unknown"):
-        field_for(Gravity(model="j2"), Orbit())
+        field_for(Gravity(model="j4"), Orbit())
 
 
 def test_fixed_body_needs_no_mass():
