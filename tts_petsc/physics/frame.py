@@ -38,6 +38,9 @@ class RotatingFrame:
     strain the very stiff tether).  Strain is computed from km-sized coordinates, not 6.6e6 m ones.
     The physics is unchanged: the element kernels see inertial velocities and accelerations
     (Coriolis and centrifugal terms added), and central gravity is invariant under the rotation.
+    J2 gravity is too in an equatorial orbit; on an inclined one the Earth's pole turns in these
+    axes, and the compiled passes get the field in them at every t
+    (:meth:`tts_petsc.physics.gravity.GravityModel.in_rotating_axes`).
     """
 
     def __init__(self, origin, omega):
