@@ -14,7 +14,9 @@ dynamics do not move its centre of mass measurably):
   is good to a few 1e-4, so that 1e-3 tests the program, not the formula;
 * the equatorial mean motion n^2 = mu / a^3 (1 + 3/2 J2 (R_E/a)^2): the frame's rate of the
   equilibrium start and the centre of mass's inertial rate over an orbit;
-* the energy balance (the J2 potential energy is in energy/gravity) on an inclined orbit.
+* the energy balance (the J2 potential energy is in energy/gravity) on an inclined orbit;
+* equilibrium starts (at rest in the equator, forced by mrad inclined), and a restart and a
+  remesh on an inclined orbit, where the pole turns in the rotating axes.
 """
 import numpy as np
 import pytest
@@ -190,3 +192,30 @@ def test_energy_balance_on_an_inclined_j2_orbit():
     assert np.ptp(r.series["energy/gravity"]) > 1e7
     assert residuals[1] < 0.3 * residuals[0], residuals
     assert residuals[1] < 2e-6 * np.ptp(j2_part), residuals
+
+
+@pytest.mark.slow
+def test_restart_and_remesh_on_an_inclined_j2_orbit(tmp_path):
+    """Backward Euler, a remeshed climber run (a merge at 435 s) on an inclined J2 orbit, stopped
+    at 300 s and continued from its checkpoint: it ends where the uninterrupted run ends (the
+    field's pole is set in the rotating axes from t, also after a restart and a remesh)."""
+    from commands import REPO
+    from events import StopAt
+    from tts_petsc import load_scene
+    from tts_petsc.driver import Simulation, restart
+    from tts_petsc.io.results import open_result
+    overrides = ["time.end=600", "time.output=10", "gravity.model=j2", "orbit.inclination_deg=51.6",
+                 "petsc.ts_type=beuler", "petsc.ts_bdf_order=false"]
+    scene = load_scene(REPO / "runs" / "paper" / "discretization_10.toml", overrides)
+    Simulation(scene).run(tmp_path / "ref", progress=False)
+    with pytest.raises(KeyboardInterrupt):
+        Simulation(scene).run(tmp_path / "cut", progress=False, hooks=[StopAt(300.0)])
+    result = restart(tmp_path / "cut").run(tmp_path / "cut", progress=False, resume=True)
+    assert result.status == "completed"
+    with open_result(tmp_path / "ref" / "result.h5") as ref, open_result(tmp_path / "cut" / "result.h5") as got:
+        assert len(ref["remesh/kind"][()]) >= 1
+        np.testing.assert_array_equal(got["time"][()], ref["time"][()])
+        for key in ("libration/alpha", "libration/beta", "cm/position_inertial"):
+            a, b = got[key][()], ref[key][()]
+            assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max(), key
+        assert np.abs(ref["libration/beta"][()]).max() > 1e-5          # the inclined field's out-of-plane forcing
