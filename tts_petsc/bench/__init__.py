@@ -21,6 +21,13 @@
     Cost per time step, set-up time and peak memory from 1e2 to 1e5 elements on 1 and 2 ranks (a
     Case 2 tether without climbers), each point a fresh process (``mpiexec -n 2`` for 2 ranks).
 
+``fidelity``
+    Wall time and error (libration, positions, tension) of each fidelity level (elastic Green or
+    engineering strain, rigid massive or massless) and its numerics knobs on Case 1 up and down,
+    Case 2, three climbers up, a swinging tether under uniform gravity and a 1e4-element tether,
+    against an elastic, Green-strain run on a finer mesh at a 4x smaller step; a markdown table
+    (``--write-readme``: into README's ``<!-- bench fidelity -->`` markers).
+
 The environment variable ``TTS_BENCH_SCALE`` (default 1) multiplies every simulated time span
 (and the steps of ``scaling``; the tests run a tiny version).  Output times are common to all runs of a study, so errors are
 differences at equal times.  PETSc options given on the command line apply to every run except
@@ -28,13 +35,14 @@ the ones a study sets (the integrator).
 
 The pieces: :mod:`.runs` (one run in memory, its error measures), :mod:`.tables` (what is
 printed: machine lines, table rows), and one module a benchmark: :mod:`.case2_bench`,
-:mod:`.tradeoff_bench`, :mod:`.sweep_bench`, :mod:`.scaling_bench`.
+:mod:`.tradeoff_bench`, :mod:`.sweep_bench`, :mod:`.scaling_bench`, :mod:`.fidelity_bench`.
 """
 from __future__ import annotations
 
 import sys
 
 from .case2_bench import CASE2_NEAR_MAIN, CASE2_TOLERANCE, LOG_EVENTS, case2
+from .fidelity_bench import LEVELS, Case, Level, fidelity
 from .runs import (CASE2_SCENE, INTEGRATORS, SCALE_ENV, Run, alpha_error, position_error, run_scene,
                    time_scale)
 from .scaling_bench import (SCALING_ELEMENTS, SCALING_EVENTS, SCALING_RANKS, run_scaling_point, scaling,
@@ -43,7 +51,7 @@ from .sweep_bench import SWEEP_DT, SWEEP_ENDS, sweep
 from .tables import ADAPT_COLUMNS, COLUMNS, adapt_header, adapt_row, machine_lines, table_header, table_row
 from .tradeoff_bench import ADAPT_DT_MAX, TRADEOFF_TOLERANCES, tradeoff
 
-__all__ = ["case2", "tradeoff", "sweep", "scaling", "main", "Run", "run_scene", "alpha_error",
+__all__ = ["case2", "tradeoff", "sweep", "scaling", "fidelity", "main", "LEVELS", "Level", "Case", "Run", "run_scene", "alpha_error",
            "position_error", "time_scale", "machine_lines", "table_header", "table_row", "adapt_header",
            "adapt_row", "scaling_point", "run_scaling_point", "scaling_steps", "SCALE_ENV", "CASE2_SCENE",
            "INTEGRATORS", "COLUMNS", "ADAPT_COLUMNS", "LOG_EVENTS", "CASE2_NEAR_MAIN", "CASE2_TOLERANCE",
@@ -51,9 +59,15 @@ __all__ = ["case2", "tradeoff", "sweep", "scaling", "main", "Run", "run_scene", 
            "SCALING_RANKS", "SCALING_EVENTS"]
 
 
-def main(which: str) -> None:
-    """Entry point of ``tts-petsc bench WHICH`` (PETSc already initialised)."""
-    if which == "case2":
+def main(which: str, write_readme: bool = False) -> None:
+    """Entry point of ``tts-petsc bench WHICH [--write-readme]`` (PETSc already initialised)."""
+    if write_readme and which != "fidelity":
+        raise SystemExit(f"tts-petsc: error: bench {which} --write-readme: only bench fidelity writes "
+                         f"its table into README; run it without --write-readme")
+    if which == "fidelity":
+        from .fidelity_bench import README
+        fidelity(write_readme=README if write_readme else None)
+    elif which == "case2":
         case2()
     elif which == "tradeoff":
         tradeoff()
@@ -62,5 +76,5 @@ def main(which: str) -> None:
     elif which == "scaling":
         scaling()
     else:
-        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2, tradeoff, sweep or scaling")
+        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2, tradeoff, sweep, scaling or fidelity")
     sys.stdout.flush()

@@ -53,6 +53,7 @@ class Run:
     positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))  # (nt, bodies, 3), m
     rejections: int = 0                                                    # adaptive steps rejected
     energy_residual: float = float("nan")                                  # max |E - E0 - W|, J
+    tension: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (nt, points), N; if measured
     events: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)                            # in force for the run
     timers: dict = field(default_factory=dict)                             # name -> [calls, s]
@@ -68,10 +69,11 @@ def event_totals(names) -> dict:
     return info
 
 
-def run_scene(data: dict, options: dict, label: dict, events=(), force=True) -> Run:
+def run_scene(data: dict, options: dict, label: dict, events=(), force=True, hooks=()) -> Run:
     """Run the scene ``data`` (a ``Scene.to_dict()``-style dict) with the PETSc ``options`` as its
     ``[petsc]`` table; with ``force`` they are also this run's options, winning over the command
-    line (:class:`~tts_petsc.driver.Simulation` ``options``).  No files are written."""
+    line (:class:`~tts_petsc.driver.Simulation` ``options``); ``hooks``: user hooks of the run
+    (:meth:`~tts_petsc.driver.Simulation.run`).  No files are written."""
     run = Run(label=label)
     data = dict(data, petsc=dict(options))
     sim = Simulation(scene_from_dict(data), options=options if force else None)
@@ -83,7 +85,7 @@ def run_scene(data: dict, options: dict, label: dict, events=(), force=True) -> 
     try:
         run.options = dict(sim.options)
         before = event_totals(events)
-        result = sim.run(None, progress=False, raise_on_failure=False)
+        result = sim.run(None, progress=False, raise_on_failure=False, hooks=hooks)
         if not result.ok:
             run.error = result.reason
             run.steps = result.steps
@@ -152,6 +154,15 @@ def alpha_error(run: Run, ref: Run, t_max: float | None = None) -> np.ndarray:
     d = run.alpha[keep] - ref.alpha[k[keep]]
     d = (d + np.pi) % (2 * np.pi) - np.pi
     return np.degrees(np.abs(d).max(axis=0))
+
+
+def tension_error(run: Run, ref: Run) -> float:
+    """Max over common output times and over the measured points of |T - T_ref| (``Run.tension``), N."""
+    common = _common_times(run, ref)
+    if common is None or run.tension.shape[1:] != ref.tension.shape[1:] or not run.tension.size:
+        return float("nan")
+    keep, k = common
+    return float(np.abs(run.tension[keep] - ref.tension[k[keep]]).max())
 
 
 def with_time_grid(data: dict, end: float, dt: float, output: float, tolerance=None, dt_max=None) -> dict:

@@ -21,6 +21,31 @@ ADAPT_COLUMNS = ("study", "integrator", "tol m", "dt_max s", "wall s", "steps", 
 _ADAPT_WIDTHS = (10, 10, 6, 8, 8, 7, 8, 10, 16, 11)
 
 
+def readme_table_parts(readme: Path, marker: str) -> tuple[str, str]:
+    """The text of ``readme`` up to the line ``<!-- MARKER -->`` (included) and from the line
+    ``<!-- /MARKER -->`` on: where a benchmark's table goes.  Without both, an error naming them."""
+    start, end = f"<!-- {marker} -->\n", f"<!-- /{marker} -->"
+    try:
+        content = Path(readme).read_text()
+    except OSError as error:
+        raise SystemExit(f"tts-petsc: error: --write-readme: cannot read {readme}: {error.strerror}") from None
+    head, found, rest = content.partition(start)
+    _, found_end, tail = rest.partition(end)
+    if not (found and found_end):
+        raise SystemExit(f"tts-petsc: error: --write-readme: {readme} has no lines {start.strip()} ... {end}; "
+                         f"add them where the table goes")
+    return head + start, end + tail
+
+
+def write_readme_table(readme: Path, marker: str, text: str) -> None:
+    """Replace what stands between the lines ``<!-- MARKER -->`` and ``<!-- /MARKER -->`` of
+    ``readme`` with ``text``, on rank 0: a benchmark's table is written by its command, not
+    retyped."""
+    head, tail = readme_table_parts(readme, marker)
+    if PETSc.COMM_WORLD.rank == 0:
+        Path(readme).write_text(f"{head}{text.rstrip()}\n{tail}")
+
+
 def print_rank0(*args):
     """`print` on rank 0 of ``COMM_WORLD`` only, flushed."""
     if PETSc.COMM_WORLD.rank == 0:
