@@ -65,6 +65,8 @@ class Result:
     climber_p: np.ndarray  # (nt, q) m
     climber_xo: np.ndarray  # (nt, q, 3) m
     tension_adjacent: np.ndarray  # (nt, q, 2) N
+    drive_force: np.ndarray  # (nt, q) N, along +p
+    cm_radius: np.ndarray  # (nt,) m
     satellite_xo: np.ndarray  # (nt, 2, 3) m
     energy: dict[str, np.ndarray]  # name -> (nt,) J
     node_offset: np.ndarray  # (nt+1,)
@@ -169,6 +171,8 @@ def _load(path: Path) -> Result:
             climber_p=climber_p,
             climber_xo=_dataset(f, "/climbers/position_orbital", (nt, q, 3)),
             tension_adjacent=_dataset(f, "/climbers/tension_adjacent", (nt, q, 2)),
+            drive_force=_dataset(f, "/climbers/drive_force", (nt, q)),
+            cm_radius=_dataset(f, "/cm/radius", (nt,)),
             satellite_xo=_dataset(f, "/satellites/position_orbital", (nt, 2, 3)),
             energy={
                 key: _dataset(f, f"/energy/{key}", (nt,))
@@ -358,14 +362,19 @@ def _unique_labels(results: list[Result]) -> list[str]:
     return [f"{r.name} ({r.path})" if names.count(r.name) > 1 else r.name for r in results]
 
 
-def plot_all(result: Result, compare: list[Result], outdir: Path) -> list[Path]:
-    """Write every figure of ``result`` into ``outdir``; returns the files written."""
-    for other in compare:
+def check_same_lines(result: Result, others: list[Result], option: str = "--compare") -> None:
+    """Results overlaid line by line must have as many virtual lines (climbers) as ``result``."""
+    for other in others:
         if other.alpha.shape[1] != result.alpha.shape[1]:
             raise ResultFileError(
-                f"--compare {other.path}: {other.alpha.shape[1]} virtual lines, "
+                f"{option} {other.path}: {other.alpha.shape[1]} virtual lines, "
                 f"{result.path} has {result.alpha.shape[1]}; only scenes with as many climbers compare"
             )
+
+
+def plot_all(result: Result, compare: list[Result], outdir: Path) -> list[Path]:
+    """Write every figure of ``result`` into ``outdir``; returns the files written."""
+    check_same_lines(result, compare)
     outdir.mkdir(parents=True, exist_ok=True)
     written = [
         plot_libration([result, *compare], outdir / "libration.png"),

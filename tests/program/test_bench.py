@@ -79,3 +79,46 @@ def test_scaling_prints_one_row_per_point(capsys, ranks):
         assert point["rss_sum_bytes"] >= point["ranks"] * 50 * 2 ** 20
         assert len(row) == 15
         float(row[5]), float(row[6])
+
+
+def test_fidelity_prints_one_markdown_row_per_level_and_knob(capsys, tmp_path):
+    """A tiny `bench fidelity`: 20 s of Case 2 on its own mesh (the default row's error against the
+    reference at dt / 4 is the reference's own, Richardson), a knob, and a level the program does
+    not know (n/a, not a crash); --write-readme replaces the text between the markers only."""
+    from tts_petsc.bench import fidelity_bench as fb
+    scene = fb.merged(fb._paper("case2_up", 20.0 / 9800.0, 5.0), {})
+    case = fb.Case("tiny", "Case 2, 20 s", scene, {}, {"dt": (("dt = 2.5 s", {"time": {"dt": 2.5}}),
+                                                                ("dt = 0.25 s", {"time": {"dt": 0.25}}))})
+    levels = (fb.Level("elastic green", {}), fb.Level("made up", {"tether": {"no_such_key": 1}}))
+    readme = tmp_path / "README.md"
+    readme.write_text("before\n<!-- bench fidelity -->\nold table\n<!-- /bench fidelity -->\nafter\n")
+    rows = fb.fidelity(scale=1.0, cases=[case], levels=levels, write_readme=readme)
+    out = capsys.readouterr().out
+    assert [(r[1], r[2]) for r in rows] == [("elastic green", "reference: 2 elements, dt = 0.25 s"),
+                                           ("elastic green", "2 elements, dt = 1 s"),
+                                           ("elastic green", "dt = 2.5 s"), ("elastic green", "dt = 0.25 s"),
+                                           ("made up", "2 elements, dt = 1 s"),
+                                           ("elastic green", "reference's own time-step error (Richardson)")]
+    assert all(len(r) == len(fb.COLUMNS) for r in rows)
+    assert rows[0][5] == "(reference)" and rows[4][3] == "n/a (not available)"
+    ref, default, coarse, again, _, richardson = rows
+    assert [float(v) for v in again[5:9]] == [0.0] * 4         # the reference's self-error: runs paired
+    assert int(again[4]) == 80
+    assert (int(ref[4]), int(default[4]), int(coarse[4])) == (80, 20, 8)
+    error, coarse_error = float(default[5]), float(coarse[5])
+    assert 0 < error < coarse_error and all(float(v) > 0 for v in coarse[5:9])
+    assert float(richardson[5]) == pytest.approx(error / 15, rel=0.01)
+    assert "| scene | level | numerics | wall s |" in out and fb.markdown_row(rows[4]) in out
+    text = readme.read_text()
+    assert text.startswith("before\n<!-- bench fidelity -->\n| scene | level |")
+    assert text.endswith("<!-- /bench fidelity -->\nafter\n") and "old table" not in text
+    assert fb.markdown_row(rows[2]) in text
+
+
+def test_write_readme_without_markers_names_them(tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text("no markers here\n")
+    with pytest.raises(SystemExit, match=r"tts-petsc: error: --write-readme: .*README.md has no lines "
+                                         r"<!-- bench fidelity --> \.\.\. <!-- /bench fidelity -->"):
+        bench.fidelity(scale=1.0, cases=[], write_readme=readme)
+    assert readme.read_text() == "no markers here\n"

@@ -202,3 +202,95 @@ def test_reads_the_file_only():
                  if isinstance(node, ast.ImportFrom) and node.module}
     assert "tts_petsc" not in imported
     assert {"h5py", "numpy", "matplotlib"} <= imported
+
+
+OVERLAY = REPO / "postprocess" / "overlay.py"
+
+
+@pytest.fixture(scope="module")
+def overlay(plot_result):
+    spec = importlib.util.spec_from_file_location("overlay", OVERLAY)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    yield module
+    module.plt.close("all")
+
+
+def _figures_of(monkeypatch, overlay):
+    """The figures ``overlay`` saves, by file name, kept open instead of written."""
+    figures = {}
+
+    def keep(fig, path):
+        figures[path.name] = fig
+        return path
+    monkeypatch.setattr(overlay, "_save", keep)
+    return figures
+
+
+def test_overlay_case1_plots_each_result_in_the_papers_panels(tmp_path, plot_result, overlay, monkeypatch):
+    """Figs. 3-6: alpha_1, beta_1, alpha_2, beta_2 in that order, the trajectory, the forces; one
+    line a result, labelled."""
+    first = plot_result.load_result(write_fake_result(tmp_path / "a.h5", name="case A"))
+    path = write_fake_result(tmp_path / "b.h5", name="case B")
+    with h5py.File(path, "a") as f:
+        f["/libration/alpha"][...] *= 2.0
+        f["/climbers/drive_force"][...] = 7.0
+    second = plot_result.load_result(path)
+    figures = _figures_of(monkeypatch, overlay)
+    written = overlay.overlay([first, second], ["elastic", "rigid"], "case1", tmp_path / "out")
+    assert [p.name for p in written] == ["case1_libration.png", "case1_climber_trajectory.png",
+                                         "case1_climber_forces.png"]
+    axes = figures["case1_libration.png"].axes
+    assert [ax.get_title().split()[0] for ax in axes] == [r"$\alpha_1$", r"$\beta_1$", r"$\alpha_2$", r"$\beta_2$"]
+    for ax, (field, line) in zip(axes, [("alpha", 0), ("beta", 0), ("alpha", 1), ("beta", 1)]):
+        assert [l.get_label() for l in ax.get_lines()] == ["elastic", "rigid"]
+        for drawn, res in zip(ax.get_lines(), (first, second)):
+            np.testing.assert_allclose(drawn.get_xdata(), res.time)
+            np.testing.assert_allclose(drawn.get_ydata(), np.degrees(getattr(res, field)[:, line]))
+    trajectory = figures["case1_climber_trajectory.png"].axes[0]
+    assert trajectory.yaxis_inverted()
+    lines = [l for l in trajectory.get_lines() if l.get_label() in ("elastic", "rigid")]
+    np.testing.assert_allclose(lines[1].get_xdata(), second.climber_xo[:, 0, 0])
+    np.testing.assert_allclose(lines[1].get_ydata(), second.climber_xo[:, 0, 2])
+    above, below, drive = figures["case1_climber_forces.png"].axes[:3]
+    np.testing.assert_allclose(above.get_lines()[0].get_ydata(), first.tension_adjacent[:, 0, 0])
+    np.testing.assert_allclose(below.get_lines()[1].get_ydata(), second.tension_adjacent[:, 0, 1])
+    np.testing.assert_allclose(drive.get_lines()[1].get_ydata(), 7.0)
+    np.testing.assert_allclose(drive.get_lines()[0].get_ydata(), -3.0)
+
+
+def test_overlay_case2_adds_the_cm_radius_change(tmp_path, plot_result, overlay, monkeypatch):
+    """Fig. 9(a): r - r(0) of the CM comes first."""
+    path = write_fake_result(tmp_path / "a.h5", name="case A")
+    with h5py.File(path, "a") as f:
+        f["/cm/radius"][...] = 6.6e6 + 10.0 * f["/time"][()]
+    res = plot_result.load_result(path)
+    figures = _figures_of(monkeypatch, overlay)
+    overlay.overlay([res, res], ["a", "b"], "case2", tmp_path / "out")
+    first = figures["case2_libration.png"].axes[0]
+    assert first.get_title() == "CM orbit radius change"
+    np.testing.assert_allclose(first.get_lines()[0].get_ydata(), 10.0 * res.time)
+
+
+@pytest.mark.slow
+def test_overlay_on_the_command_line(tmp_path):
+    a = write_fake_result(tmp_path / "a.h5", name="case A")
+    b = write_fake_result(tmp_path / "b.h5", name="case B")
+    proc = subprocess.run([sys.executable, str(OVERLAY), a, b, "--figure", "case1", "--labels", "one", "two",
+                           "-o", tmp_path / "out"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    names = {"case1_libration.png", "case1_climber_trajectory.png", "case1_climber_forces.png"}
+    assert {p.name for p in (tmp_path / "out").iterdir()} == names
+    for png in (tmp_path / "out").iterdir():
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
+    bad = subprocess.run([sys.executable, str(OVERLAY), a, tmp_path / "missing.h5", "--figure", "case2"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "overlay.py: error:" in bad.stderr and "missing.h5" in bad.stderr
+    assert "Traceback" not in bad.stderr
+
+
+def test_overlay_reads_the_files_only():
+    tree = ast.parse(OVERLAY.read_text())
+    modules = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    modules |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    assert "plot_result" in modules and not any(m.startswith("tts_petsc") for m in modules)

@@ -46,16 +46,39 @@ LEVELS = (
 )
 
 
+#: The reference's step: the scene's ``time.dt`` over this.
+REFERENCE_STEP_RATIO = 4
+
+
 @dataclass(frozen=True)
 class Case:
     """A scene of the benchmark: its default elastic ``scene`` (a scene dict with its time grid),
-    the changes that make its ``reference`` and its numerics rows ``knobs`` (knob -> (label,
-    changes)): each a nested dict merged into ``scene``."""
+    the changes to its finer ``mesh`` ({}: its own mesh is the finest run) and its numerics rows
+    ``knobs`` (knob -> ((label, changes), ...)), each change a nested dict merged into ``scene``.
+    The reference is ``mesh`` at ``time.dt`` / :data:`REFERENCE_STEP_RATIO`; the "elements" knob
+    starts with ``mesh`` at the scene's step (its error gives the reference's own, Richardson)."""
     name: str
     text: str
     scene: dict
-    reference: dict
+    mesh: dict
     knobs: dict
+
+    @property
+    def reference(self) -> dict:
+        return merged(self.mesh, {"time": {"dt": self.scene["time"]["dt"] / REFERENCE_STEP_RATIO}})
+
+    def variants(self, knobs) -> list[tuple[str, dict, bool]]:
+        """(label, changes, is the reference's mesh at the scene's step) of the default row and of
+        the ``knobs`` rows."""
+        rows = [(None, {})]
+        if "elements" in knobs and self.mesh:
+            rows.append((_elements(self.mesh), self.mesh))
+        rows += [row for knob in knobs for row in self.knobs.get(knob, ())]
+        return [(label, changes, changes == self.mesh) for label, changes in rows]
+
+
+def _elements(mesh: dict) -> str:
+    return f"{mesh['tether']['elements']} elements"
 
 
 def merged(data: dict, changes: dict) -> dict:
@@ -82,10 +105,6 @@ def _remeshed(elements: int, standard_length: float) -> dict:
                        "min_length": 0.49 * standard_length, "tolerance": 1e-3}}
 
 
-def _fine(dt: float, **changes) -> dict:
-    return merged({"time": {"dt": dt}}, changes)
-
-
 def default_cases(scale: float = 1.0) -> list[Case]:
     """The scenes of ``bench fidelity`` (simulated times times ``scale``)."""
     swing = {"name": "swing_uniform", "gravity": {"model": "uniform"}, "main": {"fixed": True},
@@ -96,24 +115,20 @@ def default_cases(scale: float = 1.0) -> list[Case]:
     long = merged(case2, {"name": "tether_1e4", "initial": {"pitch_deg": 5.0}, "tether": {"elements": 10000},
                           "time": {"end": max(20.0 * scale, 2.0), "dt": 1.0, "output": 1.0}})
     long["climbers"] = []
-    cases = []
-    for direction in ("up", "down"):
-        cases.append(Case(f"case1_{direction}", f"paper Case 1 {direction}: 100 km, 2 elements, dt = 1 s",
-                          _paper(f"case1_{direction}", scale, 8.0), _fine(0.25, **_remeshed(10, 10000.0)),
-                          {"dt": ("dt = 4 s", {"time": {"dt": 4.0}}),
-                           "elements": ("10 elements", _remeshed(10, 10000.0))}))
+    cases = [Case(f"case1_{d}", f"paper Case 1 {d}: 100 km, 2 elements, dt = 1 s", _paper(f"case1_{d}", scale, 8.0),
+                  _remeshed(10, 10000.0), {"dt": (("dt = 4 s", {"time": {"dt": 4.0}}),)}) for d in ("up", "down")]
     cases += [
         Case("case2_up", "paper Case 2: 10 km, 2 elements, dt = 1 s", _paper("case2_up", scale, 10.0),
-             _fine(0.25, **_remeshed(10, 1000.0)),
-             {"dt": ("dt = 2 s", {"time": {"dt": 2.0}}), "elements": ("10 elements", _remeshed(10, 1000.0))}),
+             _remeshed(10, 1000.0), {"dt": (("dt = 2 s", {"time": {"dt": 2.0}}),)}),
         Case("three_climbers_up", "paper Sec. III.C, three climbers up: 10 elements, dt = 1 s",
-             _paper("three_climbers_up", scale, 10.0), _fine(0.25, **_remeshed(20, 500.0)),
-             {"dt": ("dt = 2 s", {"time": {"dt": 2.0}}), "elements": ("20 elements", _remeshed(20, 500.0))}),
+             _paper("three_climbers_up", scale, 10.0), _remeshed(20, 500.0),
+             {"dt": (("dt = 2 s", {"time": {"dt": 2.0}}),)}),
         Case("swing_uniform", "1 km tether, 10 kg end mass, uniform g, fixed top, 30 deg tilt: 20 elements, "
-             "dt = 0.02 s", swing, _fine(0.005, tether={"elements": 80}),
-             {"dt": ("dt = 0.05 s", {"time": {"dt": 0.05}}), "elements": ("5 elements", {"tether": {"elements": 5}})}),
-        Case("tether_1e4", "Case 2 tether, no climber, 5 deg pitch: 10,000 elements, dt = 1 s", long,
-             _fine(0.25), {"elements": ("100 elements", {"tether": {"elements": 100}})}),
+             "dt = 0.02 s", swing, {"tether": {"elements": 80}},
+             {"dt": (("dt = 0.05 s", {"time": {"dt": 0.05}}),),
+              "elements": (("5 elements", {"tether": {"elements": 5}}),)}),
+        Case("tether_1e4", "Case 2 tether, no climber, 5 deg pitch: 10,000 elements, dt = 1 s", long, {},
+             {"elements": (("100 elements", {"tether": {"elements": 100}}),)}),
     ]
     return cases
 
@@ -203,20 +218,7 @@ def fidelity(scale: float | None = None, cases=None, levels=LEVELS, write_readme
         print_rank0(line)
     rows = []
     for case in cases:
-        ref = run_case_level(merged(case.scene, case.reference), {"case": case.name, "level": "reference"})
-        rows.append(result_row(case.name, "elastic green", "reference: " + _describe(case.scene, case.reference),
-                               ref, ref, note="(reference)"))
-        print_rank0(markdown_row(rows[-1]))
-        for level in levels:
-            variants = [(_describe(case.scene, {}, "elements" in level.knobs), {})] + \
-                [case.knobs[k] for k in level.knobs if k in case.knobs]
-            for numerics, changes in variants:
-                scene, why = level_scene(merged(case.scene, changes), level)
-                run = None if scene is None else run_case_level(scene, {"case": case.name, "level": level.name})
-                rows.append(result_row(case.name, level.name, numerics, run, ref, note=why))
-                print_rank0(markdown_row(rows[-1]))
-                if scene is None:
-                    break                     # the knobs of a level that does not apply: no rows
+        rows += _case_rows(case, levels)
     total = wallclock.perf_counter() - started
     print_rank0("")
     print_rank0(f"bench fidelity: {total:.1f} s in all")
@@ -225,6 +227,32 @@ def fidelity(scale: float | None = None, cases=None, levels=LEVELS, write_readme
         write_readme_table(write_readme, README_MARKER, f"{table}\n\n`bench fidelity`: {total:.0f} s in all, "
                            f"{machine_lines()[0].split(', ')[0].removeprefix('machine: ')}.")
         print_rank0(f"bench fidelity: table written into {write_readme}")
+    return rows
+
+
+def _case_rows(case: Case, levels) -> list[list[str]]:
+    """The rows of ``case``: its reference, then each level's default run and knobs, each printed
+    as it comes; then the reference's own time-step error (Richardson, BDF2 second order)."""
+    ref = run_case_level(merged(case.scene, case.reference), {"case": case.name, "level": "reference"})
+    rows = [result_row(case.name, "elastic green", "reference: " + _describe(case.scene, case.reference),
+                       ref, ref, note="(reference)")]
+    print_rank0(markdown_row(rows[-1]))
+    richardson = None
+    for level in levels:
+        for label, changes, reference_mesh in case.variants(level.knobs):
+            scene, why = level_scene(merged(case.scene, changes), level)
+            run = None if scene is None else run_case_level(scene, {"case": case.name, "level": level.name})
+            label = label or _describe(case.scene, {}, "elements" in level.knobs)
+            rows.append(result_row(case.name, level.name, label, run, ref, note=why))
+            print_rank0(markdown_row(rows[-1]))
+            if scene is None:
+                break                         # a level that does not apply: no knob rows
+            if reference_mesh and not level.overrides and richardson is None:
+                richardson = float(np.max(alpha_error(run, ref))) / (REFERENCE_STEP_RATIO ** 2 - 1)
+    if richardson is not None:
+        rows.append([case.name, "elastic green", "reference's own time-step error (Richardson)", "-", "-",
+                     _g(richardson), "-", "-", "-"])
+        print_rank0(markdown_row(rows[-1]))
     return rows
 
 
