@@ -65,11 +65,16 @@ def force_panels(res) -> list[tuple]:
 
 
 def plot_panels(results, labels, panels, ncols: int, path: Path, title: str) -> Path:
-    """One panel a (title, y label, series of a result against its time); every result in each."""
+    """One panel a (title, y label, series of a result against its time), row by row, every result
+    in each; a None leaves its place empty."""
     nrows = -(-len(panels) // ncols)
     fig, axes = plt.subplots(nrows, ncols, sharex=True, squeeze=False, figsize=(5.5 * ncols, 2.6 * nrows + 1.0),
                              layout="constrained")
-    for ax, (name, ylabel, series) in zip(axes.flat, panels):
+    for ax, panel in zip(axes.flat, panels):
+        if panel is None:
+            ax.set_visible(False)
+            continue
+        name, ylabel, series = panel
         for res, label in zip(results, labels):
             ax.plot(res.time, series(res), label=label)
         ax.set_title(name, fontsize="medium")
@@ -107,7 +112,7 @@ def overlay(results, labels, figure: str, outdir: Path) -> list[Path]:
     libration, trajectory, with_cm = FIGURES[figure]
     outdir.mkdir(parents=True, exist_ok=True)
     vs = " vs ".join(labels)
-    panels = ([cm_panel()] if with_cm else []) + angle_panels(first)
+    panels = ([cm_panel(), None] if with_cm else []) + angle_panels(first)     # the CM on a row of its own
     written = [plot_panels(results, labels, panels, 2, outdir / f"{figure}_libration.png",
                            f"Libration, as paper {libration}: {vs}")]
     if first.n_climbers:

@@ -267,9 +267,11 @@ def test_overlay_case2_adds_the_cm_radius_change(tmp_path, plot_result, overlay,
     res = plot_result.load_result(path)
     figures = _figures_of(monkeypatch, overlay)
     overlay.overlay([res, res], ["a", "b"], "case2", tmp_path / "out")
-    first = figures["case2_libration.png"].axes[0]
-    assert first.get_title() == "CM orbit radius change"
-    np.testing.assert_allclose(first.get_lines()[0].get_ydata(), 10.0 * res.time)
+    axes = figures["case2_libration.png"].axes
+    assert axes[0].get_title() == "CM orbit radius change" and not axes[1].get_visible()
+    np.testing.assert_allclose(axes[0].get_lines()[0].get_ydata(), 10.0 * res.time)
+    assert [ax.get_title().split()[0] for ax in axes[2:]] == [r"$\alpha_1$", r"$\beta_1$", r"$\alpha_2$",
+                                                             r"$\beta_2$"]
 
 
 @pytest.mark.slow

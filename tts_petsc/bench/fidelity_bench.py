@@ -110,12 +110,12 @@ def default_cases(scale: float = 1.0) -> list[Case]:
     swing = {"name": "swing_uniform", "gravity": {"model": "uniform"}, "main": {"fixed": True},
              "sub": {"mass": 10.0}, "tether": {"length": 1000.0, "elements": 20},
              "initial": {"state": "equilibrium", "roll_deg": 30.0},
-             "time": {"end": 60.0 * scale, "dt": 0.02, "output": 0.5}}
+             "time": {"end": 30.0 * scale, "dt": 0.02, "output": 0.5}}
     case2 = load_scene(str(PAPER / "case2_up.toml")).to_dict()
     long = merged(case2, {"name": "tether_1e4", "initial": {"pitch_deg": 5.0}, "tether": {"elements": 10000},
                           "time": {"end": max(20.0 * scale, 2.0), "dt": 1.0, "output": 1.0}})
     long["climbers"] = []
-    cases = [Case(f"case1_{d}", f"paper Case 1 {d}: 100 km, 2 elements, dt = 1 s", _paper(f"case1_{d}", scale, 8.0),
+    cases = [Case(f"case1_{d}", f"paper Case 1 {d}: 100 km, 2 elements, dt = 1 s", _paper(f"case1_{d}", scale, 16.0),
                   _remeshed(10, 10000.0), {"dt": (("dt = 4 s", {"time": {"dt": 4.0}}),)}) for d in ("up", "down")]
     cases += [
         Case("case2_up", "paper Case 2: 10 km, 2 elements, dt = 1 s", _paper("case2_up", scale, 10.0),
