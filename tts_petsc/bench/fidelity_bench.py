@@ -11,6 +11,7 @@ scene for another reason, ``n/a`` with the loader's message.  The table is print
 (:func:`.tables.write_readme_table`)."""
 from __future__ import annotations
 
+import os
 import time as wallclock
 from dataclasses import dataclass
 from pathlib import Path
@@ -201,7 +202,7 @@ def fidelity(scale: float | None = None, cases=None, levels=LEVELS, write_readme
     scale = time_scale() if scale is None else scale
     if write_readme is not None:
         readme_table_parts(write_readme, README_MARKER)      # before the runs: the markers are there
-    started = wallclock.perf_counter()
+    started, load = wallclock.perf_counter(), os.getloadavg()[0]
     cases = default_cases(scale) if cases is None else cases
     print_rank0("tts-petsc bench fidelity")
     for line in machine_lines():
@@ -224,8 +225,9 @@ def fidelity(scale: float | None = None, cases=None, levels=LEVELS, write_readme
     print_rank0(f"bench fidelity: {total:.1f} s in all")
     if write_readme is not None:
         table = "\n".join(lines + [markdown_row(r) for r in rows])
-        write_readme_table(write_readme, README_MARKER, f"{table}\n\n`bench fidelity`: {total:.0f} s in all, "
-                           f"{machine_lines()[0].split(', ')[0].removeprefix('machine: ')}.")
+        write_readme_table(write_readme, README_MARKER, f"{table}\n\n`bench fidelity`: {total:.0f} s in all on "
+                           f"{machine_lines()[0].split(', ')[0].removeprefix('machine: ')}, load average "
+                           f"{load:.1f} at its start.")
         print_rank0(f"bench fidelity: table written into {write_readme}")
     return rows
 
