@@ -122,3 +122,5 @@ def test_write_readme_without_markers_names_them(tmp_path):
                                          r"<!-- bench fidelity --> \.\.\. <!-- /bench fidelity -->"):
         bench.fidelity(scale=1.0, cases=[], write_readme=readme)
     assert readme.read_text() == "no markers here\n"
+    with pytest.raises(SystemExit, match="bench case2 --write-readme: only bench fidelity"):
+        bench.main("case2", write_readme=True)

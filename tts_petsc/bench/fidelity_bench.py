@@ -162,9 +162,12 @@ def level_scene(data: dict, level: Level) -> tuple[dict | None, str]:
 
 
 def run_case_level(data: dict, label: dict) -> Run:
-    """One run of ``data`` (BDF2) with its tensions collected (:class:`TensionSeries`)."""
+    """One run of ``data`` (BDF2) with its tensions collected (:class:`TensionSeries`); its
+    ``wall`` is what a user waits for: the set-up (mesh, initial state, solver) and the steps, s."""
     tension = TensionSeries()
+    started = wallclock.perf_counter()
     run = run_scene(data, INTEGRATORS["bdf2"], label, hooks=(tension,))
+    run.wall = wallclock.perf_counter() - started
     if not run.error and tension.values:
         run.tension = np.stack(tension.values)
     return run
@@ -175,7 +178,8 @@ COLUMNS = ("scene", "level", "numerics", "wall s", "steps", "max abs d alpha deg
 
 
 def markdown_row(cells) -> str:
-    return "| " + " | ".join(cells) + " |"
+    """``cells`` as a markdown table row (a ``|`` or a line break inside a cell escaped)."""
+    return "| " + " | ".join(str(c).replace("|", "\\|").replace("\n", " ") for c in cells) + " |"
 
 
 def _g(value: float, spec: str = ".2e") -> str:
@@ -187,7 +191,7 @@ def result_row(case: str, level: str, numerics: str, run: Run | None, ref: Run, 
     if run is None:
         return [case, level, numerics, note, "-", "-", "-", "-", "-"]
     if run.error:
-        return [case, level, numerics, _g(run.wall, ".2f"), f"{run.steps}", f"failed: {run.error}", "-", "-", "-"]
+        return [case, level, numerics, "-", f"{run.steps}", f"failed: {run.error}", "-", "-", "-"]
     if note:
         return [case, level, numerics, _g(run.wall, ".2f"), f"{run.steps}", note, "-", "-", "-"]
     d_tension = tension_error(run, ref)
@@ -208,7 +212,7 @@ def fidelity(scale: float | None = None, cases=None, levels=LEVELS, write_readme
     for line in machine_lines():
         print_rank0(line)
     print_rank0("reference of each scene: elastic, Green strain, the finer mesh and a 4x smaller step "
-                "(below); errors: max over common output times of |alpha - alpha_ref| over the lines (deg), "
+                "(below); wall: set-up and steps, no files written; errors: max over common output times of |alpha - alpha_ref| over the lines (deg), "
                 "of |X - X_ref| over the satellites and climbers (orbital frame, m), of |T - T_ref| next to "
                 "each climber or, without climbers, at the main satellite (N); all BDF2")
     for case in cases:
