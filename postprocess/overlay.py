@@ -111,16 +111,15 @@ def overlay(results, labels, figure: str, outdir: Path) -> list[Path]:
     check_same_lines(first, results[1:], option="result")
     libration, trajectory, with_cm = FIGURES[figure]
     outdir.mkdir(parents=True, exist_ok=True)
-    vs = " vs ".join(labels)
     panels = ([cm_panel(), None] if with_cm else []) + angle_panels(first)     # the CM on a row of its own
     written = [plot_panels(results, labels, panels, 2, outdir / f"{figure}_libration.png",
-                           f"Libration, as paper {libration}: {vs}")]
+                           f"Libration angles (as paper {libration})")]
     if first.n_climbers:
         written += [
             plot_trajectories(results, labels, outdir / f"{figure}_climber_trajectory.png",
-                              f"Climber w.r.t. the CM, orbital frame (paper {trajectory}): {vs}"),
+                              f"Climber w.r.t. the CM, orbital frame (paper {trajectory})"),
             plot_panels(results, labels, force_panels(first), 3, outdir / f"{figure}_climber_forces.png",
-                        f"Tension next to the climbers and drive force: {vs}"),
+                        "Tension next to the climbers and drive force"),
         ]
     return written
 
