@@ -100,14 +100,15 @@ def test_fidelity_prints_one_markdown_row_per_level_and_knob(capsys, tmp_path):
                                            ("made up", "2 elements, dt = 1 s"),
                                            ("elastic green", "reference's own time-step error (Richardson)")]
     assert all(len(r) == len(fb.COLUMNS) for r in rows)
-    assert rows[0][5] == "(reference)" and rows[4][3] == "n/a (not available)"
+    steps, errors = fb.COLUMNS.index("steps"), slice(fb.COLUMNS.index("steps") + 1, len(fb.COLUMNS))
+    assert rows[0][errors.start] == "(reference)" and rows[4][3] == "n/a (not available)"
     ref, default, coarse, again, _, richardson = rows
-    assert [float(v) for v in again[5:9]] == [0.0] * 4         # the reference's self-error: runs paired
-    assert int(again[4]) == 80
-    assert (int(ref[4]), int(default[4]), int(coarse[4])) == (80, 20, 8)
-    error, coarse_error = float(default[5]), float(coarse[5])
-    assert 0 < error < coarse_error and all(float(v) > 0 for v in coarse[5:9])
-    assert float(richardson[5]) == pytest.approx(error / 15, rel=0.01)
+    assert [float(v) for v in again[errors]] == [0.0] * 4      # the reference's self-error: runs paired
+    assert [int(r[steps]) for r in (ref, default, coarse, again)] == [80, 20, 8, 80]
+    error, coarse_error = float(default[errors.start]), float(coarse[errors.start])
+    assert 0 < error < coarse_error and all(float(v) > 0 for v in coarse[errors])
+    assert float(richardson[errors.start]) == pytest.approx(error / 15, rel=0.01)
+    assert float(default[3]) > 0 and float(default[4]) > 0        # wall and CPU seconds
     assert "| scene | level | numerics | wall s |" in out and fb.markdown_row(rows[4]) in out
     text = readme.read_text()
     assert text.startswith("before\n<!-- bench fidelity -->\n| scene | level |")

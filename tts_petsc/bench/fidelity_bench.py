@@ -163,17 +163,19 @@ def level_scene(data: dict, level: Level) -> tuple[dict | None, str]:
 
 def run_case_level(data: dict, label: dict) -> Run:
     """One run of ``data`` (BDF2) with its tensions collected (:class:`TensionSeries`); its
-    ``wall`` is what a user waits for: the set-up (mesh, initial state, solver) and the steps, s."""
+    ``wall`` is what a user waits for: the set-up (mesh, initial state, solver) and the steps, s;
+    ``timers["cpu"]`` the process's CPU time for it (what the run costs on a shared machine)."""
     tension = TensionSeries()
-    started = wallclock.perf_counter()
+    started, cpu = wallclock.perf_counter(), wallclock.process_time()
     run = run_scene(data, INTEGRATORS["bdf2"], label, hooks=(tension,))
     run.wall = wallclock.perf_counter() - started
+    run.timers["cpu"] = [1, wallclock.process_time() - cpu]
     if not run.error and tension.values:
         run.tension = np.stack(tension.values)
     return run
 
 
-COLUMNS = ("scene", "level", "numerics", "wall s", "steps", "max abs d alpha deg", "max abs dX m",
+COLUMNS = ("scene", "level", "numerics", "wall s", "cpu s", "steps", "max abs d alpha deg", "max abs dX m",
            "max abs dT N", "dT / max T")
 
 
@@ -189,15 +191,16 @@ def _g(value: float, spec: str = ".2e") -> str:
 def result_row(case: str, level: str, numerics: str, run: Run | None, ref: Run, note: str = "") -> list[str]:
     """The cells of one row: cost, and the errors against ``ref`` (or ``note``)."""
     if run is None:
-        return [case, level, numerics, note, "-", "-", "-", "-", "-"]
+        return [case, level, numerics, note, "-", "-", "-", "-", "-", "-"]
     if run.error:
-        return [case, level, numerics, "-", f"{run.steps}", f"failed: {run.error}", "-", "-", "-"]
+        return [case, level, numerics, "-", "-", f"{run.steps}", f"failed: {run.error}", "-", "-", "-"]
+    cost = [_g(run.wall, ".2f"), _g(run.timers["cpu"][1], ".2f"), f"{run.steps}"]
     if note:
-        return [case, level, numerics, _g(run.wall, ".2f"), f"{run.steps}", note, "-", "-", "-"]
+        return [case, level, numerics, *cost, note, "-", "-", "-"]
     d_tension = tension_error(run, ref)
     t_max = float(np.abs(ref.tension).max()) if ref.tension.size else float("nan")
-    return [case, level, numerics, _g(run.wall, ".2f"), f"{run.steps}", _g(float(np.max(alpha_error(run, ref)))),
-            _g(position_error(run, ref)), _g(d_tension), _g(d_tension / t_max)]
+    return [case, level, numerics, *cost, _g(float(np.max(alpha_error(run, ref)))), _g(position_error(run, ref)),
+            _g(d_tension), _g(d_tension / t_max)]
 
 
 def fidelity(scale: float | None = None, cases=None, levels=LEVELS, write_readme: Path | None = None) -> list:
@@ -206,7 +209,7 @@ def fidelity(scale: float | None = None, cases=None, levels=LEVELS, write_readme
     scale = time_scale() if scale is None else scale
     if write_readme is not None:
         readme_table_parts(write_readme, README_MARKER)      # before the runs: the markers are there
-    started, load = wallclock.perf_counter(), os.getloadavg()[0]
+    started, cpu, load = wallclock.perf_counter(), wallclock.process_time(), os.getloadavg()[0]
     cases = default_cases(scale) if cases is None else cases
     print_rank0("tts-petsc bench fidelity")
     for line in machine_lines():
@@ -224,12 +227,12 @@ def fidelity(scale: float | None = None, cases=None, levels=LEVELS, write_readme
     rows = []
     for case in cases:
         rows += _case_rows(case, levels)
-    total = wallclock.perf_counter() - started
+    total, cpu = wallclock.perf_counter() - started, wallclock.process_time() - cpu
     print_rank0("")
-    print_rank0(f"bench fidelity: {total:.1f} s in all")
+    print_rank0(f"bench fidelity: {total:.1f} s in all ({cpu:.1f} s CPU; load average {load:.1f} at the start)")
     if write_readme is not None:
         table = "\n".join(lines + [markdown_row(r) for r in rows])
-        write_readme_table(write_readme, README_MARKER, f"{table}\n\n`bench fidelity`: {total:.0f} s in all on "
+        write_readme_table(write_readme, README_MARKER, f"{table}\n\n`bench fidelity`: {total:.0f} s in all ({cpu:.0f} s CPU) on "
                            f"{machine_lines()[0].split(', ')[0].removeprefix('machine: ')}, load average "
                            f"{load:.1f} at its start.")
         print_rank0(f"bench fidelity: table written into {write_readme}")
@@ -256,7 +259,7 @@ def _case_rows(case: Case, levels) -> list[list[str]]:
             if reference_mesh and not level.overrides and richardson is None:
                 richardson = float(np.max(alpha_error(run, ref))) / (REFERENCE_STEP_RATIO ** 2 - 1)
     if richardson is not None:
-        rows.append([case.name, "elastic green", "reference's own time-step error (Richardson)", "-", "-",
+        rows.append([case.name, "elastic green", "reference's own time-step error (Richardson)", "-", "-", "-",
                      _g(richardson), "-", "-", "-"])
         print_rank0(markdown_row(rows[-1]))
     return rows
