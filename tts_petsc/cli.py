@@ -84,8 +84,10 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("overrides", nargs="*", metavar="section.key=value",
                        help="scene overrides for every member (as [set] in the sweep file)")
     bench = commands.add_parser("bench", help="benchmarks (see README 'Benchmarks')")
-    bench.add_argument("which", choices=["case2", "tradeoff", "sweep", "scaling", "fidelity"], help="which benchmark")
-    bench.add_argument("--write-readme", action="store_true", help="bench fidelity: write its table into README.md")
+    bench.add_argument("which", choices=["case2", "tradeoff", "sweep", "scaling", "fidelity"],
+                       help="which benchmark")
+    bench.add_argument("--write-readme", action="store_true",
+                       help="bench fidelity: write its table between README.md's <!-- bench fidelity --> markers")
     return parser
 
 
@@ -268,7 +270,7 @@ def _main(world, argv):
     if args.command == "bench":
         agree(world, lambda: _init_petsc(petsc_args))
         from . import bench
-        agree(world, lambda: bench.main(args.which, args.write_readme))     # an OptionsError ends it with exit 2
+        agree(world, lambda: bench.main(args.which, args.write_readme))   # an OptionsError ends it with exit 2
         return
     restart = args.restart is not None
     if restart:

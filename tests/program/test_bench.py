@@ -6,6 +6,8 @@ import pytest
 from petsc4py import PETSc
 
 from tts_petsc import bench
+from tts_petsc.cli_agree import Refusal
+from commands import one_error_line, run_program
 
 
 def test_case2_prints_cost_breakdown_and_accuracy(capsys):
@@ -119,9 +121,11 @@ def test_fidelity_prints_one_markdown_row_per_level_and_knob(capsys, tmp_path):
 def test_write_readme_without_markers_names_them(tmp_path):
     readme = tmp_path / "README.md"
     readme.write_text("no markers here\n")
-    with pytest.raises(SystemExit, match=r"tts-petsc: error: --write-readme: .*README.md has no lines "
+    with pytest.raises(Refusal, match=r"--write-readme: .*README.md has no lines "
                                          r"<!-- bench fidelity --> \.\.\. <!-- /bench fidelity -->"):
         bench.fidelity(scale=1.0, cases=[], write_readme=readme)
     assert readme.read_text() == "no markers here\n"
-    with pytest.raises(SystemExit, match="bench case2 --write-readme: only bench fidelity"):
+    with pytest.raises(Refusal, match="bench case2 --write-readme: only bench fidelity"):
         bench.main("case2", write_readme=True)
+    line = one_error_line(run_program("case2", "--write-readme", command="bench"))
+    assert "--write-readme: only bench fidelity writes its table" in line

@@ -41,8 +41,9 @@ from __future__ import annotations
 
 import sys
 
+from ..cli_agree import Refusal
 from .case2_bench import CASE2_NEAR_MAIN, CASE2_TOLERANCE, LOG_EVENTS, case2
-from .fidelity_bench import LEVELS, Case, Level, fidelity
+from .fidelity_bench import LEVELS, README, Case, Level, fidelity
 from .runs import (CASE2_SCENE, INTEGRATORS, SCALE_ENV, Run, alpha_error, position_error, run_scene,
                    time_scale)
 from .scaling_bench import (SCALING_ELEMENTS, SCALING_EVENTS, SCALING_RANKS, run_scaling_point, scaling,
@@ -51,7 +52,8 @@ from .sweep_bench import SWEEP_DT, SWEEP_ENDS, sweep
 from .tables import ADAPT_COLUMNS, COLUMNS, adapt_header, adapt_row, machine_lines, table_header, table_row
 from .tradeoff_bench import ADAPT_DT_MAX, TRADEOFF_TOLERANCES, tradeoff
 
-__all__ = ["case2", "tradeoff", "sweep", "scaling", "fidelity", "main", "LEVELS", "Level", "Case", "Run", "run_scene", "alpha_error",
+__all__ = ["case2", "tradeoff", "sweep", "scaling", "fidelity", "main", "LEVELS", "Level", "Case", "README",
+           "Run", "run_scene", "alpha_error",
            "position_error", "time_scale", "machine_lines", "table_header", "table_row", "adapt_header",
            "adapt_row", "scaling_point", "run_scaling_point", "scaling_steps", "SCALE_ENV", "CASE2_SCENE",
            "INTEGRATORS", "COLUMNS", "ADAPT_COLUMNS", "LOG_EVENTS", "CASE2_NEAR_MAIN", "CASE2_TOLERANCE",
@@ -62,10 +64,9 @@ __all__ = ["case2", "tradeoff", "sweep", "scaling", "fidelity", "main", "LEVELS"
 def main(which: str, write_readme: bool = False) -> None:
     """Entry point of ``tts-petsc bench WHICH [--write-readme]`` (PETSc already initialised)."""
     if write_readme and which != "fidelity":
-        raise SystemExit(f"tts-petsc: error: bench {which} --write-readme: only bench fidelity writes "
-                         f"its table into README; run it without --write-readme")
+        raise Refusal(f"bench {which} --write-readme: only bench fidelity writes its table into README; "
+                      f"run it without --write-readme")
     if which == "fidelity":
-        from .fidelity_bench import README
         fidelity(write_readme=README if write_readme else None)
     elif which == "case2":
         case2()

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from petsc4py import PETSc
 
+from ..cli_agree import Refusal
 from .runs import Run, alpha_error, position_error
 
 COLUMNS = ("study", "integrator", "dt s", "elements", "wall s", "steps", "max|d alpha| deg",
@@ -23,17 +24,18 @@ _ADAPT_WIDTHS = (10, 10, 6, 8, 8, 7, 8, 10, 16, 11)
 
 def readme_table_parts(readme: Path, marker: str) -> tuple[str, str]:
     """The text of ``readme`` up to the line ``<!-- MARKER -->`` (included) and from the line
-    ``<!-- /MARKER -->`` on: where a benchmark's table goes.  Without both, an error naming them."""
+    ``<!-- /MARKER -->`` on: where a benchmark's table goes.  Without both, a
+    :class:`~tts_petsc.cli_agree.Refusal` naming them (exit 2)."""
     start, end = f"<!-- {marker} -->\n", f"<!-- /{marker} -->"
     try:
         content = Path(readme).read_text()
     except OSError as error:
-        raise SystemExit(f"tts-petsc: error: --write-readme: cannot read {readme}: {error.strerror}") from None
+        raise Refusal(f"--write-readme: cannot read {readme}: {error.strerror}") from None
     head, found, rest = content.partition(start)
     _, found_end, tail = rest.partition(end)
     if not (found and found_end):
-        raise SystemExit(f"tts-petsc: error: --write-readme: {readme} has no lines {start.strip()} ... {end}; "
-                         f"add them where the table goes")
+        raise Refusal(f"--write-readme: {readme} has no lines {start.strip()} ... {end}; "
+                      f"add them where the table goes")
     return head + start, end + tail
 
 
