@@ -51,15 +51,16 @@ def _uniform(params, base, X0, X1, X2, hessian):
 @jit
 def _j2(params, base, X0, X1, X2, hessian):
     """phi = -mu / r + phi0 + c (3 z^2 / r^5 - 1 / r^3), c = mu J2 R_E^2 / 2, z = k . X (params:
-    mu, phi0, J2 R_E^2, k).  With a = 6 c z / r^5 and b = c (3 / r^5 - 15 z^2 / r^7) the J2 part's
-    gradient is a k + b X and its Hessian
+    mu, phi0, J2 R_E^2, the pole k).  With a = 6 c z / r^5 and b = c (3 / r^5 - 15 z^2 / r^7) the
+    J2 part's gradient is a k + b X and its Hessian
     b I + 6 c / r^5 k k^T - 30 c z / r^7 (k X^T + X k^T) + c (105 z^2 / r^9 - 15 / r^7) X X^T."""
     gmu = params[base + 1]
     c = 0.5 * gmu * params[base + 3]
-    k0, k1_, k2_ = params[base + 4], params[base + 5], params[base + 6]
+    k = (params[base + 4], params[base + 5], params[base + 6])
+    X = (X0, X1, X2)
     r2 = X0 * X0 + X1 * X1 + X2 * X2
     r = np.sqrt(r2)
-    z = k0 * X0 + k1_ * X1 + k2_ * X2
+    z = k[0] * X0 + k[1] * X1 + k[2] * X2
     ir2 = 1.0 / r2
     ir3 = 1.0 / (r2 * r)
     ir5 = ir3 * ir2
@@ -67,24 +68,22 @@ def _j2(params, base, X0, X1, X2, hessian):
     zz = z * z
     phi = -gmu / r + params[base + 2] + c * (3.0 * zz * ir5 - ir3)
     a = 6.0 * c * z * ir5
-    b = c * (3.0 * ir5 - 15.0 * zz * ir7)
-    kc = gmu * ir3 + b                               # central mu / r^3 plus J2's b
-    G0, G1, G2 = kc * X0 + a * k0, kc * X1 + a * k1_, kc * X2 + a * k2_
+    K = gmu * ir3 + c * (3.0 * ir5 - 15.0 * zz * ir7)       # central mu / r^3 plus J2's b
+    G0, G1, G2 = K * X0 + a * k[0], K * X1 + a * k[1], K * X2 + a * k[2]
     if not hessian:
         return phi, G0, G1, G2, 0.0, _ZERO6
-    # S = 3 mu / r^5 X X^T - (the J2 Hessian's non-isotropic part)
+    # S = 3 mu / r^5 X X^T minus the J2 Hessian's part beyond b I, in sxx X X^T + skk k k^T +
+    # skx (k X^T + X k^T)
     sxx = 3.0 * gmu * ir5 - c * (105.0 * zz * ir7 * ir2 - 15.0 * ir7)
     skk = -6.0 * c * ir5
     skx = 30.0 * c * z * ir7
-    X = (X0, X1, X2)
-    k = (k0, k1_, k2_)
     S = (sxx * X[0] * X[0] + skk * k[0] * k[0] + skx * 2.0 * k[0] * X[0],
          sxx * X[0] * X[1] + skk * k[0] * k[1] + skx * (k[0] * X[1] + X[0] * k[1]),
          sxx * X[0] * X[2] + skk * k[0] * k[2] + skx * (k[0] * X[2] + X[0] * k[2]),
          sxx * X[1] * X[1] + skk * k[1] * k[1] + skx * 2.0 * k[1] * X[1],
          sxx * X[1] * X[2] + skk * k[1] * k[2] + skx * (k[1] * X[2] + X[1] * k[2]),
          sxx * X[2] * X[2] + skk * k[2] * k[2] + skx * 2.0 * k[2] * X[2])
-    return phi, G0, G1, G2, kc, S
+    return phi, G0, G1, G2, K, S
 
 
 @jit
