@@ -1,6 +1,7 @@
 """What every ``tts-petsc bench`` study prints: lines on rank 0, the machine and software lines,
 and the rows of the tables of fixed-step and error-controlled runs (README "Benchmarks" shows
-them)."""
+them); and a table written into README between its ``<!-- NAME -->`` markers
+(:func:`write_readme_table`), so that a benchmark's table is written by its command."""
 from __future__ import annotations
 
 import os
