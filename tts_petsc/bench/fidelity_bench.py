@@ -43,7 +43,7 @@ LEVELS = (
     Level("elastic green", {}),
     Level("elastic engineering", {"tether": {"strain": "engineering"}}, ("dt",)),
     Level("rigid massive", {"tether": {"model": "rigid"}}, ("dt",)),
-    Level("rigid massless", {"tether": {"model": "rigid", "mass": "massless"}}, ("dt",)),
+    Level("rigid massless", {"tether": {"model": "rigid_massless"}}, ("dt",)),
 )
 
 
