@@ -14,9 +14,10 @@ from ..physics.kernels.jit import jit
 
 
 @jit
-def _hess(params, X0, X1, X2, H):
-    """Gradient (3-tuple) of phi at X; its Hessian into H (3, 3)."""
-    _, g0, g1, g2, K, S = gravity_at(params, 0, X0, X1, X2, True)
+def _hess(params, base, X0, X1, X2, H):
+    """Gradient (3-tuple) of phi at X; its Hessian into H (3, 3) (the model's parameters at
+    params[base:])."""
+    _, g0, g1, g2, K, S = gravity_at(params, base, X0, X1, X2, True)
     H[0, 0], H[0, 1], H[0, 2] = K - S[0], -S[1], -S[2]
     H[1, 0], H[1, 1], H[1, 2] = -S[1], K - S[3], -S[4]
     H[2, 0], H[2, 1], H[2, 2] = -S[2], -S[4], K - S[5]
@@ -39,37 +40,61 @@ def _add_wmat(J, r, c, s, omega, wcoef, scal, wwcoef):
     J[r + 1, c] += s * wcoef * omega
 
 
+#: Columns of the per-body table S of :func:`rigid_rows`: the reference position from the Earth's
+#: centre (rotating axes), the piece to the next body's reference difference, mass, prescribed
+#: flag, prescribed x_p and u_p, climber flag.
+S_BASE, S_DREF, S_MASS, S_FIXED, S_XP, S_UP, S_CLIMBER = 0, 3, 6, 7, 8, 11, 14
+S_COLUMNS = 15
+#: Places of the constants c of :func:`rigid_rows`: omega (rad/s), mu (kg/m), shift (1/s), the
+#: number nq of Gauss points, then xi (nq), w (nq) and the gravity model's packed parameters.
+C_OMEGA, C_MU, C_SHIFT, C_NQ, C_XI = 0, 1, 2, 3, 4
+
+
 @jit
-def rigid_rows(base, dref, mass, fixed, xp, up, omega, mu, params, xi, w,
-               x, u, ud, T, p, pd, pdd, shift, F, J, Q, jacobian):
+def rigid_rows(S, c, U, Ud, paths, F, J, Q, M, jacobian):
     """Residual F (size,) and, with ``jacobian``, dF/dU + shift dF/d(dU/dt) into J (size, size)
-    (both overwritten) of the rigid DAE at the state (x, u, T), rates ud (du/dt) and the paths
-    (p, pd, pdd) of every node; the pieces' own inertia and gravity forces on their ends
-    (Q_a, Q_b) into Q (P, 2, 3).  The x rows' dx/dt is not an argument: F's x rows hold -u there
-    and the caller adds dx/dt."""
-    N = x.shape[0]
+    and the mass matrix dF_u/d(du/dt) into M (3N, 3N) (all overwritten) of the rigid DAE at the
+    state U (x, u per body, then T per piece) and rates Ud, the bodies' table S and constants c
+    (the ``S_*``, ``C_*`` places above) and their paths (3, N): p, dp/dt, d^2p/dt^2; the pieces'
+    own inertia and gravity forces on their ends (Q_a, Q_b) into Q (P, 2, 3)."""
+    N = S.shape[0]
     P = N - 1
     n6 = 6 * N
+    omega, mu, shift = c[C_OMEGA], c[C_MU], c[C_SHIFT]
+    nq = int(c[C_NQ])
+    xi = c[C_XI:C_XI + nq]
+    w = c[C_XI + nq:C_XI + 2 * nq]
+    gbase = C_XI + 2 * nq
+    x = U[:n6].reshape(N, 6)[:, 0:3]
+    u = U[:n6].reshape(N, 6)[:, 3:6]
+    T = U[n6:]
+    xd = Ud[:n6].reshape(N, 6)[:, 0:3]
+    ud = Ud[:n6].reshape(N, 6)[:, 3:6]
+    p, pd, pdd = paths[0], paths[1], paths[2]
+    base = S[:, S_BASE:S_BASE + 3]
+    dref = S[:, S_DREF:S_DREF + 3]
     F[:] = 0.0
     Q[:, :, :] = 0.0
     if jacobian:
         J[:, :] = 0.0
+        M[:, :] = 0.0
     H = np.zeros((3, 3))
     om2 = omega * omega
     # point masses and x rows
     for k in range(N):
         r = 6 * k
         R0, R1, R2 = base[k, 0] + x[k, 0], base[k, 1] + x[k, 1], base[k, 2] + x[k, 2]
-        g0, g1, g2 = _hess(params, R0, R1, R2, H)
+        g0, g1, g2 = _hess(c, gbase, R0, R1, R2, H)
         c0, c1, c2 = _wx(omega, u[k, 0], u[k, 1], u[k, 2])
-        m = mass[k]
+        m = S[k, S_MASS]
         F[r + 3] = m * (ud[k, 0] + 2 * c0 - om2 * R0 + g0)
         F[r + 4] = m * (ud[k, 1] + 2 * c1 - om2 * R1 + g1)
         F[r + 5] = m * (ud[k, 2] + 2 * c2 + g2)
         for i in range(3):
-            F[r + i] = -u[k, i]
+            F[r + i] = xd[k, i] - u[k, i]
         if jacobian:
             for i in range(3):
+                M[3 * k + i, 3 * k + i] = m
                 J[r + i, r + i] = shift
                 J[r + i, r + 3 + i] = -1.0
                 for j in range(3):
@@ -86,9 +111,9 @@ def rigid_rows(base, dref, mass, fixed, xp, up, omega, mu, params, xi, w,
         e = (D0 / dist, D1 / dist, D2 / dist)
         l = p[i + 1] - p[i]
         F[rt] = dist - l
-        for c in range(3):
-            F[ra + 3 + c] -= T[i] * e[c]
-            F[rb + 3 + c] += T[i] * e[c]
+        for j3 in range(3):
+            F[ra + 3 + j3] -= T[i] * e[j3]
+            F[rb + 3 + j3] += T[i] * e[j3]
         if jacobian:
             for a in range(3):
                 J[rt, ra + a] = -e[a]
@@ -116,9 +141,9 @@ def rigid_rows(base, dref, mass, fixed, xp, up, omega, mu, params, xi, w,
         w0 = _wx(omega, v0[0], v0[1], v0[2])
         w1 = _wx(omega, v1[0], v1[1], v1[2])
         Ra = (base[i, 0] + x[i, 0], base[i, 1] + x[i, 1], base[i, 2] + x[i, 2])
-        for c in range(3):
-            A0[c] = ud[i, c] + 2 * k0 * du[c] + d0 * D[c] + 2 * w0[c]
-            A1[c] = ud[i + 1, c] - ud[i, c] + 2 * k1 * du[c] + d1 * D[c] + 2 * w1[c]
+        for j3 in range(3):
+            A0[j3] = ud[i, j3] + 2 * k0 * du[j3] + d0 * D[j3] + 2 * w0[j3]
+            A1[j3] = ud[i + 1, j3] - ud[i, j3] + 2 * k1 * du[j3] + d1 * D[j3] + 2 * w1[j3]
         A0[0] -= om2 * Ra[0]
         A0[1] -= om2 * Ra[1]
         A1[0] -= om2 * D0
@@ -131,7 +156,7 @@ def rigid_rows(base, dref, mass, fixed, xp, up, omega, mu, params, xi, w,
         Hbb = np.zeros((3, 3))
         for q in range(xi.shape[0]):
             s = xi[q]
-            g0, g1, g2 = _hess(params, Ra[0] + s * D0, Ra[1] + s * D1, Ra[2] + s * D2, H)
+            g0, g1, g2 = _hess(c, gbase, Ra[0] + s * D0, Ra[1] + s * D1, Ra[2] + s * D2, H)
             wa, wb = w[q] * (1 - s), w[q] * s
             Ga[0] += wa * g0
             Ga[1] += wa * g1
@@ -145,11 +170,11 @@ def rigid_rows(base, dref, mass, fixed, xp, up, omega, mu, params, xi, w,
                         Haa[a, b] += wa * (1 - s) * H[a, b]
                         Hab[a, b] += wa * s * H[a, b]
                         Hbb[a, b] += wb * s * H[a, b]
-        for c in range(3):
-            Q[i, 0, c] = ml * (A0[c] / 2 + A1[c] / 6 + Ga[c])
-            Q[i, 1, c] = ml * (A0[c] / 2 + A1[c] / 3 + Gb[c])
-            F[ra + 3 + c] += Q[i, 0, c]
-            F[rb + 3 + c] += Q[i, 1, c]
+        for j3 in range(3):
+            Q[i, 0, j3] = ml * (A0[j3] / 2 + A1[j3] / 6 + Ga[j3])
+            Q[i, 1, j3] = ml * (A0[j3] / 2 + A1[j3] / 3 + Gb[j3])
+            F[ra + 3 + j3] += Q[i, 0, j3]
+            F[rb + 3 + j3] += Q[i, 1, j3]
         if not jacobian:
             continue
         for a in range(3):
@@ -158,6 +183,11 @@ def rigid_rows(base, dref, mass, fixed, xp, up, omega, mu, params, xi, w,
                 J[ra + 3 + a, rb + b] += ml * Hab[a, b]
                 J[rb + 3 + a, ra + b] += ml * Hab[a, b]
                 J[rb + 3 + a, rb + b] += ml * Hbb[a, b]
+        for a in range(3):
+            M[3 * i + a, 3 * i + a] += ml / 3
+            M[3 * i + a, 3 * i + 3 + a] += ml / 6
+            M[3 * i + 3 + a, 3 * i + a] += ml / 6
+            M[3 * i + 3 + a, 3 * i + 3 + a] += ml / 3
         # velocity columns: dA0/du_a = -2 k0 I + 2 Wx, dA0/du_b = 2 k0 I,
         # dA1/du_a = -2 k1 I - 2 Wx, dA1/du_b = 2 k1 I + 2 Wx; du/dt columns the consistent mass
         _add_wmat(J, ra + 3, ra + 3, ml, omega, 1.0 - 1.0 / 3.0, -k0 - k1 / 3 + shift / 3, 0.0)
@@ -176,23 +206,127 @@ def rigid_rows(base, dref, mass, fixed, xp, up, omega, mu, params, xi, w,
             la, lb = p[k] - p[k - 1], p[k + 1] - p[k]
             s = mu * pd[k] * pd[k]
             r = 6 * k + 3
-            for c in range(3):
-                Da = dref[k - 1, c] + x[k, c] - x[k - 1, c]
-                Db = dref[k, c] + x[k + 1, c] - x[k, c]
-                F[r + c] -= s * (Da / la - Db / lb)
+            for a in range(3):
+                Da = dref[k - 1, a] + x[k, a] - x[k - 1, a]
+                Db = dref[k, a] + x[k + 1, a] - x[k, a]
+                F[r + a] -= s * (Da / la - Db / lb)
                 if jacobian:
-                    J[r + c, 6 * (k - 1) + c] += s / la
-                    J[r + c, 6 * k + c] -= s * (1 / la + 1 / lb)
-                    J[r + c, 6 * (k + 1) + c] += s / lb
+                    J[r + a, 6 * (k - 1) + a] += s / la
+                    J[r + a, 6 * k + a] -= s * (1 / la + 1 / lb)
+                    J[r + a, 6 * (k + 1) + a] += s / lb
     # prescribed bodies
     for k in range(N):
-        if not fixed[k]:
+        if S[k, S_FIXED] == 0.0:
             continue
         r = 6 * k
-        for c in range(3):
-            F[r + c] = x[k, c] - xp[k, c]
-            F[r + 3 + c] = u[k, c] - up[k, c]
+        for a in range(3):
+            F[r + a] = x[k, a] - S[k, S_XP + a]
+            F[r + 3 + a] = u[k, a] - S[k, S_UP + a]
         if jacobian:
             J[r:r + 6, :] = 0.0
-            for c in range(6):
-                J[r + c, r + c] = 1.0
+            for a in range(6):
+                J[r + a, r + a] = 1.0
+
+
+@jit
+def _solve(A, b):
+    """x with A x = b by Gaussian elimination with partial pivoting (A, b overwritten)."""
+    n = b.shape[0]
+    for k in range(n):
+        piv = k
+        for r in range(k + 1, n):
+            if abs(A[r, k]) > abs(A[piv, k]):
+                piv = r
+        if piv != k:
+            for j in range(n):
+                A[k, j], A[piv, j] = A[piv, j], A[k, j]
+            b[k], b[piv] = b[piv], b[k]
+        for r in range(k + 1, n):
+            f = A[r, k] / A[k, k]
+            if f != 0.0:
+                for j in range(k, n):
+                    A[r, j] -= f * A[k, j]
+                b[r] -= f * b[k]
+    x = np.zeros(n)
+    for k in range(n - 1, -1, -1):
+        acc = b[k]
+        for j in range(k + 1, n):
+            acc -= A[k, j] * x[j]
+        x[k] = acc / A[k, k]
+    return x
+
+
+@jit
+def rigid_consistent(S, c, U, paths, F, J, Q, M, out_ud, out_T, out_lam):
+    """Accelerations du/dt (N, 3), tensions T (P,) and drive forces lambda (N,) consistent with
+    the positions and velocities of U at the paths: the u rows with the constraints at
+    acceleration level, e . (a_b - a_a) + (|dD/dt|^2 - (e . dD/dt)^2) / |D| = l'' (one linear
+    solve; prescribed bodies du/dt = 0), and lambda_k = T_k - T_{k-1} - e_{k-1} . Q_b(k-1)
+    - e_k . Q_a(k) at the climbers (:mod:`tts_petsc.rigid.problem`)."""
+    N = S.shape[0]
+    P = N - 1
+    n6 = 6 * N
+    Uz = U.copy()
+    Uz[n6:] = 0.0
+    Udz = np.zeros(U.shape[0])
+    for k in range(N):
+        for a in range(3):
+            Udz[6 * k + a] = U[6 * k + 3 + a]
+    shift = c[C_SHIFT]
+    c[C_SHIFT] = 0.0
+    rigid_rows(S, c, Uz, Udz, paths, F, J, Q, M, True)
+    c[C_SHIFT] = shift
+    n = 3 * N + P
+    A = np.zeros((n, n))
+    b = np.zeros(n)
+    A[:3 * N, :3 * N] = M
+    for k in range(N):
+        for a in range(3):
+            b[3 * k + a] = -F[6 * k + 3 + a]
+            for i in range(P):
+                A[3 * k + a, 3 * N + i] = J[6 * k + 3 + a, n6 + i]
+    pdd = paths[2]
+    E = np.zeros((P, 3))
+    for i in range(P):
+        D = np.zeros(3)
+        Dd = np.zeros(3)
+        for a in range(3):
+            D[a] = S[i, S_DREF + a] + U[6 * (i + 1) + a] - U[6 * i + a]
+            Dd[a] = U[6 * (i + 1) + 3 + a] - U[6 * i + 3 + a]
+        dist = np.sqrt(D[0] * D[0] + D[1] * D[1] + D[2] * D[2])
+        ed = 0.0
+        dd = 0.0
+        for a in range(3):
+            E[i, a] = D[a] / dist
+            ed += E[i, a] * Dd[a]
+            dd += Dd[a] * Dd[a]
+            A[3 * N + i, 3 * i + a] = -E[i, a]
+            A[3 * N + i, 3 * (i + 1) + a] = E[i, a]
+        b[3 * N + i] = (pdd[i + 1] - pdd[i]) - (dd - ed * ed) / dist
+    for k in range(N):
+        if S[k, S_FIXED] != 0.0:
+            for a in range(3):
+                r = 3 * k + a
+                A[r, :] = 0.0
+                A[:, r] = 0.0
+                A[r, r] = 1.0
+                b[r] = 0.0
+    z = _solve(A, b)
+    for k in range(N):
+        for a in range(3):
+            out_ud[k, a] = z[3 * k + a]
+    for i in range(P):
+        out_T[i] = z[3 * N + i]
+    mu = c[C_MU]
+    p = paths[0]
+    out_lam[:] = 0.0
+    for k in range(1, N - 1):
+        if S[k, S_CLIMBER] == 0.0:
+            continue
+        la, lb = mu * (p[k] - p[k - 1]), mu * (p[k + 1] - p[k])
+        lam = out_T[k] - out_T[k - 1]
+        for a in range(3):
+            qb = Q[k - 1, 1, a] + la * (out_ud[k - 1, a] / 6 + out_ud[k, a] / 3)      # Q is linear in du/dt
+            qa = Q[k, 0, a] + lb * (out_ud[k, a] / 3 + out_ud[k + 1, a] / 6)
+            lam -= E[k - 1, a] * qb + E[k, a] * qa
+        out_lam[k] = lam

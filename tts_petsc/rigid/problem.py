@@ -51,12 +51,11 @@ from petsc4py import PETSc
 
 from ..physics.kernels.climbers import path_at
 from ..physics.profiles import climber_row, jump_in_step, velocity_jumps
-from .kernels import rigid_rows
+from . import kernels as K
 
 #: dofs of a node block (x, u) and their places
 NODE_DOFS = 6
 XS, US = slice(0, 3), slice(3, 6)
-EYE = np.eye(3)
 
 
 class RigidProblem:
@@ -104,10 +103,18 @@ class RigidProblem:
         self._steady = self._steady_prescribed()
         self._F = np.zeros(self.size)
         self._J = np.zeros((self.size, self.size))
+        self._M = np.zeros((3 * self.N, 3 * self.N))
         self._Q = np.zeros((self.P, 2, 3))         #: the pieces' (Q_a, Q_b) of the last pass
-        self._u_rows = (np.arange(self.N)[:, None] * NODE_DOFS + np.arange(3, 6)).ravel()
-        self._x_cols = (np.arange(self.N)[:, None] * NODE_DOFS + np.arange(3)).ravel()
-        self._fixed_acc = np.flatnonzero(np.repeat(self._fixed, 3))
+        self._S = np.zeros((self.N, K.S_COLUMNS))  #: the bodies' table of the compiled passes
+        S = self._S
+        S[:, K.S_BASE:K.S_BASE + 3] = self._base
+        S[:-1, K.S_DREF:K.S_DREF + 3] = self._dref
+        S[:, K.S_MASS] = self.node_mass
+        S[:, K.S_FIXED] = self._fixed
+        S[self._climber_nodes, K.S_CLIMBER] = 1.0
+        self._c = np.concatenate([[frame.omega, self.mu, 0.0, len(self._xi)], self._xi, self._w, field.params])
+        self._paths_array = np.zeros((3, self.N))
+        self._ud, self._T, self._lam = np.zeros((self.N, 3)), np.zeros(self.P), np.zeros(self.N)
 
     # -- prescribed data ----------------------------------------------------------------------------
     def paths(self, t, t0=0.0, h=0.0):
@@ -155,18 +162,22 @@ class RigidProblem:
         Y = U[:NODE_DOFS * self.N].reshape(self.N, NODE_DOFS)
         return Y[:, XS], Y[:, US], U[NODE_DOFS * self.N:]
 
+    def _tables(self, t, t0, h):
+        """The bodies' table S (prescribed motions at t) and the paths (3, N) for the passes."""
+        if self.prescribed:
+            xp, up = self.prescribed_rotating(t)
+            self._S[:, K.S_XP:K.S_XP + 3] = xp
+            self._S[:, K.S_UP:K.S_UP + 3] = up
+        self._paths_array[:] = self.paths(t, t0, h)
+        return self._S, self._paths_array
+
     def _rows(self, t, U, Ud, shift, t0, h, jacobian):
         """The compiled pass (:func:`tts_petsc.rigid.kernels.rigid_rows`) at (t, U, dU/dt):
         F, and J (dF/dU + shift dF/d(dU/dt)) if ``jacobian``, in this problem's work arrays."""
-        x, u, T = self.split(U)
-        xd, ud, _ = self.split(Ud)
-        p, pd, pdd = self.paths(t, t0, h)
-        xp, up = self.prescribed_rotating(t)
-        rigid_rows(self._base, self._dref, self.node_mass, self._fixed, xp, up, self.frame.omega, self.mu,
-                   self.field.params, self._xi, self._w, x, u, ud, T, p, pd, pdd, float(shift),
-                   self._F, self._J, self._Q, jacobian)
-        Fn = self._F[:NODE_DOFS * self.N].reshape(self.N, NODE_DOFS)
-        Fn[~self._fixed, :3] += xd[~self._fixed]
+        S, paths = self._tables(t, t0, h)
+        self._c[K.C_SHIFT] = shift
+        K.rigid_rows(S, self._c, np.asarray(U, float), np.asarray(Ud, float), paths, self._F, self._J, self._Q,
+                     self._M, jacobian)
         return self._F, self._J
 
     def residual(self, t, U, Ud, t0=0.0, h=0.0):
@@ -181,54 +192,18 @@ class RigidProblem:
     def accelerations(self, t, U, t0=0.0, h=0.0):
         """(du/dt (N, 3), T (P,)) consistent with the state's positions and velocities at t: the
         u rows with the constraints at acceleration level, d^2|D_i|/dt^2 = l_i'', one linear
-        solve (prescribed bodies: du/dt = 0, they move with the frame)."""
-        N, P, n6 = self.N, self.P, NODE_DOFS * self.N
-        x, u, _ = self.split(U)
-        Uz = np.array(U, dtype=float)
-        Uz[n6:] = 0.0
-        Ud = np.zeros(self.size)
-        Ud[:n6].reshape(N, NODE_DOFS)[:, XS] = u
-        J0 = self.jacobian(t, Uz, Ud, 0.0, t0, h).copy()           # also F at du/dt = 0, T = 0
-        F = self._F.copy()
-        self._Q0 = self._Q.copy()                                    # the pieces' Q at du/dt = 0
-        M = self.jacobian(t, Uz, Ud, 1.0, t0, h) - J0               # dF/d(dU/dt)
-        rows = self._u_rows
-        A = np.zeros((3 * N + P, 3 * N + P))
-        A[:3 * N, :3 * N] = M[np.ix_(rows, rows)]
-        A[:3 * N, 3 * N:] = J0[rows, n6:]
-        rhs = np.zeros(3 * N + P)
-        rhs[:3 * N] = -F[rows]
-        # constraint rows: e . (a_b - a_a) = l'' - (|Ddot|^2 - (e . Ddot)^2) / |D|
-        D = self._dref + (x[1:] - x[:-1])
-        dist = np.sqrt((D * D).sum(1))
-        e = D / dist[:, None]
-        Dd = u[1:] - u[:-1]                                            # rate of D in rotating axes
-        pdd = self.paths(t, t0, h)[2]
-        A[3 * N:, :3 * N] = J0[n6:, :n6][:, self._x_cols]              # (-e, e) blocks
-        rhs[3 * N:] = (pdd[1:] - pdd[:-1]) - ((Dd * Dd).sum(1) - (e * Dd).sum(1) ** 2) / dist
-        fixed = self._fixed_acc
-        A[fixed] = 0.0
-        A[:, fixed] = 0.0
-        A[fixed, fixed] = 1.0
-        rhs[fixed] = 0.0
-        z = np.linalg.solve(A, rhs)
-        return z[:3 * N].reshape(N, 3), z[3 * N:]
+        solve (prescribed bodies: du/dt = 0, they move with the frame); work arrays."""
+        self.drive_forces(t, U, t0, h)
+        return self._ud, self._T
 
     def drive_forces(self, t, U, t0=0.0, h=0.0):
         """(N,) drive force lambda of each node (N; zero at the satellites) and (P,) tensions T (N),
-        from :meth:`accelerations` (module docstring)."""
-        ud, T = self.accelerations(t, U, t0, h)
-        x = self.split(U)[0]
-        p = self.paths(t, t0, h)[0]
-        ml = (self.mu * (p[1:] - p[:-1]))[:, None]                     # Q is linear in du/dt
-        Qa = self._Q0[:, 0] + ml * (ud[:-1] / 3 + ud[1:] / 6)
-        Qb = self._Q0[:, 1] + ml * (ud[:-1] / 6 + ud[1:] / 3)
-        D = self._dref + (x[1:] - x[:-1])
-        e = D / np.sqrt((D * D).sum(1))[:, None]
-        lam = np.zeros(self.N)
-        k = self._climber_nodes
-        lam[k] = T[k] - T[k - 1] - (e[k - 1] * Qb[k - 1]).sum(1) - (e[k] * Qa[k]).sum(1)
-        return lam, T
+        from the acceleration-level solve (:func:`tts_petsc.rigid.kernels.rigid_consistent`,
+        module docstring); work arrays."""
+        S, paths = self._tables(t, t0, h)
+        K.rigid_consistent(S, self._c, np.asarray(U, float), paths, self._F, self._J, self._Q, self._M,
+                           self._ud, self._T, self._lam)
+        return self._lam, self._T
 
     # -- PETSc ----------------------------------------------------------------------------------------
     @staticmethod

@@ -174,7 +174,7 @@ class RigidSimulation(Simulation):
         if self._drive_cache[0] != key:
             t0 = self.ts.getPrevTime()
             h = t - t0 if 0.0 < t - t0 <= self.scene.time.dt * (1 + 1e-9) else 0.0    # the step just taken
-            self._drive_cache = (key, self.problem.drive_forces(t, u.copy(), t0, h))
+            self._drive_cache = (key, tuple(a.copy() for a in self.problem.drive_forces(t, u, t0, h)))
         return self._drive_cache[1]
 
     def rotating_state(self):
