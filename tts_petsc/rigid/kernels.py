@@ -58,32 +58,36 @@ def rigid_rows(S, c, U, Ud, paths, F, J, Q, M, jacobian):
     (the ``S_*``, ``C_*`` places above) and their paths (3, N): p, dp/dt, d^2p/dt^2; the pieces'
     own inertia and gravity forces on their ends (Q_a, Q_b) into Q (P, 2, 3)."""
     N = S.shape[0]
-    P = N - 1
     n6 = 6 * N
-    omega, mu, shift = c[C_OMEGA], c[C_MU], c[C_SHIFT]
-    nq = int(c[C_NQ])
-    xi = c[C_XI:C_XI + nq]
-    w = c[C_XI + nq:C_XI + 2 * nq]
-    gbase = C_XI + 2 * nq
     x = U[:n6].reshape(N, 6)[:, 0:3]
     u = U[:n6].reshape(N, 6)[:, 3:6]
-    T = U[n6:]
-    xd = Ud[:n6].reshape(N, 6)[:, 0:3]
     ud = Ud[:n6].reshape(N, 6)[:, 3:6]
-    p, pd, pdd = paths[0], paths[1], paths[2]
-    base = S[:, S_BASE:S_BASE + 3]
-    dref = S[:, S_DREF:S_DREF + 3]
     F[:] = 0.0
     Q[:, :, :] = 0.0
     if jacobian:
         J[:, :] = 0.0
         M[:, :] = 0.0
-    H = np.zeros((3, 3))
+    _bodies(S, c, x, u, Ud[:n6].reshape(N, 6)[:, 0:3], ud, F, J, M, jacobian)
+    for i in range(N - 1):
+        D = _constraint(i, S, x, U[n6 + i], paths[0], F, J, jacobian)
+        if c[C_MU] != 0.0:
+            _rod(i, S, c, x, u, ud, paths, D, F, J, Q, M, jacobian)
+    if c[C_MU] != 0.0:
+        _mass_flow(S, c[C_MU], x, paths, F, J, jacobian)
+    _prescribed(S, x, u, F, J, jacobian)
+
+
+@jit
+def _bodies(S, c, x, u, xd, ud, F, J, M, jacobian):
+    """The bodies' x rows (dx/dt - u) and point-mass terms of the u rows,
+    m (du/dt + 2 Omega x u + Omega x (Omega x R) + grad phi(R))."""
+    omega, shift = c[C_OMEGA], c[C_SHIFT]
+    gbase = C_XI + 2 * int(c[C_NQ])
     om2 = omega * omega
-    # point masses and x rows
-    for k in range(N):
+    H = np.zeros((3, 3))
+    for k in range(S.shape[0]):
         r = 6 * k
-        R0, R1, R2 = base[k, 0] + x[k, 0], base[k, 1] + x[k, 1], base[k, 2] + x[k, 2]
+        R0, R1, R2 = S[k, S_BASE] + x[k, 0], S[k, S_BASE + 1] + x[k, 1], S[k, S_BASE + 2] + x[k, 2]
         g0, g1, g2 = _hess(c, gbase, R0, R1, R2, H)
         c0, c1, c2 = _wx(omega, u[k, 0], u[k, 1], u[k, 2])
         m = S[k, S_MASS]
@@ -101,121 +105,141 @@ def rigid_rows(S, c, U, Ud, paths, F, J, Q, M, jacobian):
                     J[r + 3 + i, r + j] = m * H[i, j]
             _add_wmat(J, r + 3, r + 3, m, omega, 2.0, shift, 0.0)
             _add_wmat(J, r + 3, r, m, omega, 0.0, 0.0, 1.0)
-    # pieces: constraint, tension, inertia and gravity of the rod
-    for i in range(P):
-        ra, rb, rt = 6 * i, 6 * (i + 1), n6 + i
-        D0 = dref[i, 0] + x[i + 1, 0] - x[i, 0]
-        D1 = dref[i, 1] + x[i + 1, 1] - x[i, 1]
-        D2 = dref[i, 2] + x[i + 1, 2] - x[i, 2]
-        dist = np.sqrt(D0 * D0 + D1 * D1 + D2 * D2)
-        e = (D0 / dist, D1 / dist, D2 / dist)
-        l = p[i + 1] - p[i]
-        F[rt] = dist - l
-        for j3 in range(3):
-            F[ra + 3 + j3] -= T[i] * e[j3]
-            F[rb + 3 + j3] += T[i] * e[j3]
+
+
+@jit
+def _constraint(i, S, x, T, p, F, J, jacobian):
+    """Piece i's length row |D| - l and its tension T e on its ends; returns D = R_b - R_a."""
+    N = S.shape[0]
+    ra, rb, rt = 6 * i, 6 * (i + 1), 6 * N + i
+    D = np.zeros(3)
+    for a in range(3):
+        D[a] = S[i, S_DREF + a] + x[i + 1, a] - x[i, a]
+    dist = np.sqrt(D[0] * D[0] + D[1] * D[1] + D[2] * D[2])
+    F[rt] = dist - (p[i + 1] - p[i])
+    for a in range(3):
+        e = D[a] / dist
+        F[ra + 3 + a] -= T * e
+        F[rb + 3 + a] += T * e
         if jacobian:
-            for a in range(3):
-                J[rt, ra + a] = -e[a]
-                J[rt, rb + a] = e[a]
-                J[ra + 3 + a, rt] = -e[a]
-                J[rb + 3 + a, rt] = e[a]
-                for b in range(3):
-                    K = T[i] * ((1.0 if a == b else 0.0) - e[a] * e[b]) / dist
-                    J[ra + 3 + a, ra + b] += K
-                    J[ra + 3 + a, rb + b] -= K
-                    J[rb + 3 + a, rb + b] += K
-                    J[rb + 3 + a, ra + b] -= K
-        if mu == 0.0:
-            continue
-        ld, ldd = pd[i + 1] - pd[i], pdd[i + 1] - pdd[i]
-        k0, k1 = -pd[i] / l, -ld / l
-        d0 = -pdd[i] / l - 2 * k0 * ld / l
-        d1 = -ldd / l - 2 * k1 * ld / l
-        D = (D0, D1, D2)
-        A0 = np.zeros(3)
-        A1 = np.zeros(3)
-        v0 = (u[i, 0] + k0 * D0, u[i, 1] + k0 * D1, u[i, 2] + k0 * D2)
-        du = (u[i + 1, 0] - u[i, 0], u[i + 1, 1] - u[i, 1], u[i + 1, 2] - u[i, 2])
-        v1 = (du[0] + k1 * D0, du[1] + k1 * D1, du[2] + k1 * D2)
-        w0 = _wx(omega, v0[0], v0[1], v0[2])
-        w1 = _wx(omega, v1[0], v1[1], v1[2])
-        Ra = (base[i, 0] + x[i, 0], base[i, 1] + x[i, 1], base[i, 2] + x[i, 2])
-        for j3 in range(3):
-            A0[j3] = ud[i, j3] + 2 * k0 * du[j3] + d0 * D[j3] + 2 * w0[j3]
-            A1[j3] = ud[i + 1, j3] - ud[i, j3] + 2 * k1 * du[j3] + d1 * D[j3] + 2 * w1[j3]
-        A0[0] -= om2 * Ra[0]
-        A0[1] -= om2 * Ra[1]
-        A1[0] -= om2 * D0
-        A1[1] -= om2 * D1
-        ml = mu * l
-        Ga = np.zeros(3)
-        Gb = np.zeros(3)
-        Haa = np.zeros((3, 3))
-        Hab = np.zeros((3, 3))
-        Hbb = np.zeros((3, 3))
-        for q in range(xi.shape[0]):
-            s = xi[q]
-            g0, g1, g2 = _hess(c, gbase, Ra[0] + s * D0, Ra[1] + s * D1, Ra[2] + s * D2, H)
-            wa, wb = w[q] * (1 - s), w[q] * s
-            Ga[0] += wa * g0
-            Ga[1] += wa * g1
-            Ga[2] += wa * g2
-            Gb[0] += wb * g0
-            Gb[1] += wb * g1
-            Gb[2] += wb * g2
-            if jacobian:
-                for a in range(3):
-                    for b in range(3):
-                        Haa[a, b] += wa * (1 - s) * H[a, b]
-                        Hab[a, b] += wa * s * H[a, b]
-                        Hbb[a, b] += wb * s * H[a, b]
-        for j3 in range(3):
-            Q[i, 0, j3] = ml * (A0[j3] / 2 + A1[j3] / 6 + Ga[j3])
-            Q[i, 1, j3] = ml * (A0[j3] / 2 + A1[j3] / 3 + Gb[j3])
-            F[ra + 3 + j3] += Q[i, 0, j3]
-            F[rb + 3 + j3] += Q[i, 1, j3]
-        if not jacobian:
-            continue
-        for a in range(3):
+            J[rt, ra + a] = -e
+            J[rt, rb + a] = e
+            J[ra + 3 + a, rt] = -e
+            J[rb + 3 + a, rt] = e
             for b in range(3):
-                J[ra + 3 + a, ra + b] += ml * Haa[a, b]
-                J[ra + 3 + a, rb + b] += ml * Hab[a, b]
-                J[rb + 3 + a, ra + b] += ml * Hab[a, b]
-                J[rb + 3 + a, rb + b] += ml * Hbb[a, b]
+                K = T * ((1.0 if a == b else 0.0) - e * D[b] / dist) / dist
+                J[ra + 3 + a, ra + b] += K
+                J[ra + 3 + a, rb + b] -= K
+                J[rb + 3 + a, rb + b] += K
+                J[rb + 3 + a, ra + b] -= K
+    return D
+
+
+@jit
+def _rod(i, S, c, x, u, ud, paths, D, F, J, Q, M, jacobian):
+    """Piece i as a massive rod: Q_a, Q_b of its inertia and gravity (module docstring of
+    :mod:`tts_petsc.rigid.problem`) on the u rows of its ends, and their derivatives."""
+    omega, mu, shift = c[C_OMEGA], c[C_MU], c[C_SHIFT]
+    p, pd, pdd = paths[0], paths[1], paths[2]
+    ra, rb = 6 * i, 6 * (i + 1)
+    l = p[i + 1] - p[i]
+    ld, ldd = pd[i + 1] - pd[i], pdd[i + 1] - pdd[i]
+    k0, k1 = -pd[i] / l, -ld / l
+    d0 = -pdd[i] / l - 2 * k0 * ld / l
+    d1 = -ldd / l - 2 * k1 * ld / l
+    ml = mu * l
+    A0, A1 = np.zeros(3), np.zeros(3)
+    du = np.zeros(3)
+    Ra = np.zeros(3)
+    for a in range(3):
+        du[a] = u[i + 1, a] - u[i, a]
+        Ra[a] = S[i, S_BASE + a] + x[i, a]
+    w0 = _wx(omega, u[i, 0] + k0 * D[0], u[i, 1] + k0 * D[1], u[i, 2] + k0 * D[2])
+    w1 = _wx(omega, du[0] + k1 * D[0], du[1] + k1 * D[1], du[2] + k1 * D[2])
+    for a in range(3):
+        A0[a] = ud[i, a] + 2 * k0 * du[a] + d0 * D[a] + 2 * w0[a]
+        A1[a] = ud[i + 1, a] - ud[i, a] + 2 * k1 * du[a] + d1 * D[a] + 2 * w1[a]
+    for a in range(2):                                   # Omega x (Omega x v) = -omega^2 (v_x, v_y, 0)
+        A0[a] -= omega * omega * Ra[a]
+        A1[a] -= omega * omega * D[a]
+    Ga, Gb, Haa, Hab, Hbb = _rod_gravity(c, Ra, D, jacobian)
+    for a in range(3):
+        Q[i, 0, a] = ml * (A0[a] / 2 + A1[a] / 6 + Ga[a])
+        Q[i, 1, a] = ml * (A0[a] / 2 + A1[a] / 3 + Gb[a])
+        F[ra + 3 + a] += Q[i, 0, a]
+        F[rb + 3 + a] += Q[i, 1, a]
+    if not jacobian:
+        return
+    for a in range(3):
+        M[3 * i + a, 3 * i + a] += ml / 3
+        M[3 * i + a, 3 * i + 3 + a] += ml / 6
+        M[3 * i + 3 + a, 3 * i + a] += ml / 6
+        M[3 * i + 3 + a, 3 * i + 3 + a] += ml / 3
+        for b in range(3):
+            J[ra + 3 + a, ra + b] += ml * Haa[a, b]
+            J[ra + 3 + a, rb + b] += ml * Hab[a, b]
+            J[rb + 3 + a, ra + b] += ml * Hab[a, b]
+            J[rb + 3 + a, rb + b] += ml * Hbb[a, b]
+    # velocity columns: dA0/du_a = -2 k0 I + 2 Wx, dA0/du_b = 2 k0 I,
+    # dA1/du_a = -2 k1 I - 2 Wx, dA1/du_b = 2 k1 I + 2 Wx; du/dt columns the consistent mass
+    _add_wmat(J, ra + 3, ra + 3, ml, omega, 1.0 - 1.0 / 3.0, -k0 - k1 / 3 + shift / 3, 0.0)
+    _add_wmat(J, ra + 3, rb + 3, ml, omega, 1.0 / 3.0, k0 + k1 / 3 + shift / 6, 0.0)
+    _add_wmat(J, rb + 3, ra + 3, ml, omega, 1.0 - 2.0 / 3.0, -k0 - 2 * k1 / 3 + shift / 6, 0.0)
+    _add_wmat(J, rb + 3, rb + 3, ml, omega, 2.0 / 3.0, k0 + 2 * k1 / 3 + shift / 3, 0.0)
+    # position columns: K0 = 2 k0 Wx + d0 I, K1 = 2 k1 Wx + d1 I + Wx Wx;
+    # dA0/dx_a = -K0 + WxWx, dA0/dx_b = K0, dA1/dx_a = -K1, dA1/dx_b = K1
+    _add_wmat(J, ra + 3, ra, ml, omega, -k0 - k1 / 3, -d0 / 2 - d1 / 6, 0.5 - 1.0 / 6.0)
+    _add_wmat(J, ra + 3, rb, ml, omega, k0 + k1 / 3, d0 / 2 + d1 / 6, 1.0 / 6.0)
+    _add_wmat(J, rb + 3, ra, ml, omega, -k0 - 2 * k1 / 3, -d0 / 2 - d1 / 3, 0.5 - 1.0 / 3.0)
+    _add_wmat(J, rb + 3, rb, ml, omega, k0 + 2 * k1 / 3, d0 / 2 + d1 / 3, 1.0 / 3.0)
+
+
+@jit
+def _rod_gravity(c, Ra, D, jacobian):
+    """int (1 - xi) grad phi, int xi grad phi over a rod from Ra along D (Gauss points of c),
+    and the Hessian moments int (1 - xi)^2 H, int (1 - xi) xi H, int xi^2 H."""
+    nq = int(c[C_NQ])
+    gbase = C_XI + 2 * nq
+    Ga, Gb = np.zeros(3), np.zeros(3)
+    Haa, Hab, Hbb = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3))
+    H = np.zeros((3, 3))
+    for q in range(nq):
+        s, wq = c[C_XI + q], c[C_XI + nq + q]
+        g = _hess(c, gbase, Ra[0] + s * D[0], Ra[1] + s * D[1], Ra[2] + s * D[2], H)
+        wa, wb = wq * (1 - s), wq * s
         for a in range(3):
-            M[3 * i + a, 3 * i + a] += ml / 3
-            M[3 * i + a, 3 * i + 3 + a] += ml / 6
-            M[3 * i + 3 + a, 3 * i + a] += ml / 6
-            M[3 * i + 3 + a, 3 * i + 3 + a] += ml / 3
-        # velocity columns: dA0/du_a = -2 k0 I + 2 Wx, dA0/du_b = 2 k0 I,
-        # dA1/du_a = -2 k1 I - 2 Wx, dA1/du_b = 2 k1 I + 2 Wx; du/dt columns the consistent mass
-        _add_wmat(J, ra + 3, ra + 3, ml, omega, 1.0 - 1.0 / 3.0, -k0 - k1 / 3 + shift / 3, 0.0)
-        _add_wmat(J, ra + 3, rb + 3, ml, omega, 1.0 / 3.0, k0 + k1 / 3 + shift / 6, 0.0)
-        _add_wmat(J, rb + 3, ra + 3, ml, omega, 1.0 - 2.0 / 3.0, -k0 - 2 * k1 / 3 + shift / 6, 0.0)
-        _add_wmat(J, rb + 3, rb + 3, ml, omega, 2.0 / 3.0, k0 + 2 * k1 / 3 + shift / 3, 0.0)
-        # position columns: K0 = 2 k0 Wx + d0 I, K1 = 2 k1 Wx + d1 I + Wx Wx;
-        # dA0/dx_a = -K0 + WxWx, dA0/dx_b = K0, dA1/dx_a = -K1, dA1/dx_b = K1
-        _add_wmat(J, ra + 3, ra, ml, omega, -k0 - k1 / 3, -d0 / 2 - d1 / 6, 0.5 - 1.0 / 6.0)
-        _add_wmat(J, ra + 3, rb, ml, omega, k0 + k1 / 3, d0 / 2 + d1 / 6, 1.0 / 6.0)
-        _add_wmat(J, rb + 3, ra, ml, omega, -k0 - 2 * k1 / 3, -d0 / 2 - d1 / 3, 0.5 - 1.0 / 3.0)
-        _add_wmat(J, rb + 3, rb, ml, omega, k0 + 2 * k1 / 3, d0 / 2 + d1 / 3, 1.0 / 3.0)
-    # mass flow at the climbers: B_k = -mu pd_k^2 (D_{k-1}/l_{k-1} - D_k/l_k)
-    if mu != 0.0:
-        for k in range(1, N - 1):
-            la, lb = p[k] - p[k - 1], p[k + 1] - p[k]
-            s = mu * pd[k] * pd[k]
-            r = 6 * k + 3
-            for a in range(3):
-                Da = dref[k - 1, a] + x[k, a] - x[k - 1, a]
-                Db = dref[k, a] + x[k + 1, a] - x[k, a]
-                F[r + a] -= s * (Da / la - Db / lb)
-                if jacobian:
-                    J[r + a, 6 * (k - 1) + a] += s / la
-                    J[r + a, 6 * k + a] -= s * (1 / la + 1 / lb)
-                    J[r + a, 6 * (k + 1) + a] += s / lb
-    # prescribed bodies
-    for k in range(N):
+            Ga[a] += wa * g[a]
+            Gb[a] += wb * g[a]
+            if jacobian:
+                for b in range(3):
+                    Haa[a, b] += wa * (1 - s) * H[a, b]
+                    Hab[a, b] += wa * s * H[a, b]
+                    Hbb[a, b] += wb * s * H[a, b]
+    return Ga, Gb, Haa, Hab, Hbb
+
+
+@jit
+def _mass_flow(S, mu, x, paths, F, J, jacobian):
+    """The mass-flow term at the climbers, B_k = -mu (dp_k/dt)^2 (D_{k-1}/l_{k-1} - D_k/l_k)."""
+    p, pd = paths[0], paths[1]
+    for k in range(1, S.shape[0] - 1):
+        la, lb = p[k] - p[k - 1], p[k + 1] - p[k]
+        s = mu * pd[k] * pd[k]
+        r = 6 * k + 3
+        for a in range(3):
+            Da = S[k - 1, S_DREF + a] + x[k, a] - x[k - 1, a]
+            Db = S[k, S_DREF + a] + x[k + 1, a] - x[k, a]
+            F[r + a] -= s * (Da / la - Db / lb)
+            if jacobian:
+                J[r + a, 6 * (k - 1) + a] += s / la
+                J[r + a, 6 * k + a] -= s * (1 / la + 1 / lb)
+                J[r + a, 6 * (k + 1) + a] += s / lb
+
+
+@jit
+def _prescribed(S, x, u, F, J, jacobian):
+    """Rows x - x_p, u - u_p of the prescribed bodies (their other terms dropped)."""
+    for k in range(S.shape[0]):
         if S[k, S_FIXED] == 0.0:
             continue
         r = 6 * k
