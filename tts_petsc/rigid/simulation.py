@@ -162,6 +162,7 @@ class RigidSimulation(Simulation):
         self.ts.setSolution(self.U)
         self.ts.setErrorIfStepFails(False)
         self.stepper.attach(self.ts, self.U, self.options, None)
+        self._climber_nodes = nodes.climber_nodes()
 
     # -- views of the state ----------------------------------------------------------------------
     def _drive(self):
@@ -193,9 +194,9 @@ class RigidSimulation(Simulation):
     def climber_drive(self):
         """(q, 2): drive force (N) and material rate (m/s) of each climber, by climber number."""
         lam = self._drive()[0]
-        p, pd, _ = self.problem.paths(self.ts.getTime())
-        k = self.state.nodes.climber_nodes()
-        return np.stack([lam[k], pd[k]], axis=1) if len(k) else np.zeros((0, 2))
+        pd = self.problem.paths(self.ts.getTime())[1]
+        k = self._climber_nodes
+        return np.stack([lam[k], pd[k]], axis=1)
 
     def tensions(self):
         """(P,) tension of each piece now, N (the constraint multipliers)."""
@@ -209,7 +210,7 @@ class RigidSimulation(Simulation):
         displaced[:, X_DOFS] -= self.reference
         rows = self.diagnostics.output_rows(full, displaced, self.reference)
         T = self.tensions()
-        cn = self.state.nodes.climber_nodes()
+        cn = self._climber_nodes
         rows["tether/element_tension"] = T.copy()
         rows["climbers/tension_adjacent"] = np.stack([T[cn - 1], T[cn]], axis=-1) if len(cn) else np.zeros((0, 2))
         rows["energy/strain"] = 0.0
