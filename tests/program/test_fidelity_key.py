@@ -68,3 +68,10 @@ def test_a_slack_piece_ends_the_run_with_one_line(tmp_path):
     assert "went slack" in line and "rigid model" in line
     with h5py.File(tmp_path / "out" / "result.h5", "r") as f:
         assert f.attrs["status"] == "failed"
+
+
+@pytest.mark.mpi
+def test_the_rigid_level_on_two_ranks_is_refused_on_every_rank(tmp_path):
+    done = run_program(CASE1, "-o", tmp_path / "out", "tether.model=rigid", ranks=2)
+    line = one_error_line(done, ranks=2)
+    assert "runs on one rank (2 given)" in line

@@ -5,7 +5,7 @@
 * Case 1 (runs/paper/case1_up.toml, case1_down.toml) agrees with the independent Lagrangian
   dumbbell of tests/reference/dumbbell.py to 1e-6 rad, massive and massless, up and down.  The
   run takes BDF3 at dt = 1 s (the rigid level has no stiff axial modes, so orders 3 to 6 are
-  allowed): measured 1.7e-7 / 2.4e-7 rad (up, alpha_1 / alpha_2), falling as dt^2 (the
+  allowed): measured 1.7e-7 to 2.8e-7 rad (the four runs, both lines), falling as dt^2 (the
   first-order start of PETSc's BDF); BDF2 at the scene's dt = 1 s gives 1.1e-5 rad, at 0.5 s
   2.7e-6 rad (the integrator's error, not the model's).  The 1e-6 tolerance resolves the tether's
   mass (massive vs massless references differ by ~1e-2 rad) and the mass-flow term at the climber.
@@ -111,6 +111,9 @@ def test_case1_agrees_with_the_lagrangian_dumbbell(case1_runs, case, model):
     assert np.abs(result.beta).max() < 1e-12
     other = simulate_dumbbell(result.times, **DUMBBELL, **CASES[case], mu_l=MU_L - mu, dt=1.0)
     assert np.abs(result.alpha - other["alpha"]).max() > 1000 * TOL        # the tolerance resolves the mass
+    if mu:                                                 # ... and the mass flowing through the climber
+        no_flow = simulate_dumbbell(result.times, **DUMBBELL, **CASES[case], mu_l=mu, dt=1.0, flow_term=False)
+        assert np.abs(result.alpha - no_flow["alpha"]).max() > 10 * TOL
     # the climber on its path, in the orbital frame where the dumbbell puts it
     np.testing.assert_allclose(result.series["climbers/material_coordinate"][:, 0], ref["l1"], atol=1e-6)
     np.testing.assert_allclose(result.series["climbers/position_orbital"][:, 0], ref["climber_orbital"],

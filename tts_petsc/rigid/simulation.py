@@ -36,7 +36,6 @@ from .problem import NODE_DOFS, RigidProblem
 #: -1e-9 N): round-off of a taut piece's multiplier stays far inside it.
 SLACK_FRACTION = 1e-9
 
-MODELS = ("elastic", "rigid", "rigid_massless")
 
 
 def body_nodes(scene):
