@@ -177,6 +177,8 @@ TOML_CASES = [
          scene=TEXT + 'ts = { type = "bdf" }\n'),           # into [petsc], the last table
     Case("empty-name", "name = ''", scene=edit((("name",), ""))),
     Case("gravity-model", "gravity.model = 'flat'", scene=edit((("gravity", "model"), "flat"))),
+    Case("strain-law", "tether.strain = 'hooke': must be one of 'green', 'engineering'",
+         scene=edit((("tether", "strain"), "hooke"))),
     Case("zero-dt", "time.dt = 0", scene=edit((("time", "dt"), 0))),
     Case("dt-above-end", "time.dt = 5.0", scene=edit((("time", "dt"), 5.0))),
     Case("output-not-multiple", "must be a multiple of time.dt",

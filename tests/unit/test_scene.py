@@ -33,6 +33,7 @@ def test_case2_loads_with_defaults(case2_file):
     assert scene.tether.linear_density == pytest.approx(2.88e-3, rel=1e-12)
     assert scene.tether.axial_stiffness == pytest.approx(1.44e5, rel=1e-12)
     assert scene.tether.mass == pytest.approx(28.8, rel=1e-12)
+    assert scene.tether.strain == "green"
     (climber,) = scene.climbers
     assert climber.sign == -1.0 and climber.end == 100.0
     assert climber.profile == "constant" and climber.delay == 0.0
@@ -59,6 +60,14 @@ def test_name_defaults_to_file_stem(tmp_path):
 def test_no_climbers_is_allowed():
     data = {k: v for k, v in CASE2.items() if k != "climbers"}
     assert scene_from_dict(data).climbers == ()
+
+
+def test_the_engineering_strain_law_is_accepted_and_round_trips():
+    data = copy.deepcopy(CASE2)
+    data["tether"] = dict(data["tether"], strain="engineering")
+    scene = scene_from_dict(data)
+    assert scene.tether.strain == "engineering"
+    assert scene_from_dict(scene.to_dict()) == scene
 
 
 def test_orbit_radius_is_free_under_uniform_gravity():
@@ -187,6 +196,9 @@ BAD_SCENES = {
     "unknown-model": (_edit("gravity", "model", "flat"), "gravity.model = 'flat'"),
     "quadrature": (_edit("gravity", "quadrature", 9), "gravity.quadrature = 9"),
     "negative-damping": (_edit("tether", "damping", -1.0), "tether.damping"),
+    "strain-law": (_edit("tether", "strain", "hooke"),
+                   "tether.strain = 'hooke': must be one of 'green', 'engineering'"),
+    "strain-law-number": (_edit("tether", "strain", 1), "tether.strain = 1: must be one of"),
     "zero-radius": (_edit("orbit", "radius", 0.0), "orbit.radius"),
     "path-leaves-tether": (_edit("climbers", "distance", 9950.0, index=0),
                            "climbers[0].distance = 9950.0: path from p=9900 to p=-50 leaves "

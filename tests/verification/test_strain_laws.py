@@ -138,9 +138,10 @@ def measured_frequency(law, L, E, M, elements, dt, periods=3.0):
 
 def test_axial_waves_travel_at_sqrt_EA_over_mu_with_the_engineering_law():
     """The first axial mode of a 100 m soft tether (E A = 144 N, c = 224 m/s, static strain
-    0.009-0.03) with a 0.288 kg tip mass (beta L = 0.86): engineering, its frequency is
-    beta sqrt(E A / mu) to 2e-4 (discretisation: 40 elements, BDF2 at 400 steps a period);
-    Green's is higher by ~1.5 times the mean strain, 3 %."""
+    0.020-0.039) with a 0.288 kg tip mass (beta L = 0.86): engineering, its frequency is
+    beta sqrt(E A / mu) to 2e-4 (measured -7e-5, BDF2's phase error at 400 steps a period:
+    -2e-5 at twice the steps and elements); Green's is higher by ~1.5 times the mean strain
+    (measured 4.3 %)."""
     L, E, M = 100.0, 7.2e7, MU * 100.0
     got, closed, sim = measured_frequency("engineering", L, E, M, 40, 0.008)
     assert got == pytest.approx(closed, rel=2e-4)

@@ -77,7 +77,7 @@ OMEGA, CDOT, NQ = ORIGIN + 3, ORIGIN + 6, ORIGIN + 9
 QUAD = NQ + 1
 
 #: The strain laws' codes (:mod:`tts_petsc.physics.strain`) that have a branch in :func:`_elastic`
-#: and :func:`_damping`.
+#: and damping (:func:`element_terms`).
 GREEN, ENGINEERING = 0, 1
 COMPILED_LAWS = (GREEN, ENGINEERING)
 
@@ -123,7 +123,7 @@ def element_params(mu_l, EA, eta, quadrature, gravity, frame_origin=(0.0, 0.0, 0
     law = law_for(strain)
     if law.code not in COMPILED_LAWS:
         raise ValueError(f"strain law {law.name!r} (code {law.code}) has no branch in the compiled elastic term "
-                         f"(tts_petsc/physics/kernels/element.py: _elastic, _damping): add it there")
+                         f"(tts_petsc/physics/kernels/element.py: _law_terms, element_terms): add it there")
     s, wq = gauss_points(int(quadrature))
     return np.concatenate([[mu_l, EA, eta, float(law.code)], gravity, origin, w, cdot, [float(len(s))], s, wq])
 
@@ -187,37 +187,40 @@ def engineering_strain(dd, l):
 
 
 @jit
-def _law_terms(EA, law, dd, l):
-    """The elastic term of a taut element in (d, l) (module docstring): (gd, g_l, a, hdl, h33) with
-    dE/dd = gd d, dE/dl = g_l, d2E/dd2 = a d d^T + gd I, d2E/dd dl = hdl d, d2E/dl2 = h33."""
-    l2 = l * l
-    if law == ENGINEERING:
-        r = np.sqrt(dd)
-        gd = EA * engineering_strain(dd, l) / r
-        return gd, -EA * green_strain(dd, l), EA / (r * dd), -EA / l2, EA * dd / (l2 * l)
-    if law != GREEN:
-        raise ValueError("elastic term: a strain-law code without a branch; build params with element_params")
-    ep = green_strain(dd, l)
-    deps_dl = -dd / (l2 * l)
-    gd = EA * ep / l
-    g_l = 0.5 * EA * ep * ep + EA * l * ep * deps_dl
-    hdl = -EA * (dd / (l2 * l2) + ep / l2)
-    h33 = EA * (ep * dd / (l2 * l) + dd * dd / (l2 * l2 * l))
-    return gd, g_l, EA / (l2 * l), hdl, h33
+def _check_law(params):
+    """Refuse a strain-law code without a branch (once a pass, not per element)."""
+    law = params[STRAIN]
+    if law != GREEN and law != ENGINEERING:
+        raise ValueError("element pass: a strain-law code without a branch; build params with element_params")
 
 
 @jit
 def _elastic(EA, law, qk, f, k, jac, Jq, H4):
     """Gradient dE_s/dq into f[k] (N) and, with ``jac``, Hessian into Jq[k] (N/m) of the strain
-    energy E_s = E A l max(eps, 0)^2 / 2 of the strain law ``law`` (a code; Eqs. 15, 18, App. C),
+    energy E_s = E A l max(eps, 0)^2 / 2 of the strain law ``law`` (a code; any but ENGINEERING is
+    Green: the passes refuse other codes first, :func:`_check_law`; Eqs. 15, 18, App. C),
     including the energy the material carries through a moving node: dE_s/dl = E A eps^2 / 2 +
-    E A l eps deps/dl (README "Model notes").  H4 (4, 4) is scratch."""
+    E A l eps deps/dl (README "Model notes").  In (d, l), dE/dd = gd d (Green gd = E A eps / l,
+    engineering E A eps / |d|), and the Hessian is a d d^T + gd I, hdl d, h33 (module docstring).
+    The two laws are branches of this one function, not calls: a call passing the arrays costs
+    ~7 % of the Jacobian pass.  H4 (4, 4) is scratch."""
     d0, d1, d2 = qk[3] - qk[0], qk[4] - qk[1], qk[5] - qk[2]
     l = qk[7] - qk[6]
     dd = d0 * d0 + d1 * d1 + d2 * d2
-    if not green_strain(dd, l) > 0.0:
+    l2 = l * l
+    eps = green_strain(dd, l)
+    if not eps > 0.0:
         return                                  # slack (|d| <= l, either law): no force, no stiffness
-    gd, g_l, a, hdl, h33 = _law_terms(EA, law, dd, l)
+    engineering = law == ENGINEERING
+    r = 0.0
+    if engineering:
+        r = np.sqrt(dd)
+        gd = EA * engineering_strain(dd, l) / r
+        g_l = -EA * eps
+    else:
+        deps_dl = -dd / (l2 * l)
+        gd = EA * eps / l
+        g_l = 0.5 * EA * eps * eps + EA * l * eps * deps_dl
     f[k, 0] -= gd * d0
     f[k, 1] -= gd * d1
     f[k, 2] -= gd * d2
@@ -228,6 +231,14 @@ def _elastic(EA, law, qk, f, k, jac, Jq, H4):
     f[k, 7] += g_l
     if not jac:
         return
+    if engineering:
+        a = EA / (r * dd)
+        hdl = -EA / l2
+        h33 = EA * dd / (l2 * l)
+    else:
+        a = EA / (l2 * l)
+        hdl = -EA * (dd / (l2 * l2) + eps / l2)
+        h33 = EA * (eps * dd / (l2 * l) + dd * dd / (l2 * l2 * l))
     d = (d0, d1, d2)
     for i in range(3):
         for j in range(3):
@@ -264,18 +275,9 @@ def _frame_potential(mu_l, params, qk, Oa, f, k, jac, Jq):
 
 
 @jit
-def _damping(EA, eta, law, qk, vk, f, k, jac, Jq, Jv, H4):
-    """Kelvin-Voigt force dD/dv of the strain law ``law``'s strain rate (module docstring) and
-    its q- and v-Jacobians."""
-    if law == ENGINEERING:
-        _damping_engineering(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4)
-    else:
-        _damping_green(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4)
-
-
-@jit
 def _damping_green(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
-    """Kelvin-Voigt force of the Green strain rate epsdot = e . edot and its Jacobians."""
+    """Kelvin-Voigt force dD/dv of the Green strain rate epsdot = e . edot (module docstring) and
+    its q- and v-Jacobians."""
     l = qk[7] - qk[6]
     il = 1.0 / l
     e = ((qk[3] - qk[0]) / l, (qk[4] - qk[1]) / l, (qk[5] - qk[2]) / l)
@@ -375,6 +377,7 @@ def _element_pass(q, v, a, Oa, params, jac, f, Jq, Jv, M):
                 raise ValueError("element pass: Jq, Jv and M must be (nc, 8, 8)")
     if params.shape[0] < QUAD + 2 * int(params[NQ]):
         raise ValueError("element pass: params is shorter than its quadrature; build it with element_params")
+    _check_law(params)
     W = cross_matrix(params)
     JI = np.empty((8, NZ))                 # gradient of the inertia force in z
     H4 = np.empty((4, 4))                   # reduced (d, l) blocks
@@ -402,8 +405,11 @@ def element_terms(qk, vk, ak, Oak, params, W, jac, f, Jq, Jv, M, k, JI, H4):
     _frame_potential(mu_l, params, qk, Oak, f, k, jac, Jq)
     _elastic(EA_, law, qk, f, k, jac, Jq, H4)
     element_gravity(mu_l, params, GRAVITY, ORIGIN, int(params[NQ]), QUAD, qk, Oak, f, k, jac, Jq)
-    if eta > 0.0:
-        _damping(EA_, eta, law, qk, vk, f, k, jac, Jq, Jv, H4)
+    if eta > 0.0:                           # Kelvin-Voigt damping of the law's strain rate
+        if law == ENGINEERING:
+            _damping_engineering(EA_, eta, qk, vk, f, k, jac, Jq, Jv, H4)
+        else:
+            _damping_green(EA_, eta, qk, vk, f, k, jac, Jq, Jv, H4)
 
 
 
@@ -475,6 +481,7 @@ def static_terms_into(q, params, f, H, H4):
     positions in q relative to the field's origin (``params``' frame origin and O_a zero)."""
     zero = (0.0, 0.0, 0.0)
     nq = int(params[NQ])
+    _check_law(params)
     for k in range(q.shape[0]):
         qk = (q[k, 0], q[k, 1], q[k, 2], q[k, 3], q[k, 4], q[k, 5], q[k, 6], q[k, 7])
         for i in range(8):
@@ -497,6 +504,7 @@ def element_outputs(q, v, params, with_gravity):
     dummy = np.zeros((1, 8, 8))
     zero = (0.0, 0.0, 0.0)
     nq = int(params[NQ])
+    _check_law(params)
     engineering = params[STRAIN] == ENGINEERING
     for k in range(nc):
         qk = (q[k, 0], q[k, 1], q[k, 2], q[k, 3], q[k, 4], q[k, 5], q[k, 6], q[k, 7])
