@@ -147,3 +147,24 @@ def test_axial_waves_travel_at_sqrt_EA_over_mu_with_the_engineering_law():
     assert got == pytest.approx(closed, rel=2e-4)
     green, _, _ = measured_frequency("green", L, E, M, 40, 0.008)
     assert 0.01 < green / closed - 1.0 < 0.05, green / closed
+
+
+@pytest.mark.slow
+def test_energy_balance_of_the_engineering_law_with_a_moving_node_closes_at_second_order():
+    """A climber on the start-stop profile (Case 2's tether, BDF2): total - total(0) = drive work
+    to BDF2's error with the engineering law too, whose p-force at the moving node carries the
+    transported strain energy, -E A (lambda^2 - 1) / 2 (measured: 1.43 J at dt = 0.5 s, 0.057 J at
+    0.1 s, of ~99 J of work; Green's the same to 3 digits)."""
+    from scenes import make_scene
+    climber = {"mass": 100.0, "start": 9900.0, "direction": "up", "speed": 1.0, "distance": 50.0,
+               "profile": "start-stop", "tau": 0.5, "delay": 5.0}
+    errors = []
+    for dt in (0.5, 0.25):
+        scene = make_scene(climbers=[climber], tether={"strain": "engineering"},
+                           time={"end": 100.0, "dt": dt, "output": 0.5}, petsc={"ts_type": "bdf", "ts_bdf_order": 2})
+        result = simulate(scene)
+        assert result.status == "completed"
+        errors.append(np.abs(result.energy_total - result.energy_total[0] - result.drive_work).max())
+    assert result.drive_work[-1] > 90.0
+    assert np.log2(errors[0] / errors[1]) > 1.7, errors
+    assert errors[1] < 5e-3 * result.drive_work[-1], errors

@@ -202,8 +202,7 @@ def _elastic(EA, law, qk, f, k, jac, Jq, H4):
     including the energy the material carries through a moving node: dE_s/dl = E A eps^2 / 2 +
     E A l eps deps/dl (README "Model notes").  In (d, l), dE/dd = gd d (Green gd = E A eps / l,
     engineering E A eps / |d|), and the Hessian is a d d^T + gd I, hdl d, h33 (module docstring).
-    The two laws are branches of this one function, not calls: a call passing the arrays costs
-    ~7 % of the Jacobian pass.  H4 (4, 4) is scratch."""
+    H4 (4, 4) is scratch."""
     d0, d1, d2 = qk[3] - qk[0], qk[4] - qk[1], qk[5] - qk[2]
     l = qk[7] - qk[6]
     dd = d0 * d0 + d1 * d1 + d2 * d2
@@ -212,7 +211,7 @@ def _elastic(EA, law, qk, f, k, jac, Jq, H4):
     if not eps > 0.0:
         return                                  # slack (|d| <= l, either law): no force, no stiffness
     engineering = law == ENGINEERING
-    r = 0.0
+    r = 0.0                                     # |d| (engineering law only)
     if engineering:
         r = np.sqrt(dd)
         gd = EA * engineering_strain(dd, l) / r
