@@ -123,7 +123,7 @@ def element_params(mu_l, EA, eta, quadrature, gravity, frame_origin=(0.0, 0.0, 0
     law = law_for(strain)
     if law.code not in COMPILED_LAWS:
         raise ValueError(f"strain law {law.name!r} (code {law.code}) has no branch in the compiled elastic term "
-                         f"(tts_petsc/physics/kernels/element.py: _law_terms, element_terms): add it there")
+                         f"(tts_petsc/physics/kernels/element.py: _elastic, element_terms): add it there")
     s, wq = gauss_points(int(quadrature))
     return np.concatenate([[mu_l, EA, eta, float(law.code)], gravity, origin, w, cdot, [float(len(s))], s, wq])
 
@@ -198,7 +198,7 @@ def _check_law(params):
 def _elastic(EA, law, qk, f, k, jac, Jq, H4):
     """Gradient dE_s/dq into f[k] (N) and, with ``jac``, Hessian into Jq[k] (N/m) of the strain
     energy E_s = E A l max(eps, 0)^2 / 2 of the strain law ``law`` (a code; any but ENGINEERING is
-    Green: the passes refuse other codes first, :func:`_check_law`; Eqs. 15, 18, App. C),
+    Green: element_params and the passes refuse other codes, :func:`_check_law`; Eqs. 15, 18, App. C),
     including the energy the material carries through a moving node: dE_s/dl = E A eps^2 / 2 +
     E A l eps deps/dl (README "Model notes").  In (d, l), dE/dd = gd d (Green gd = E A eps / l,
     engineering E A eps / |d|), and the Hessian is a d d^T + gd I, hdl d, h33 (module docstring).
