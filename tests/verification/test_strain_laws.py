@@ -138,11 +138,33 @@ def measured_frequency(law, L, E, M, elements, dt, periods=3.0):
 
 def test_axial_waves_travel_at_sqrt_EA_over_mu_with_the_engineering_law():
     """The first axial mode of a 100 m soft tether (E A = 144 N, c = 224 m/s, static strain
-    0.009-0.03) with a 0.288 kg tip mass (beta L = 0.86): engineering, its frequency is
-    beta sqrt(E A / mu) to 2e-4 (discretisation: 40 elements, BDF2 at 400 steps a period);
-    Green's is higher by ~1.5 times the mean strain, 3 %."""
+    0.020-0.039) with a 0.288 kg tip mass (beta L = 0.86): engineering, its frequency is
+    beta sqrt(E A / mu) to 2e-4 (measured -7e-5, BDF2's phase error at 400 steps a period:
+    -2e-5 at twice the steps and elements); Green's is higher by ~1.5 times the mean strain
+    (measured 4.3 %)."""
     L, E, M = 100.0, 7.2e7, MU * 100.0
     got, closed, sim = measured_frequency("engineering", L, E, M, 40, 0.008)
     assert got == pytest.approx(closed, rel=2e-4)
     green, _, _ = measured_frequency("green", L, E, M, 40, 0.008)
     assert 0.01 < green / closed - 1.0 < 0.05, green / closed
+
+
+@pytest.mark.slow
+def test_energy_balance_of_the_engineering_law_with_a_moving_node_closes_at_second_order():
+    """A climber on the start-stop profile (Case 2's tether, BDF2): total - total(0) = drive work
+    to BDF2's error with the engineering law too, whose p-force at the moving node carries the
+    transported strain energy, -E A (lambda^2 - 1) / 2 (measured: 1.43 J at dt = 0.5 s, 0.057 J at
+    0.1 s, of ~99 J of work; Green's the same to 3 digits)."""
+    from scenes import make_scene
+    climber = {"mass": 100.0, "start": 9900.0, "direction": "up", "speed": 1.0, "distance": 50.0,
+               "profile": "start-stop", "tau": 0.5, "delay": 5.0}
+    errors = []
+    for dt in (0.5, 0.25):
+        scene = make_scene(climbers=[climber], tether={"strain": "engineering"},
+                           time={"end": 100.0, "dt": dt, "output": 0.5}, petsc={"ts_type": "bdf", "ts_bdf_order": 2})
+        result = simulate(scene)
+        assert result.status == "completed"
+        errors.append(np.abs(result.energy_total - result.energy_total[0] - result.drive_work).max())
+    assert result.drive_work[-1] > 90.0
+    assert np.log2(errors[0] / errors[1]) > 1.7, errors
+    assert errors[1] < 5e-3 * result.drive_work[-1], errors
