@@ -147,6 +147,23 @@ def _release_at_exit():
             pass
 
 
+def solve_of(pc):
+    """The :class:`CondensedSolve` whose preconditioner ``pc`` is, or None."""
+    if pc.getType() != PETSc.PC.Type.PYTHON:
+        return None
+    context = pc.getPythonContext()
+    return context.solve if isinstance(context, CondensedPC) else None
+
+
+def pc_name(pc) -> str:
+    """How messages name a preconditioner: its type, and for the condensed solve its inner
+    solver's (``python (the condensed solve: KSP preonly, PC lu)``)."""
+    solve = solve_of(pc)
+    if solve is None:
+        return pc.getType()
+    return f"python (the condensed solve: KSP {solve.ksp.getType()}, PC {solve.ksp.getPC().getType()})"
+
+
 class CondensedPC:
     """Context of the Python preconditioner: the exact solve of :class:`CondensedSolve`."""
 

@@ -149,6 +149,7 @@ _KSP_FAMILIES = ("ksp_", "pc_")
 def _solver_prefixes(ts) -> dict:
     """The option prefixes of the sub-solvers in use below ``ts`` (prefix -> the families of
     option names they read)."""
+    from .condensed import solve_of
     out = {}
 
     def walk(ksp, depth):
@@ -156,6 +157,10 @@ def _solver_prefixes(ts) -> dict:
         pc = ksp.getPC()
         for sub in _SUB_PREFIXES.get(pc.getType(), ()):
             out[prefix + sub] = _KSP_FAMILIES
+        condensed = solve_of(pc)
+        if condensed is not None and depth < 3:
+            out[condensed.ksp.getOptionsPrefix() or ""] = _KSP_FAMILIES
+            walk(condensed.ksp, depth + 1)
         if pc.getType() == PETSc.PC.Type.FIELDSPLIT and depth < 3:
             try:
                 subs = pc.getFieldSplitSubKSP()
@@ -178,8 +183,9 @@ def _solver_prefixes(ts) -> dict:
 def _unused_error(unused, ts, scene_options):
     snes = ts.getSNES()
     ksp = snes.getKSP()
+    from .condensed import pc_name
     objects = (f"TS {ts.getType()}, SNES {snes.getType()}, KSP {ksp.getType()}, "
-               f"PC {ksp.getPC().getType()}")
+               f"PC {pc_name(ksp.getPC())}")
     name, value = unused[0]
     known = _known_option_names(ts) - {n for n, _ in unused}
     close = _suggest(name, known, _solver_prefixes(ts))

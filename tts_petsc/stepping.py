@@ -203,12 +203,13 @@ class Stepper:
         if self._stall is not None:
             residual, start, tolerance = self._stall
             ksp = snes.getKSP()
+            from .condensed import pc_name
             return SolverError(
                 f"time step from t = {t:.6g} s failed: Newton stopped by step size (SNES CONVERGED_SNORM_RELATIVE, "
                 f"its updates below -snes_stol) with the residual at {residual:.3g}, {residual / start:.2g} times "
                 f"the {start:.3g} it started from and {residual / tolerance:.2g} times its tolerance "
                 f"max(snes_atol, snes_rtol |F0|) = {tolerance:.3g}, also at dt = {h:.3g} s "
-                f"({MAX_HALVINGS} halvings): the linear solves (KSP {ksp.getType()}, PC {ksp.getPC().getType()}) "
+                f"({MAX_HALVINGS} halvings): the linear solves (KSP {ksp.getType()}, PC {pc_name(ksp.getPC())}) "
                 f"do not solve the Newton systems; use the default direct solve (no -ksp_type / -pc_type), "
                 f"or see -ksp_converged_reason -snes_monitor", retries)
         return SolverError(f"time step from t = {t:.6g} s failed: TS "
