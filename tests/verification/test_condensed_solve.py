@@ -79,3 +79,63 @@ def test_condensed_equals_assembled_lu(name, shift):
     for seed in (1, 2):
         full, condensed = _solves(sim, seed, shift)
         assert _relative(full, condensed) < 1e-11, _relative(full, condensed)
+
+
+# -- which solve a run uses, and whole runs with either ----------------------------------------------
+from tts_petsc.options import OptionsError  # noqa: E402
+
+
+def _run(scene, **options):
+    sim = Simulation(scene, options=options)
+    result = sim.run(None, progress=False)
+    assert result.status == "completed"
+    return sim, sim.rotating_state()
+
+
+@pytest.mark.parametrize("options, solve", [
+    ({}, "condensed"),
+    ({"tts_linear_solve": "assembled"}, "assembled"),
+    ({"pc_type": "ilu", "ksp_type": "gmres", "ksp_rtol": "1e-14"}, "assembled"),     # the user's solver
+    ({"pc_factor_mat_ordering_type": "nd"}, "assembled"),                           # options of the outer LU
+    ({"snes_test_jacobian": None}, "assembled"),
+    ({"condensed_pc_factor_mat_ordering_type": "rcm"}, "condensed"),                # the inner solver's
+])
+def test_the_solve_a_run_uses(options, solve):
+    sim = Simulation(make_scene(time={"end": 2.0}), options={k: (True if v is None else v) for k, v in options.items()})
+    assert sim.options["tts_linear_solve"] == solve
+    pc = sim.ts.getSNES().getKSP().getPC()
+    assert (pc.getType() == "python") == (solve == "condensed")
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"tts_linear_solve": "condense"}, r"-tts_linear_solve condense: must be condensed or assembled \(did you mean 'condensed'\?\)"),
+    ({"tts_linear_solve": "condensed", "pc_type": "ilu"}, r"-tts_linear_solve condensed: .*-pc_type asks for the assembled"),
+    ({"tts_linear_solv": "assembled"}, r"tts_linear_solv assembled: no solver object read this option"),
+    ({"condensed_pc_typo": "lu"}, r"condensed_pc_typo lu: no solver object read this option"),
+])
+def test_bad_linear_solve_options_are_refused(options, message):
+    with pytest.raises(OptionsError, match=message):
+        Simulation(make_scene(time={"end": 2.0}), options=options)
+
+
+def _close(a, b, tol):
+    """Each kind of state (X, V, p, w, lambda) of b equals a's to tol of a's largest value."""
+    return _relative(a.ravel(), b.ravel()) < tol
+
+
+@pytest.mark.parametrize("scene", [
+    lambda: make_scene(time={"end": 60.0}),                                        # a climber, free ends
+    lambda: make_scene(**dict(SWING, name="swing", climbers=[], time={"end": 1.0, "dt": 0.01})),     # fixed top
+    lambda: make_scene(time={"end": 450.0, "dt": 1.0}, tether={"elements": 10},    # merges at 435 s
+                       remesh={"standard_length": 1000.0, "max_length": 1650.0, "min_length": 490.0}),
+], ids=["climber", "fixed_top", "remesh"])
+def test_runs_with_either_solve_agree(scene):
+    """The same steps to the Newton tolerance (-snes_atol 1e-10 on forces of ~1e0-1e4 N)."""
+    assembled, a = _run(scene(), tts_linear_solve="assembled")
+    condensed, c = _run(scene())
+    assert condensed.options["tts_linear_solve"] == "condensed"
+    assert a.shape == c.shape
+    assert _close(a, c, 1e-8), _relative(a.ravel(), c.ravel())
+    kinds = [e["kind"] for e in condensed.state.remesh_events]
+    assert kinds == [e["kind"] for e in assembled.state.remesh_events]
+    assert bool(kinds) == (condensed.scene.remesh is not None)       # the remesh case rebuilt its mesh
