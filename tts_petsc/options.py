@@ -260,19 +260,24 @@ def allow_unused() -> bool:
 #: the default where it applies) or ``assembled`` (the full 9-dof Jacobian and the KSP/PC options).
 LINEAR_SOLVE = "tts_linear_solve"
 LINEAR_SOLVES = ("condensed", "assembled")
+#: The default is condensed from this many elements up: below it the assembled LU of the small
+#: matrix is faster (the condensed solve's fixed cost per Newton iteration, a Python
+#: preconditioner, two compiled calls and an inner KSP, ~15-25 us, outweighs the smaller LU).
+CONDENSED_MIN_ELEMENTS = 100
 #: Options that ask for the assembled Jacobian: a linear solver of the user's (the outer KSP and PC
 #: and their sub-solvers), the Jacobian test, matrix-free and finite-difference Jacobians.
 _WANTS_ASSEMBLED = re.compile(r"^(pc_|ksp_type$|ksp_[a-z]*tol$|ksp_max_it$|redundant_|fieldsplit_|sub_"
                               r"|snes_test_jacobian|snes_mf|snes_fd)")
 
 
-def linear_solve(comm, condensable=True) -> str:
+def linear_solve(comm, condensable=True, elements=None) -> str:
     """The linear solve of the run being set up (`LINEAR_SOLVES`): ``-tts_linear_solve`` (the
-    run's, else the command line's), by default ``condensed`` unless the run has more than one
-    rank, is not ``condensable`` (a problem without the compiled passes) or an option asks for
-    the assembled Jacobian (`_WANTS_ASSEMBLED`: given by the scene, the command line or the run,
-    not the code's defaults).  Raises `OptionsError` for another value, or for ``condensed``
-    where it does not apply."""
+    run's, else the command line's), by default ``condensed`` for meshes of `CONDENSED_MIN_ELEMENTS`
+    ``elements`` or more unless the run has more than one rank, is not ``condensable`` (a problem
+    without the compiled passes) or an option asks for the assembled Jacobian
+    (`_WANTS_ASSEMBLED`: given by the scene, the command line or the run, not the code's
+    defaults).  Raises `OptionsError` for another value, or for ``condensed`` where it does not
+    apply."""
     opts = PETSc.Options()
     name = _active.prefix + LINEAR_SOLVE
     if not opts.hasName(name):
@@ -293,6 +298,8 @@ def linear_solve(comm, condensable=True) -> str:
             raise OptionsError(f"-{LINEAR_SOLVE} condensed: the condensed solve {why}: drop one of them "
                                f"(the inner solver of the condensed system takes -condensed_ksp_* and "
                                f"-condensed_pc_* options)", key=LINEAR_SOLVE)
+        return "assembled"
+    if given is None and elements is not None and elements < CONDENSED_MIN_ELEMENTS:
         return "assembled"
     return "condensed"
 

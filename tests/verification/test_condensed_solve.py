@@ -82,7 +82,7 @@ def test_condensed_equals_assembled_lu(name, shift):
 
 
 # -- which solve a run uses, and whole runs with either ----------------------------------------------
-from tts_petsc.options import OptionsError  # noqa: E402
+from tts_petsc.options import CONDENSED_MIN_ELEMENTS, OptionsError  # noqa: E402
 
 
 def _run(scene, **options):
@@ -94,6 +94,8 @@ def _run(scene, **options):
 
 @pytest.mark.parametrize("options, solve", [
     ({}, "condensed"),
+    ({"elements": 20}, "assembled"),                         # below CONDENSED_MIN_ELEMENTS
+    ({"elements": 20, "tts_linear_solve": "condensed"}, "condensed"),
     ({"tts_linear_solve": "assembled"}, "assembled"),
     ({"pc_type": "ilu", "ksp_type": "gmres", "ksp_rtol": "1e-14"}, "assembled"),     # the user's solver
     ({"pc_factor_mat_ordering_type": "nd"}, "assembled"),                           # options of the outer LU
@@ -101,7 +103,9 @@ def _run(scene, **options):
     ({"condensed_pc_factor_mat_ordering_type": "rcm"}, "condensed"),                # the inner solver's
 ])
 def test_the_solve_a_run_uses(options, solve):
-    sim = Simulation(make_scene(time={"end": 2.0}), options={k: (True if v is None else v) for k, v in options.items()})
+    options = dict(options)
+    scene = make_scene(time={"end": 2.0}, climbers=[], tether={"elements": options.pop("elements", CONDENSED_MIN_ELEMENTS)})
+    sim = Simulation(scene, options={k: (True if v is None else v) for k, v in options.items()})
     assert sim.options["tts_linear_solve"] == solve
     pc = sim.ts.getSNES().getKSP().getPC()
     assert (pc.getType() == "python") == (solve == "condensed")
@@ -132,10 +136,20 @@ def _close(a, b, tol):
 def test_runs_with_either_solve_agree(scene):
     """The same steps to the Newton tolerance (-snes_atol 1e-10 on forces of ~1e0-1e4 N)."""
     assembled, a = _run(scene(), tts_linear_solve="assembled")
-    condensed, c = _run(scene())
+    condensed, c = _run(scene(), tts_linear_solve="condensed")
     assert condensed.options["tts_linear_solve"] == "condensed"
     assert a.shape == c.shape
     assert _close(a, c, 1e-8), _relative(a.ravel(), c.ravel())
     kinds = [e["kind"] for e in condensed.state.remesh_events]
     assert kinds == [e["kind"] for e in assembled.state.remesh_events]
     assert bool(kinds) == (condensed.scene.remesh is not None)       # the remesh case rebuilt its mesh
+
+
+@pytest.mark.parametrize("stem", ["case2_up", "three_climbers_up", "discretization_20", "tau_0.3"])
+def test_paper_scenes_match_regression_files_with_the_condensed_solve(stem, monkeypatch):
+    """The regression files (made with the assembled solve) hold for the condensed solve, forced on
+    these small meshes (the default picks the assembled solve below options.CONDENSED_MIN_ELEMENTS)."""
+    import test_regression
+    monkeypatch.setitem(test_regression.ORDERING, "compiled", {"tts_linear_solve": "condensed"})
+    path = next(p for p in test_regression.make_regression.scenes() if p.stem == stem)
+    test_regression.test_paper_scene_matches_regression_file(path, "compiled", monkeypatch)
