@@ -134,12 +134,13 @@ def _close(a, b, tol):
                        remesh={"standard_length": 1000.0, "max_length": 1650.0, "min_length": 490.0}),
 ], ids=["climber", "fixed_top", "remesh"])
 def test_runs_with_either_solve_agree(scene):
-    """The same steps to the Newton tolerance (-snes_atol 1e-10 on forces of ~1e0-1e4 N)."""
+    """The same steps to the Newton tolerance: the final states' kinds of dofs to 1e-10 of their
+    largest values (measured 1.5e-13 to 4.4e-13; -snes_atol 1e-10 on forces of ~1e0-1e4 N)."""
     assembled, a = _run(scene(), tts_linear_solve="assembled")
     condensed, c = _run(scene(), tts_linear_solve="condensed")
     assert condensed.options["tts_linear_solve"] == "condensed"
     assert a.shape == c.shape
-    assert _close(a, c, 1e-8), _relative(a.ravel(), c.ravel())
+    assert _close(a, c, 1e-10), _relative(a.ravel(), c.ravel())
     kinds = [e["kind"] for e in condensed.state.remesh_events]
     assert kinds == [e["kind"] for e in assembled.state.remesh_events]
     assert bool(kinds) == (condensed.scene.remesh is not None)       # the remesh case rebuilt its mesh
