@@ -1,5 +1,5 @@
-"""The condensed Newton solve (``-tts_linear_solve condensed``, the default on one rank): the
-Newton system of the DAE solved exactly through a 3 x 3-block tridiagonal system in the node
+"""The condensed Newton solve (``-tts_linear_solve condensed``, the default on one rank from
+:data:`tts_petsc.options.CONDENSED_MIN_ELEMENTS` elements up): the Newton system of the DAE solved exactly through a 3 x 3-block tridiagonal system in the node
 positions only (the elimination is in :mod:`tts_petsc.condensed_kernels`).
 
 It is a preconditioner of Python type (:class:`CondensedPC`, under KSP ``preonly``) that solves
@@ -10,9 +10,9 @@ Jacobian pass), solved by an inner KSP with the options prefix ``condensed_`` un
 tether order, its LU has no fill), which users can tune.  The full 9-dof Jacobian is not
 assembled: the TS's matrix only stands for it (an AIJ matrix of its size without entries).
 
-Where it does not apply the assembled solve runs (:func:`tts_petsc.solver.create_ts`): a
-``-pc_type`` or ``-ksp_type`` of the user's, ``-snes_test_jacobian``, matrix-free or
-finite-difference Jacobians, ``-tts_linear_solve assembled``, and more than one rank.
+Where it does not apply the assembled solve runs (:func:`tts_petsc.options.linear_solve`): an
+option of the user's outer linear solver (``-pc_*``, ``-ksp_type``, ...), ``-snes_test_jacobian``,
+matrix-free or finite-difference Jacobians, ``-tts_linear_solve assembled``, more than one rank.
 """
 from __future__ import annotations
 
@@ -22,7 +22,9 @@ import weakref
 import numpy as np
 from petsc4py import PETSc
 
+from .compiled_assembly import VI_DOF
 from .condensed_kernels import condensed_back, condensed_jacobian_pass, condensed_rhs, reduced_pattern
+from .layout import DOFS_PER_NODE
 
 #: Options prefix of the inner solver of K, after the run's.
 INNER_PREFIX = "condensed_"
@@ -30,16 +32,17 @@ INNER_PREFIX = "condensed_"
 
 class CondensedSolve:
     """The condensed Newton solve on one :class:`~tts_petsc.compiled_assembly.CompiledAssembly`'s
-    mesh (one rank): K and the element blocks (per Jacobian), the inner KSP, the TS's shell
-    matrix and the PC's context.  Built once per mesh (a remesh builds a new one)."""
+    mesh (one rank): K and the element blocks (per Jacobian), the inner KSP and the TS's
+    stand-in matrix :attr:`operator`.  Built once per mesh (a remesh builds a new one)."""
 
     def __init__(self, assembly, prefix=""):
         self.assembly = a = assembly
         mesh = assembly.mesh
         if mesh.comm.size != 1 or not assembly.serial:
             raise ValueError("the condensed solve runs on one rank")
-        self.kdof = np.ascontiguousarray(3 * (a.vert_i[:, 0] // 9), dtype=np.int64)
-        indptr, indices, self.cell_kpos, self.node_kpos = reduced_pattern(a.cells, a.vert_i[:, 0] // 9)
+        block_row = a.vert_i[:, VI_DOF] // DOFS_PER_NODE           # the node's row in the 9-dof vector
+        self.kdof = np.ascontiguousarray(3 * block_row, dtype=np.int64)
+        indptr, indices, self.cell_kpos, self.node_kpos = reduced_pattern(a.cells, block_row)
         n = 3 * len(a.vert_i)
         self.kvals = np.zeros(len(indices))
         it = PETSc.IntType

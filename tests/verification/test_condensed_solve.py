@@ -101,6 +101,7 @@ def _run(scene, **options):
     ({"pc_factor_mat_ordering_type": "nd"}, "assembled"),                           # options of the outer LU
     ({"snes_test_jacobian": None}, "assembled"),
     ({"condensed_pc_factor_mat_ordering_type": "rcm"}, "condensed"),                # the inner solver's
+    ({"condensed_pc_type": "redundant", "condensed_redundant_pc_type": "lu"}, "condensed"),   # and its sub-solver's
 ])
 def test_the_solve_a_run_uses(options, solve):
     options = dict(options)
