@@ -181,4 +181,5 @@ class CondensedPC:
 
     def view(self, pc, viewer):
         viewer.printfASCII("  condensed Newton solve: 3x3-block tridiagonal system in the positions, "
-                           f"inner KSP prefix {self.solve.ksp.getOptionsPrefix()}\n")
+                           f"inner KSP prefix {self.solve.ksp.getOptionsPrefix()}:\n")
+        self.solve.ksp.view(viewer)
