@@ -119,7 +119,7 @@ def test_mistyped_option_is_refused_with_the_closest_name(options):
     message = refusal(options, {"ts_typo": "bdf"})
     assert message.startswith("-ts_typo bdf: no solver object read this option (did you mean "
                               "-ts_type?)")
-    assert "TS beuler, SNES newtonls, KSP preonly, PC python (the condensed solve: KSP preonly, PC lu)" in message
+    assert "TS beuler, SNES newtonls, KSP preonly, PC lu" in message
     assert "--allow-unused-options" in message
 
 
@@ -439,8 +439,7 @@ def test_two_runs_in_one_process_see_only_their_own_options(options):
     assert got_a["prefix"] != got_b["prefix"] and got_a["prefix"] and got_b["prefix"]
     assert got_a["ksp_prefix"] == got_a["prefix"]                   # the SNES, KSP, PC inherit it
     assert (got_a["ksp_type"], got_a["pc_type"], got_a["snes_rtol"]) == ("gmres", "ilu", 1e-11)
-    # b: the default linear solve, the condensed one (a Python PC), a's own gmres/ilu the assembled one
-    assert (got_b["ksp_type"], got_b["pc_type"], got_b["snes_rtol"]) == ("preonly", "python", 1e-8)
+    assert (got_b["ksp_type"], got_b["pc_type"], got_b["snes_rtol"]) == ("preonly", "lu", 1e-8)
     for sim in (a, b):
         assert sim.run(None).status == "completed"
     assert options.getAll() == before and not _run_entries()

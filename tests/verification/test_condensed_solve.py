@@ -116,11 +116,14 @@ def test_the_solve_a_run_uses(options, solve):
     ({"tts_linear_solve": "condense"}, r"-tts_linear_solve condense: must be condensed or assembled \(did you mean 'condensed'\?\)"),
     ({"tts_linear_solve": "condensed", "pc_type": "ilu"}, r"-tts_linear_solve condensed: .*-pc_type asks for the assembled"),
     ({"tts_linear_solv": "assembled"}, r"tts_linear_solv assembled: no solver object read this option"),
-    ({"condensed_pc_typo": "lu"}, r"condensed_pc_typo lu: no solver object read this option"),
+    ({"condensed_pc_typo": "lu"}, r"condensed_pc_typo lu: no solver object read this option \(did you mean "
+                                  r"-condensed_pc_type\?\); solvers in use: TS beuler, SNES newtonls, KSP preonly, "
+                                  r"PC python \(the condensed solve: KSP preonly, PC lu\)"),
 ])
 def test_bad_linear_solve_options_are_refused(options, message):
+    scene = make_scene(time={"end": 2.0}, climbers=[], tether={"elements": CONDENSED_MIN_ELEMENTS})
     with pytest.raises(OptionsError, match=message):
-        Simulation(make_scene(time={"end": 2.0}), options=options)
+        Simulation(scene, options=options)
 
 
 def _close(a, b, tol):
