@@ -1,5 +1,5 @@
-"""The condensed Newton solve (``-tts_linear_solve condensed``, the default on one rank): the
-Newton system of the DAE solved exactly through a 3 x 3-block tridiagonal system in the node
+"""The condensed Newton solve (``-tts_linear_solve condensed``, the default on one rank from
+:data:`tts_petsc.options.CONDENSED_MIN_ELEMENTS` elements up): the Newton system of the DAE solved exactly through a 3 x 3-block tridiagonal system in the node
 positions only (the elimination is in :mod:`tts_petsc.condensed_kernels`).
 
 It is a preconditioner of Python type (:class:`CondensedPC`, under KSP ``preonly``) that solves
@@ -10,9 +10,9 @@ Jacobian pass), solved by an inner KSP with the options prefix ``condensed_`` un
 tether order, its LU has no fill), which users can tune.  The full 9-dof Jacobian is not
 assembled: the TS's matrix only stands for it (an AIJ matrix of its size without entries).
 
-Where it does not apply the assembled solve runs (:func:`tts_petsc.solver.create_ts`): a
-``-pc_type`` or ``-ksp_type`` of the user's, ``-snes_test_jacobian``, matrix-free or
-finite-difference Jacobians, ``-tts_linear_solve assembled``, and more than one rank.
+Where it does not apply the assembled solve runs (:func:`tts_petsc.options.linear_solve`): an
+option of the user's outer linear solver (``-pc_*``, ``-ksp_type``, ...), ``-snes_test_jacobian``,
+matrix-free or finite-difference Jacobians, ``-tts_linear_solve assembled``, more than one rank.
 """
 from __future__ import annotations
 
@@ -22,7 +22,9 @@ import weakref
 import numpy as np
 from petsc4py import PETSc
 
+from .compiled_assembly import VI_DOF
 from .condensed_kernels import condensed_back, condensed_jacobian_pass, condensed_rhs, reduced_pattern
+from .layout import DOFS_PER_NODE
 
 #: Options prefix of the inner solver of K, after the run's.
 INNER_PREFIX = "condensed_"
@@ -30,16 +32,17 @@ INNER_PREFIX = "condensed_"
 
 class CondensedSolve:
     """The condensed Newton solve on one :class:`~tts_petsc.compiled_assembly.CompiledAssembly`'s
-    mesh (one rank): K and the element blocks (per Jacobian), the inner KSP, the TS's shell
-    matrix and the PC's context.  Built once per mesh (a remesh builds a new one)."""
+    mesh (one rank): K and the element blocks (per Jacobian), the inner KSP and the TS's
+    stand-in matrix :attr:`operator`.  Built once per mesh (a remesh builds a new one)."""
 
     def __init__(self, assembly, prefix=""):
         self.assembly = a = assembly
         mesh = assembly.mesh
         if mesh.comm.size != 1 or not assembly.serial:
             raise ValueError("the condensed solve runs on one rank")
-        self.kdof = np.ascontiguousarray(3 * (a.vert_i[:, 0] // 9), dtype=np.int64)
-        indptr, indices, self.cell_kpos, self.node_kpos = reduced_pattern(a.cells, a.vert_i[:, 0] // 9)
+        block_row = a.vert_i[:, VI_DOF] // DOFS_PER_NODE           # the node's row in the 9-dof vector
+        self.kdof = np.ascontiguousarray(3 * block_row, dtype=np.int64)
+        indptr, indices, self.cell_kpos, self.node_kpos = reduced_pattern(a.cells, block_row)
         n = 3 * len(a.vert_i)
         self.kvals = np.zeros(len(indices))
         it = PETSc.IntType
@@ -147,6 +150,23 @@ def _release_at_exit():
             pass
 
 
+def solve_of(pc):
+    """The :class:`CondensedSolve` whose preconditioner ``pc`` is, or None."""
+    if pc.getType() != PETSc.PC.Type.PYTHON:
+        return None
+    context = pc.getPythonContext()
+    return context.solve if isinstance(context, CondensedPC) else None
+
+
+def pc_name(pc) -> str:
+    """How messages name a preconditioner: its type, and for the condensed solve its inner
+    solver's (``python (the condensed solve: KSP preonly, PC lu)``)."""
+    solve = solve_of(pc)
+    if solve is None:
+        return pc.getType()
+    return f"python (the condensed solve: KSP {solve.ksp.getType()}, PC {solve.ksp.getPC().getType()})"
+
+
 class CondensedPC:
     """Context of the Python preconditioner: the exact solve of :class:`CondensedSolve`."""
 
@@ -161,4 +181,5 @@ class CondensedPC:
 
     def view(self, pc, viewer):
         viewer.printfASCII("  condensed Newton solve: 3x3-block tridiagonal system in the positions, "
-                           f"inner KSP prefix {self.solve.ksp.getOptionsPrefix()}\n")
+                           f"inner KSP prefix {self.solve.ksp.getOptionsPrefix()}:\n")
+        self.solve.ksp.view(viewer)
