@@ -8,12 +8,58 @@ from __future__ import annotations
 
 import numpy as np
 
-from .layout import LAMBDA_DOF, P_DOF, V_DOFS, X_DOFS, element_arrays, precise_element_coordinates
+from .layout import LAMBDA_DOF, P_DOF, V_DOFS, X_DOFS, element_arrays
 from .physics import element as el
 from .physics.gravity import model_for
 from .physics.kernels.element import element_outputs, element_params
+from .physics.kernels.jit import jit
 from .physics.orbital import libration_angles
-from .physics.vectors import cross
+
+
+@jit
+def element_pass(state, displaced, reference, mass, mu_l):
+    """One pass over a node-ordered state (n, 9): its element arrays q, v (as
+    :func:`tts_petsc.layout.element_arrays`), the element coordinates from the node displacements
+    ``displaced`` and reference positions ``reference`` (as
+    :func:`tts_petsc.layout.precise_element_coordinates`; ``displaced`` of no rows: none), and
+    the angular momentum about the origin (3,), kg m^2/s: of each element's material, exact for
+    the linear fields, mu_l l / 6 (X_a x (2 U_a + U_b) + X_b x (U_a + 2 U_b)) with
+    U = V - w (X_b - X_a) / l (:func:`tts_petsc.physics.element.angular_momentum`), and of the
+    point masses ``mass`` (n,), m X x V."""
+    n = state.shape[0]
+    q = np.empty((n - 1, 8))
+    v = np.empty((n - 1, 8))
+    precise = displaced.shape[0] == n
+    local = np.empty((n - 1 if precise else 0, 8))
+    L = np.zeros(3)
+    for k in range(n - 1):
+        for i in range(3):
+            q[k, i], q[k, 3 + i] = state[k, i], state[k + 1, i]
+            v[k, i], v[k, 3 + i] = state[k, 3 + i], state[k + 1, 3 + i]
+        q[k, 6], q[k, 7] = state[k, 6], state[k + 1, 6]
+        v[k, 6], v[k, 7] = state[k, 7], state[k + 1, 7]
+        if precise:
+            for i in range(3):
+                local[k, i] = displaced[k, i]
+                local[k, 3 + i] = displaced[k + 1, i] + (reference[k + 1, i] - reference[k, i])
+            local[k, 6], local[k, 7] = displaced[k, 6], displaced[k + 1, 6]
+        l = q[k, 7] - q[k, 6]
+        Xa, Xb = q[k, 0:3], q[k, 3:6]
+        e = (Xb - Xa) / l
+        Ua, Ub = v[k, 0:3] - v[k, 6] * e, v[k, 3:6] - v[k, 7] * e
+        Pa, Pb = 2.0 * Ua + Ub, Ua + 2.0 * Ub
+        c = mu_l * l / 6.0
+        L[0] += c * ((Xa[1] * Pa[2] - Xa[2] * Pa[1]) + (Xb[1] * Pb[2] - Xb[2] * Pb[1]))
+        L[1] += c * ((Xa[2] * Pa[0] - Xa[0] * Pa[2]) + (Xb[2] * Pb[0] - Xb[0] * Pb[2]))
+        L[2] += c * ((Xa[0] * Pa[1] - Xa[1] * Pa[0]) + (Xb[0] * Pb[1] - Xb[1] * Pb[0]))
+    for i in range(n):
+        m = mass[i]
+        if m != 0.0:
+            X, V = state[i, 0:3], state[i, 3:6]
+            L[0] += m * (X[1] * V[2] - X[2] * V[1])
+            L[1] += m * (X[2] * V[0] - X[0] * V[2])
+            L[2] += m * (X[0] * V[1] - X[1] * V[0])
+    return q, v, local, L
 
 
 class Diagnostics:
@@ -31,7 +77,7 @@ class Diagnostics:
         self._params = element_params(self.mu_l, self.EA, 0.0, scene.gravity.quadrature, field.params)
         self.fixed_main = 0 in prescribed
         self.climber_nodes = nodes.climber_nodes()          # indexed by climber number
-        self._massive = np.flatnonzero(self.mass)            # the point masses' nodes
+        self._no_rows = np.zeros((0, 9))
 
     def element_quantities(self, state, local=None, elements=None):
         """Per element (nc,) each: strain, tension (N), strain energy (J) from the element
@@ -79,22 +125,10 @@ class Diagnostics:
         tether = float(element_outputs(q, v, self._params, False)[3].sum())
         return tether + 0.5 * float(self.mass @ (u * u).sum(1))
 
-    def angular_momentum(self, state, elements=None):
-        """About the origin, (3,) kg m^2/s: the elements' material (exact for the linear
-        fields, :func:`tts_petsc.physics.element.angular_momentum`) and the point masses, in one
-        weighted sum of cross products.  ``elements``: the state's (q, v), if known."""
-        q, v = element_arrays(state) if elements is None else elements
-        X, V = state[:, X_DOFS], state[:, V_DOFS]
-        Xa, Xb = q[:, el.XA], q[:, el.XB]
-        l = q[:, el.PB] - q[:, el.PA]
-        e = (Xb - Xa) / l[:, None]
-        Ua, Ub = v[:, el.XA] - v[:, el.PA, None] * e, v[:, el.XB] - v[:, el.PB, None] * e
-        # per element mu_l l / 6 (Xa x (2 Ua + Ub) + Xb x (Ua + 2 Ub)), per point mass m X x V
-        massive = self._massive
-        c = self.mu_l * l / 6.0
-        arms = np.concatenate([Xa, Xb, X[massive]])
-        momenta = np.concatenate([2.0 * Ua + Ub, Ua + 2.0 * Ub, V[massive]])
-        return np.concatenate([c, c, self.mass[massive]]) @ cross(arms, momenta)
+    def angular_momentum(self, state):
+        """About the origin, (3,) kg m^2/s: the elements' material and the point masses
+        (:func:`element_pass`)."""
+        return element_pass(state, self._no_rows, self._no_rows, self.mass, self.mu_l)[3]
 
     def centre_of_mass(self, state, elements=None):
         """CM position and velocity; with a fixed (dominant) main satellite, the main satellite's.
@@ -115,7 +149,11 @@ class Diagnostics:
         ``displaced`` and ``reference``: the same state as node displacements from reference
         positions (rotating frame); strains are then computed from small numbers."""
         X = state[:, X_DOFS]
-        elements = element_arrays(state)
+        q, v, local, angular_momentum = element_pass(
+            state, self._no_rows if displaced is None else displaced,
+            self._no_rows if reference is None else reference, self.mass, self.mu_l)
+        elements = (q, v)
+        local = None if displaced is None else local
         r_cm, v_cm = self.centre_of_mass(state, elements)
         axes = self.gravity_model.output_axes(r_cm, v_cm)
         X_orb = (X - r_cm) @ axes.T
@@ -123,7 +161,6 @@ class Diagnostics:
         # order the scene lists the climbers in.
         chain = np.concatenate([[0], np.sort(self.climber_nodes), [len(state) - 1]])
         alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
-        local = None if displaced is None else precise_element_coordinates(displaced, reference)
         quantities = self.element_quantities(state, local, elements)
         element_strain, tension = quantities[0], quantities[1]
         kinetic, strain, gravity = self.energies(state, quantities=quantities)
@@ -141,7 +178,7 @@ class Diagnostics:
             "cm/position_inertial": r_cm, "cm/radius": np.linalg.norm(r_cm),
             "energy/kinetic": kinetic, "energy/strain": strain, "energy/gravity": gravity,
             "energy/total": kinetic + strain + gravity,
-            "angular_momentum": self.angular_momentum(state, elements),
+            "angular_momentum": angular_momentum,
             "tether/position_inertial": X, "tether/position_orbital": X_orb,
             "tether/velocity_inertial": state[:, V_DOFS], "tether/material_coordinate": state[:, P_DOF],
             "tether/element_tension": tension, "tether/element_strain": element_strain,

@@ -84,12 +84,12 @@ def test_scaling_prints_one_row_per_point(capsys, ranks):
 def test_hanging_prints_cost_per_step_and_its_parts(capsys):
     """A tiny `bench hanging` (0.3 s: 15 steps, 4 outputs with t = 0): one line a run, and the
     parts of the split add up to the total."""
-    runs = bench.hanging(scale=0.01, repeats=2)
+    runs = bench.hanging(scale=0.005, repeats=2)
     out = capsys.readouterr().out
     assert [(r["steps"], r["outputs"]) for r in runs] == [(15, 4), (15, 4)]
     assert len(re.findall(r"^run \d: 15 steps, 4 outputs, [\d.]+ s wall: [\d.]+ ms a step", out, re.M)) == 2
-    parts = [float(m) for m in re.findall(r"^  (?:residual|linear|rest|stepper|outputs)[^\n]*?\s([\d.]+)\s+[\d.]+$",
+    parts = [float(m) for m in re.findall(r"^  (?:residual|linear|rest|stepper|outputs|files)[^\n]*?\s([\d.]+)\s+[\d.]+$",
                                           out, re.M)]
     total = float(re.search(r"^  total \(outputs included\)\s+([\d.]+)", out, re.M).group(1))
-    assert len(parts) == 7 and abs(sum(parts) - total) <= 1e-3 + 1e-3 * total
+    assert len(parts) == 8 and abs(sum(parts) - total) <= 1e-3 + 1e-3 * total
     assert all(r["residuals"] >= r["jacobians"] + 1 >= 2 for r in runs)      # Newton: F after each J

@@ -11,7 +11,8 @@ a fresh run in a temporary directory, and prints the wall time per step and per 
 and the split of the fastest: the residual and Jacobian callbacks, the linear solve (LU factor
 and solves), the rest of ``TSStep`` (Newton's bookkeeping, the BDF history), the stepper's own
 work around it, the outputs (the diagnostics of the 21-node state, and the hooks that keep and
-write them) and the rest of the loop (the hooks' per-step events, the checkpoints).
+write them), the files' set-up and the checkpoints, and the rest of the loop (the hooks'
+per-step events).
 """
 from __future__ import annotations
 
@@ -27,8 +28,9 @@ from .tables import machine_lines, print_rank0
 
 #: Tilt of the released tether from the vertical, deg.
 HANGING_TILT_DEG = 20.0
-#: Simulated time of one run at ``TTS_BENCH_SCALE`` = 1, s (1500 steps, 300 outputs).
-HANGING_END = 30.0
+#: Simulated time of one run at ``TTS_BENCH_SCALE`` = 1, s (3000 steps, 600 outputs: the files'
+#: set-up and first checkpoint, once a run, weigh little per step).
+HANGING_END = 60.0
 HANGING_REPEATS = 3
 HANGING_SCENE = {
     "name": "hanging",
@@ -60,7 +62,6 @@ def hanging(scale: float | None = None, repeats: int = HANGING_REPEATS):
                 f"from a fixed point, uniform gravity, {data['sub']['mass']:g} kg end mass, released "
                 f"{HANGING_TILT_DEG:g} deg from the vertical; BDF2, dt = {time['dt']:g} s, an output every "
                 f"{time['output']:g} s written to files, t = 0 .. {time['end']:g} s")
-    PETSc.Log.begin()
     runs = []
     for k in range(repeats):
         split = hanging_run(data)
@@ -77,10 +78,22 @@ def hanging(scale: float | None = None, repeats: int = HANGING_REPEATS):
 def hanging_run(data: dict) -> dict:
     """One run of the scene ``data`` writing its files to a temporary directory: wall and CPU
     time of the run loop (s), steps, outputs, callbacks per step, and its parts (s)."""
+    PETSc.Log.begin()
     sim = Simulation(scene_from_dict(data))
-    timers = {"step": 0.0, "output": 0.0, "diagnostics": 0.0}
+    timers = {"step": 0.0, "output": 0.0, "diagnostics": 0.0, "files": 0.0}
     for attr, name in (("step", "step"), ("_output", "output"), ("output_rows", "diagnostics")):
         setattr(sim, attr, _timed(timers, name, getattr(sim, attr)))
+    default_hooks = sim.default_hooks
+
+    def hooks(*args, **kwargs):
+        """The run's hooks, the files' set-up and the checkpoints of the loop timed."""
+        out = default_hooks(*args, **kwargs)
+        for hook in out:
+            name = {"OutputFiles": "start", "Checkpoints": "after_step"}.get(type(hook).__name__)
+            if name is not None:
+                setattr(hook, name, _timed(timers, "files", getattr(hook, name)))
+        return out
+    sim.default_hooks = hooks
     try:
         with tempfile.TemporaryDirectory() as directory:
             before, cpu = event_totals(HANGING_EVENTS), wallclock.process_time()
@@ -97,7 +110,7 @@ def hanging_run(data: dict) -> dict:
             "callbacks": callbacks, "linear": linear, "tsstep": ev["TSStep"][1] - callbacks - linear,
             "stepper": timers["step"] - ev["TSStep"][1], "diagnostics": timers["diagnostics"],
             "output": timers["output"], "writers": timers["output"] - timers["diagnostics"],
-            "loop": result.wall_time - timers["step"] - timers["output"]}
+            "files": timers["files"], "loop": result.wall_time - timers["step"] - timers["output"] - timers["files"]}
 
 
 def _print_split(split: dict) -> None:
@@ -113,7 +126,8 @@ def _print_split(split: dict) -> None:
             ("stepper around TSStep (copies, checks, bookkeeping)", "stepper"),
             ("outputs: diagnostics of the state", "diagnostics"),
             ("outputs: hooks (series, checks, file writers)", "writers"),
-            ("rest of the loop (per-step hooks, checkpoints)", "loop"))
+            ("files: set-up, checkpoints (once a run, every 60 s)", "files"),
+            ("rest of the loop (per-step hooks)", "loop"))
     for text, key in rows:
         print_rank0(f"  {text:<52}{1e3 * split[key] / steps:>9.4f}{100 * split[key] / wall:>8.1f}")
     print_rank0(f"  {'total (outputs included)':<52}{1e3 * wall / steps:>9.4f}{100.0:>8.1f}")
