@@ -5,6 +5,7 @@ collection."""
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -60,28 +61,38 @@ def _slab_item(form, h5_name, path, dtype, row_shape, start, count, rows, indent
 
 def grid_xml(form, h5_name, k, time, nodes, cells, point_sets, cell_sets) -> str:
     """Grid of output ``k`` in the index ``form``: ``nodes`` and ``cells`` are its (start, stop)
-    rows; ``*_sets`` map attribute names to (dtype, row shape)."""
+    rows; ``*_sets`` map attribute names to (dtype, row shape).  (The text of a grid but for
+    its numbers is made once per layout, :func:`_grid_template`.)"""
     (n0, n1), (c0, c1) = nodes, cells
+    template = _grid_template(form, h5_name, tuple(point_sets.items()), tuple(cell_sets.items()))
+    return template.format(k=f"{k:06d}", time=repr(time), n0=n0, nn=n1 - n0, n1=n1, c0=c0, cn=c1 - c0, c1=c1)
+
+
+@functools.lru_cache(maxsize=16)
+def _grid_template(form, h5_name, point_items, cell_items) -> str:
+    """:func:`grid_xml`'s text with the output's numbers as ``str.format`` fields: ``k`` (the
+    output's number, 6 digits), ``time`` (its repr), the node rows ``n0``, ``n1`` and their count
+    ``nn``, the cell rows ``c0``, ``c1`` and their count ``cn``.  (Names, dataset paths and the
+    file name hold no braces: :data:`tts_petsc.io.xdmf._NAME`.)"""
     i4, i5 = " " * 8, " " * 10
+    nodes, cells = ("{n0}", "{nn}", "{n1}"), ("{c0}", "{cn}", "{c1}")
     lines = [
-        f'      <Grid Name="step_{k:06d}" GridType="Uniform">\n',
-        f'{i4}<Time Value="{time!r}"/>\n',
+        '      <Grid Name="step_{k}" GridType="Uniform">\n',
+        f'{i4}<Time Value="{{time}}"/>\n',
         f'{i4}<Topology TopologyType="Polyline" NodesPerElement="2" '
-        f'NumberOfElements="{c1 - c0}">\n',
-        _slab_item(form, h5_name, "/topology", np.int64, (2,), c0, c1 - c0, c1, i5),
+        f'NumberOfElements="{{cn}}">\n',
+        _slab_item(form, h5_name, "/topology", np.int64, (2,), *cells, i5),
         f"{i4}</Topology>\n",
         f'{i4}<Geometry GeometryType="XYZ">\n',
-        _slab_item(form, h5_name, "/geometry", np.float64, (3,), n0, n1 - n0, n1, i5),
+        _slab_item(form, h5_name, "/geometry", np.float64, (3,), *nodes, i5),
         f"{i4}</Geometry>\n",
     ]
-    for sub, center, sets, (start, stop) in (("point", "Node", point_sets, nodes),
-                                             ("cell", "Cell", cell_sets, cells)):
-        for name, (dtype, row_shape) in sets.items():
+    for sub, center, items, rows in (("point", "Node", point_items, nodes), ("cell", "Cell", cell_items, cells)):
+        for name, (dtype, row_shape) in items:
             kind = "Scalar" if not row_shape else "Vector"
             lines.append(f'{i4}<Attribute Name={quoteattr(name)} AttributeType="{kind}" '
                          f'Center="{center}">\n')
-            lines.append(_slab_item(form, h5_name, f"/{sub}/{name}", dtype, row_shape, start,
-                                    stop - start, stop, i5))
+            lines.append(_slab_item(form, h5_name, f"/{sub}/{name}", dtype, row_shape, *rows, i5))
             lines.append(f"{i4}</Attribute>\n")
     lines.append("      </Grid>\n")
     return "".join(lines)
