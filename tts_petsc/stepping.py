@@ -44,6 +44,7 @@ UNSOLVED_FRACTION = 0.1
 #: stops at 0.73 of its starting residual), not stalled by the linear solver; it is accepted, as
 #: before, and the energy balance judges the run.
 DIRECT_PCS = ("lu", "cholesky")
+_SNORM_RELATIVE = PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE
 
 
 class SolverError(RuntimeError):
@@ -141,7 +142,8 @@ class Stepper:
         #: (time s, side) of every climber's speed jump (constant-speed starts and arrivals)
         self._speed_jumps = [(tj, side) for c in scene.climbers for tj, _, side in velocity_jumps(c)]
         self.ts = self.U = self.options = None
-        self._checks_for = None         # the TS the checks below are set up on
+        self._checks_for = None         # the TS the checks below are set up on (and its SNES)
+        self._snes = self._direct_solve = None
         self._stall = None              # (residual, starting residual, tolerance) of the last stalled solve
 
     def attach(self, ts, U, options, error_weights=None):
@@ -172,7 +174,7 @@ class Stepper:
         return drive
 
     def _record(self, t0, t, substeps, **counts) -> StepRecord:
-        snes = self.ts.getSNES()
+        snes = self._snes
         return StepRecord(start=t0, end=t, substeps=tuple(substeps), newton_iterations=snes.getIterationNumber(),
                           linear_iterations=snes.getLinearSolveIterations(),
                           converged_reason=int(snes.getConvergedReason()), **counts)
@@ -224,7 +226,8 @@ class Stepper:
         if self._checks_for is ts:
             return
         self._checks_for = ts
-        snes = ts.getSNES()
+        snes = self._snes = ts.getSNES()
+        self._direct_solve = None       # known at the first step-size convergence (:meth:`_stalled`)
         snes.setConvergenceHistory(length=snes.getTolerances()[3] + 2, reset=True)
         self._ksponly = snes.getType() == PETSc.SNES.Type.KSPONLY
         if self._ksponly:
@@ -250,15 +253,17 @@ class Stepper:
         (a preconditioner that does not solve) ends with the residual it started from.  Such a
         step is failed: rejected and retried shorter, as when Newton diverges.  Not with a direct
         solve (:data:`DIRECT_PCS`).  Costs one reason query a step (the norms are PETSc's own)."""
-        snes = self.ts.getSNES()
+        snes = self._snes
         self._stall = None
-        if snes.getConvergedReason() != PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE:
+        if snes.getConvergedReason() != _SNORM_RELATIVE:
             return False
-        ksp = snes.getKSP()
-        pc = ksp.getPC().getType()
-        if pc == "redundant":          # the parallel default: LU of the whole matrix on every rank
-            pc = redundant_pc_type(ksp.getPC())
-        if ksp.getType() == PETSc.KSP.Type.PREONLY and pc in DIRECT_PCS:
+        if self._direct_solve is None:  # the solver's types are set before the first step
+            ksp = snes.getKSP()
+            pc = ksp.getPC().getType()
+            if pc == "redundant":      # the parallel default: LU of the whole matrix on every rank
+                pc = redundant_pc_type(ksp.getPC())
+            self._direct_solve = ksp.getType() == PETSc.KSP.Type.PREONLY and pc in DIRECT_PCS
+        if self._direct_solve:
             return False               # a direct solve: Newton at its floor on an ill-conditioned step
         history = snes.getConvergenceHistory()[0]
         if len(history) == 0:
