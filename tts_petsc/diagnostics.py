@@ -25,13 +25,16 @@ def element_pass(state, displaced, reference, mass, mu_l):
     the angular momentum about the origin (3,), kg m^2/s: of each element's material, exact for
     the linear fields, mu_l l / 6 (X_a x (2 U_a + U_b) + X_b x (U_a + 2 U_b)) with
     U = V - w (X_b - X_a) / l (:func:`tts_petsc.physics.element.angular_momentum`), and of the
-    point masses ``mass`` (n,), m X x V."""
+    point masses ``mass`` (n,), m X x V; and the sums of the centre of mass (7,): the total mass
+    (kg), the first moment (3, kg m: mu_l l (X_a + X_b) / 2 an element, m X a point mass) and the
+    linear momentum (3, kg m/s: mu_l l (U_a + U_b) / 2, m V)."""
     n = state.shape[0]
     q = np.empty((n - 1, 8))
     v = np.empty((n - 1, 8))
     precise = displaced.shape[0] == n
     local = np.empty((n - 1 if precise else 0, 8))
     L = np.zeros(3)
+    cm = np.zeros(7)
     for k in range(n - 1):
         for i in range(3):
             q[k, i], q[k, 3 + i] = state[k, i], state[k + 1, i]
@@ -49,6 +52,11 @@ def element_pass(state, displaced, reference, mass, mu_l):
         Ua, Ub = v[k, 0:3] - v[k, 6] * e, v[k, 3:6] - v[k, 7] * e
         Pa, Pb = 2.0 * Ua + Ub, Ua + 2.0 * Ub
         c = mu_l * l / 6.0
+        m_e = mu_l * l
+        cm[0] += m_e
+        for i in range(3):
+            cm[1 + i] += m_e * 0.5 * (Xa[i] + Xb[i])
+            cm[4 + i] += m_e * 0.5 * (Ua[i] + Ub[i])
         L[0] += c * ((Xa[1] * Pa[2] - Xa[2] * Pa[1]) + (Xb[1] * Pb[2] - Xb[2] * Pb[1]))
         L[1] += c * ((Xa[2] * Pa[0] - Xa[0] * Pa[2]) + (Xb[2] * Pb[0] - Xb[0] * Pb[2]))
         L[2] += c * ((Xa[0] * Pa[1] - Xa[1] * Pa[0]) + (Xb[0] * Pb[1] - Xb[1] * Pb[0]))
@@ -59,7 +67,11 @@ def element_pass(state, displaced, reference, mass, mu_l):
             L[0] += m * (X[1] * V[2] - X[2] * V[1])
             L[1] += m * (X[2] * V[0] - X[0] * V[2])
             L[2] += m * (X[0] * V[1] - X[1] * V[0])
-    return q, v, local, L
+        cm[0] += m
+        for j in range(3):
+            cm[1 + j] += m * state[i, j]
+            cm[4 + j] += m * state[i, 3 + j]
+    return q, v, local, L, cm
 
 
 class Diagnostics:
@@ -130,11 +142,13 @@ class Diagnostics:
         (:func:`element_pass`)."""
         return element_pass(state, self._no_rows, self._no_rows, self.mass, self.mu_l)[3]
 
-    def centre_of_mass(self, state, elements=None):
+    def centre_of_mass(self, state, elements=None, sums=None):
         """CM position and velocity; with a fixed (dominant) main satellite, the main satellite's.
-        ``elements``: the state's (q, v), if known."""
+        ``elements``: the state's (q, v), or ``sums``: its :func:`element_pass` sums, if known."""
         if self.fixed_main:
             return state[0, X_DOFS].copy(), state[0, V_DOFS].copy()
+        if sums is not None:
+            return sums[1:4] / sums[0], sums[4:7] / sums[0]
         q, v = element_arrays(state) if elements is None else elements
         m_el = self.mu_l * (q[:, el.PB] - q[:, el.PA])
         X, V = state[:, X_DOFS], state[:, V_DOFS]
@@ -149,12 +163,12 @@ class Diagnostics:
         ``displaced`` and ``reference``: the same state as node displacements from reference
         positions (rotating frame); strains are then computed from small numbers."""
         X = state[:, X_DOFS]
-        q, v, local, angular_momentum = element_pass(
+        q, v, local, angular_momentum, sums = element_pass(
             state, self._no_rows if displaced is None else displaced,
             self._no_rows if reference is None else reference, self.mass, self.mu_l)
         elements = (q, v)
         local = None if displaced is None else local
-        r_cm, v_cm = self.centre_of_mass(state, elements)
+        r_cm, v_cm = self.centre_of_mass(state, elements, sums)
         axes = self.gravity_model.output_axes(r_cm, v_cm)
         X_orb = (X - r_cm) @ axes.T
         # Virtual lines in tether order (Eq. 25): main -> nearest climber -> ... -> sub, whatever
