@@ -28,9 +28,9 @@ from .tables import machine_lines, print_rank0
 
 #: Tilt of the released tether from the vertical, deg.
 HANGING_TILT_DEG = 20.0
-#: Simulated time of one run at ``TTS_BENCH_SCALE`` = 1, s (3000 steps, 600 outputs: the files'
+#: Simulated time of one run at ``TTS_BENCH_SCALE`` = 1, s (5000 steps, 1000 outputs: the files'
 #: set-up and first checkpoint, once a run, weigh little per step).
-HANGING_END = 60.0
+HANGING_END = 100.0
 HANGING_REPEATS = 3
 HANGING_SCENE = {
     "name": "hanging",
