@@ -40,7 +40,7 @@ from .io.checkpoint import CheckpointError, check_restart_files, read_checkpoint
 from .io.ownership import shown
 from .io.results import OutputError
 from .initial import CircularMotion, build_nodes, initial_state, node_masses
-from .layout import CLIMBER, LAMBDA_DOF, P_DOF, W_DOF, X_DOFS, NodeList
+from .layout import CLIMBER, DOFS_PER_NODE, LAMBDA_DOF, P_DOF, W_DOF, X_DOFS, NodeList
 from .mesh import TetherMesh
 from .physics.frame import RotatingFrame
 from .physics.gravity import field_for, model_for
@@ -223,8 +223,13 @@ class Simulation:
         self.ts.setErrorIfStepFails(False)
         self.stepper.attach(self.ts, self.U, self.options, weights)
         owned = self.mesh.owned_nodes
-        self._owned_climber_rows = np.flatnonzero(nodes.kind[owned] == CLIMBER)
-        self._owned_climber_numbers = nodes.climber[owned][self._owned_climber_rows]
+        rows = np.flatnonzero(nodes.kind[owned] == CLIMBER)
+        # (lambda, w) of the owned climbers in the vector's array, as (q, 2) rows by climber number
+        self._climber_drive_index = np.full((len(scene.climbers), 2), -1, dtype=np.int64)
+        self._climber_drive_index[nodes.climber[owned][rows]] = \
+            DOFS_PER_NODE * rows[:, None] + np.array([LAMBDA_DOF, W_DOF])
+        self._climber_drive_owned = self._climber_drive_index[:, 0] >= 0
+        self._climber_drive_all = bool(self._climber_drive_owned.all())
 
     # -- views of the state ----------------------------------------------------------------------
     def rotating_state(self):
@@ -246,9 +251,12 @@ class Simulation:
     def climber_drive(self):
         """(q, 2) array: drive force lambda_j (N) and material rate w_j (m/s) of each climber,
         by climber number, on every rank."""
+        arr = self.U.getArray(readonly=True)
+        if self._climber_drive_all and self.comm.size == 1:
+            return arr.take(self._climber_drive_index)
         out = np.zeros((len(self.scene.climbers), 2))
-        arr = self.U.getArray(readonly=True).reshape(-1, 9)[self._owned_climber_rows]
-        out[self._owned_climber_numbers] = arr[:, [LAMBDA_DOF, W_DOF]]
+        owned = self._climber_drive_owned
+        out[owned] = arr.take(self._climber_drive_index[owned])
         if self.comm.size > 1:
             from mpi4py import MPI          # (petsc4py's communicators need no mpi4py on one rank)
             self.comm.tompi4py().Allreduce(MPI.IN_PLACE, out)

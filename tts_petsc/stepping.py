@@ -365,7 +365,8 @@ class FixedStepper(Stepper):
         Euler (one step: the impulse's work closes to O(h)) and BDF2 restarts after it."""
         if not self._speed_jumps or self.ts.getType() != "bdf":
             return None
-        if not any(jump_in_step(tj, side, t0, t1) for tj, side in self._speed_jumps):
+        # (t0 <= tj <= t1 first: it holds whenever jump_in_step does, and costs no call)
+        if not any(t0 <= tj <= t1 and jump_in_step(tj, side, t0, t1) for tj, side in self._speed_jumps):
             return None
         return "bdf" if bdf_order(self.ts) != 1 else None       # the order in use, read from the TS
 
