@@ -92,8 +92,9 @@ def _condensed_solve(problem, comm):
     assembled solve (:func:`tts_petsc.options.linear_solve`)."""
     from .compiled_assembly import CompiledAssembly
     assembly = getattr(problem, "_assembly", None)
-    elements = problem.mesh.nodes.count - 1
-    if options.linear_solve(comm, isinstance(assembly, CompiledAssembly), elements) != "condensed":
+    condensable = isinstance(assembly, CompiledAssembly)
+    elements = problem.mesh.nodes.count - 1 if condensable else None
+    if options.linear_solve(comm, condensable, elements) != "condensed":
         return None
     from .condensed import CondensedSolve
     return CondensedSolve(assembly, options.prefix())
