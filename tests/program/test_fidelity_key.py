@@ -1,5 +1,6 @@
 """``tether.model``: the fidelity level's scene key.  A bad value, and what the rigid levels cannot
-represent (remeshing, damping, error-controlled steps, several ranks), are refused with one
+represent (remeshing, damping, a strain law, an inclined J2 orbit, error-controlled steps,
+several ranks), are refused with one
 line naming the key, the value and the fix; the slack of a rigid piece ends the run with exit 3
 and one line saying so; the rigid level writes every dataset the elastic level writes."""
 import h5py
@@ -24,6 +25,9 @@ def test_default_is_elastic():
     (THREE, ["tether.model=rigid"], "[remesh] with tether.model = 'rigid'"),
     (CASE1, ["tether.model=rigid", "tether.damping=0.1"], "tether.damping = 0.1: must be 0 with tether.model"),
     (CASE1, ["tether.model=rigid_massless", "time.tolerance=0.01"], "time.tolerance = 0.01: is not available"),
+    (CASE1, ["tether.model=rigid", "tether.strain=engineering"], "tether.strain = 'engineering': has no meaning"),
+    (CASE1, ["tether.model=rigid", "gravity.model=j2", "orbit.inclination_deg=51.6"],
+     "orbit.inclination_deg = 51.6: must be 0 with tether.model = 'rigid'"),
 ])
 def test_what_the_rigid_level_cannot_represent_is_refused(scene, overrides, fragment):
     with pytest.raises(SceneError) as error:

@@ -321,9 +321,11 @@ def check_remesh(remesh: Remesh, length: float) -> None:
                         f"must be shorter than the tether ({format_number(length)} m)")
 
 
-def check_model(tether: Tether, remesh: Remesh | None, time: Time) -> None:
+def check_model(tether: Tether, remesh: Remesh | None, time: Time, orbit: Orbit) -> None:
     """Refuse what the rigid levels (``tether.model = "rigid"`` / ``"rigid_massless"``) cannot
-    represent: remeshing (no elements), damping (no strain rate), error-controlled steps."""
+    represent: remeshing (no elements), damping (no strain rate), a strain law other than the
+    default (no strain), error-controlled steps, an inclined orbit (its J2 pole turns in the
+    rotating axes, which the rigid passes do not follow)."""
     if tether.model == "elastic":
         return
     fix = "remove it or use tether.model = \"elastic\""
@@ -336,3 +338,9 @@ def check_model(tether: Tether, remesh: Remesh | None, time: Time) -> None:
     if time.tolerance is not None:
         raise bad_value("time.tolerance", time.tolerance, f"is not available with tether.model = "
                         f"{tether.model!r} (fixed steps of time.dt); {fix}")
+    if tether.strain != "green":
+        raise bad_value("tether.strain", tether.strain, f"has no meaning with tether.model = {tether.model!r} "
+                        f"(inextensible pieces have no strain); {fix}")
+    if orbit.inclination_deg != 0.0:
+        raise bad_value("orbit.inclination_deg", orbit.inclination_deg, f"must be 0 with tether.model = "
+                        f"{tether.model!r} (the rigid level takes the J2 pole fixed in its axes); {fix}")
