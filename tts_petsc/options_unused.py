@@ -216,7 +216,7 @@ def _known_option_names(ts):
     key = (ts.getType(), snes.getType(), ksp.getType(), ksp.getPC().getType())
     if key not in _known_cache:
         _known_cache[key] = _help_option_names()
-    return known | _known_cache[key]
+    return known | _known_cache[key] | {_options.LINEAR_SOLVE}       # this program's, not PETSc's
 
 
 def _help_option_names():

@@ -115,7 +115,8 @@ def test_the_solve_a_run_uses(options, solve):
 @pytest.mark.parametrize("options, message", [
     ({"tts_linear_solve": "condense"}, r"-tts_linear_solve condense: must be condensed or assembled \(did you mean 'condensed'\?\)"),
     ({"tts_linear_solve": "condensed", "pc_type": "ilu"}, r"-tts_linear_solve condensed: .*-pc_type asks for the assembled"),
-    ({"tts_linear_solv": "assembled"}, r"tts_linear_solv assembled: no solver object read this option"),
+    ({"tts_linear_solv": "assembled"}, r"tts_linear_solv assembled: no solver object read this option "
+                                       r"\(did you mean -tts_linear_solve\?\)"),
     ({"condensed_pc_typo": "lu"}, r"condensed_pc_typo lu: no solver object read this option \(did you mean "
                                   r"-condensed_pc_type\?\); solvers in use: TS beuler, SNES newtonls, KSP preonly, "
                                   r"PC python \(the condensed solve: KSP preonly, PC lu\)"),
