@@ -84,7 +84,7 @@ def test_scaling_prints_one_row_per_point(capsys, ranks):
 def test_hanging_prints_cost_per_step_and_its_parts(capsys):
     """A tiny `bench hanging` (0.3 s: 15 steps, 4 outputs with t = 0): one line a run, and the
     parts of the split add up to the total."""
-    runs = bench.hanging(scale=0.005, repeats=2)
+    runs = bench.hanging(scale=0.3 / bench.hanging_bench.HANGING_END, repeats=2)
     out = capsys.readouterr().out
     assert [(r["steps"], r["outputs"]) for r in runs] == [(15, 4), (15, 4)]
     assert len(re.findall(r"^run \d: 15 steps, 4 outputs, [\d.]+ s wall: [\d.]+ ms a step", out, re.M)) == 2
