@@ -84,10 +84,10 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("overrides", nargs="*", metavar="section.key=value",
                        help="scene overrides for every member (as [set] in the sweep file)")
     bench = commands.add_parser("bench", help="benchmarks (see README 'Benchmarks')")
-    bench.add_argument("which", choices=["case2", "tradeoff", "sweep", "scaling", "hanging", "fidelity"],
+    bench.add_argument("which", choices=["case2", "tradeoff", "sweep", "scaling", "hanging", "fidelity", "peers"],
                        help="which benchmark")
     bench.add_argument("--write-readme", action="store_true",
-                       help="bench fidelity: write its table between README.md's <!-- bench fidelity --> markers")
+                       help="bench fidelity, peers: write its table between README.md's <!-- bench NAME --> markers")
     return parser
 
 

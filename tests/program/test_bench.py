@@ -139,7 +139,7 @@ def test_write_readme_without_markers_names_them(tmp_path):
                                          r"<!-- bench fidelity --> \.\.\. <!-- /bench fidelity -->"):
         bench.fidelity(scale=1.0, cases=[], write_readme=readme)
     assert readme.read_text() == "no markers here\n"
-    with pytest.raises(Refusal, match="bench case2 --write-readme: only bench fidelity"):
+    with pytest.raises(Refusal, match="bench case2 --write-readme: only bench fidelity and peers"):
         bench.main("case2", write_readme=True)
     line = one_error_line(run_program("case2", "--write-readme", command="bench"))
-    assert "--write-readme: only bench fidelity writes its table" in line
+    assert "--write-readme: only bench fidelity and peers write their tables" in line

@@ -34,6 +34,12 @@
     against an elastic, Green-strain run on a finer mesh at a 4x smaller step; a markdown table
     (``--write-readme``: into README's ``<!-- bench fidelity -->`` markers).
 
+``peers``
+    The swinging tether (1 km, 10 kg end mass, released horizontal, 60 s) with tts-petsc's
+    configurations and, when installed, MoorDyn's, back to back: the end-mass error against a
+    converged lumped-mass reference and the fastest configuration of each code at each error level
+    (``--write-readme``: into README's ``<!-- bench peers -->`` markers).
+
 The environment variable ``TTS_BENCH_SCALE`` (default 1) multiplies every simulated time span
 (and the steps of ``scaling``; the tests run a tiny version).  Output times are common to all runs of a study, so errors are
 differences at equal times.  PETSc options given on the command line apply to every run except
@@ -42,7 +48,7 @@ the ones a study sets (the integrator).
 The pieces: :mod:`.runs` (one run in memory, its error measures), :mod:`.tables` (what is
 printed: machine lines, table rows), and one module a benchmark: :mod:`.case2_bench`,
 :mod:`.tradeoff_bench`, :mod:`.sweep_bench`, :mod:`.scaling_bench`, :mod:`.hanging_bench`,
-:mod:`.fidelity_bench`.
+:mod:`.fidelity_bench`, :mod:`.peers_bench` (with :mod:`.peers_reference` and :mod:`.peers_moordyn`).
 """
 from __future__ import annotations
 
@@ -52,6 +58,7 @@ from ..cli_agree import Refusal
 from .case2_bench import CASE2_NEAR_MAIN, CASE2_TOLERANCE, LOG_EVENTS, case2
 from .hanging_bench import HANGING_SCENE, hanging
 from .fidelity_bench import LEVELS, README, Case, Level, fidelity
+from .peers_bench import peers
 from .runs import (CASE2_SCENE, INTEGRATORS, SCALE_ENV, Run, alpha_error, position_error, run_scene,
                    time_scale)
 from .scaling_bench import (SCALING_ELEMENTS, SCALING_EVENTS, SCALING_RANKS, run_scaling_point, scaling,
@@ -60,7 +67,7 @@ from .sweep_bench import SWEEP_DT, SWEEP_ENDS, sweep
 from .tables import ADAPT_COLUMNS, COLUMNS, adapt_header, adapt_row, machine_lines, table_header, table_row
 from .tradeoff_bench import ADAPT_DT_MAX, TRADEOFF_TOLERANCES, tradeoff
 
-__all__ = ["case2", "tradeoff", "sweep", "scaling", "hanging", "fidelity", "main", "LEVELS", "Level", "Case",
+__all__ = ["case2", "tradeoff", "sweep", "scaling", "hanging", "fidelity", "peers", "main", "LEVELS", "Level", "Case",
            "README", "Run", "run_scene", "alpha_error", "HANGING_SCENE",
            "position_error", "time_scale", "machine_lines", "table_header", "table_row", "adapt_header",
            "adapt_row", "scaling_point", "run_scaling_point", "scaling_steps", "SCALE_ENV", "CASE2_SCENE",
@@ -69,13 +76,19 @@ __all__ = ["case2", "tradeoff", "sweep", "scaling", "hanging", "fidelity", "main
            "SCALING_RANKS", "SCALING_EVENTS"]
 
 
+#: The benchmarks whose ``--write-readme`` writes their table into README.
+WRITES_README = frozenset({"fidelity", "peers"})
+
+
 def main(which: str, write_readme: bool = False) -> None:
     """Entry point of ``tts-petsc bench WHICH [--write-readme]`` (PETSc already initialised)."""
-    if write_readme and which != "fidelity":
-        raise Refusal(f"bench {which} --write-readme: only bench fidelity writes its table into README; "
-                      f"run it without --write-readme")
+    if write_readme and which not in WRITES_README:
+        raise Refusal(f"bench {which} --write-readme: only bench {' and '.join(sorted(WRITES_README))} write "
+                      f"their tables into README; run it without --write-readme")
     if which == "fidelity":
         fidelity(write_readme=README if write_readme else None)
+    elif which == "peers":
+        peers(write_readme=README if write_readme else None)
     elif which == "case2":
         case2()
     elif which == "tradeoff":
@@ -87,5 +100,6 @@ def main(which: str, write_readme: bool = False) -> None:
     elif which == "hanging":
         hanging()
     else:
-        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2, tradeoff, sweep, scaling, hanging or fidelity")
+        raise SystemExit(f"tts-petsc: error: bench {which!r}: choose case2, tradeoff, sweep, scaling, hanging, "
+                         f"fidelity or peers")
     sys.stdout.flush()

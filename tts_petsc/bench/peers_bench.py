@@ -1,0 +1,271 @@
+"""``tts-petsc bench peers``: tts-petsc (implicit, and lumped-mass explicit where the program has
+it) and MoorDyn (when installed: ``pip install moordyn``, the ``peers`` extra) on the same
+swinging tether, back to back, each configuration's end-mass error against a converged reference.
+
+The scene (:mod:`.peers_reference`): a 1 km tether (rho A = 2.88e-3 kg/m, EA = 1.44e5 N, tension
+only, engineering strain, no damping) fixed at its top, a 10 kg end mass, released at rest,
+straight and horizontal under uniform gravity g = 9.81 m/s^2, 60 s, an output every 0.1 s.  The
+error of a run is the largest distance |X - X_ref| of its end mass from the reference's over the
+outputs of 10-30 s, m.  The reference is the lumped-mass ODE at N = 800 by an independent RK4
+(:mod:`.peers_reference`, cached in ``peers_reference.csv`` with its convergence figures; with
+``TTS_BENCH_SCALE`` != 1 it is computed at run time at :data:`RUNTIME_REFERENCE_ELEMENTS`).
+
+A configuration is an entry of :data:`CONFIGS`: scene overrides and PETSc options (MoorDyn's: a
+segment count and a step).  One whose keys the scene loader refuses is ``n/a (not available)``
+(:func:`.fidelity_bench.level_scene`).  The table: for each error level of :data:`LEVELS`, the
+fastest configuration of each code that reaches it (the run's own wall time), and the cost per
+step at N = 20; ``--write-readme`` puts it between README's ``<!-- bench peers -->`` markers."""
+from __future__ import annotations
+
+import os
+import time as wallclock
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..hooks import Hook
+from . import peers_moordyn, peers_reference
+from .fidelity_bench import level_scene, markdown_row
+from .runs import run_scene, time_scale
+from .tables import machine_lines, print_rank0, readme_table_parts, write_readme_table
+
+README_MARKER = "bench peers"
+#: Error levels of the summary, m (the issue's).
+LEVELS = (0.05, 0.1, 0.37, 0.55)
+#: The reference's segment count when it is computed at run time (a scaled run).
+RUNTIME_REFERENCE_ELEMENTS = 100
+#: MoorDyn's step: this fraction of a segment's axial wave transit time h / c.
+MOORDYN_COURANT = 0.5
+OUTPUT = peers_reference.OUTPUT
+END = 60.0
+
+
+def scene(scale: float = 1.0) -> dict:
+    """The swinging tether as a tts-petsc scene dict (BDF2 defaults: 20 elements, dt = 0.02 s)."""
+    return {"name": "swing_peers", "gravity": {"model": "uniform", "g": peers_reference.G},
+            "main": {"fixed": True}, "sub": {"mass": peers_reference.END_MASS},
+            "tether": {"length": peers_reference.LENGTH, "elements": 20, "area": 1e-6,
+                       "density": peers_reference.LINEAR_DENSITY / 1e-6,
+                       "youngs_modulus": peers_reference.AXIAL_STIFFNESS / 1e-6, "strain": "engineering"},
+            "initial": {"state": "unstretched", "roll_deg": 90.0},
+            "time": {"end": OUTPUT * _outputs(scale), "dt": 0.02, "output": OUTPUT}}
+
+
+@dataclass(frozen=True)
+class Config:
+    """One configuration of a code: ``overrides`` merged into :func:`scene` (tts-petsc) or
+    {"segments", "dt"} (MoorDyn), and the run's PETSc ``options``."""
+    code: str
+    name: str
+    overrides: dict
+    options: dict = field(default_factory=dict)
+
+
+IMPLICIT = "tts-petsc implicit"
+EXPLICIT = "tts-petsc explicit"
+MOORDYN = "MoorDyn"
+BDF2 = {"ts_type": "bdf", "ts_bdf_order": "2"}
+
+
+def _implicit(n: int, dt: float) -> Config:
+    return Config(IMPLICIT, f"N = {n}, BDF2 dt {dt:g}", {"tether": {"elements": n}, "time": {"dt": dt}}, BDF2)
+
+
+def _explicit(n: int, ts_type: str) -> Config:
+    name = {"basicsymplectic": "velocity Verlet", "rk": "RK4"}[ts_type]
+    options = {"ts_type": ts_type, **({"ts_rk_type": "4"} if ts_type == "rk" else {})}
+    return Config(EXPLICIT, f"N = {n}, lumped, {name} at the stable step",
+                  {"tether": {"elements": n, "mass": "lumped"}, "time": {"dt": OUTPUT}}, options)
+
+
+def _moordyn(n: int) -> Config:
+    per_output = int(np.ceil(OUTPUT / (MOORDYN_COURANT * peers_reference.LENGTH / n / _wave_speed())))
+    return Config(MOORDYN, f"N = {n}, RK4 dt {OUTPUT / per_output * 1e3:.3g} ms",
+                  {"segments": n, "dt": OUTPUT / per_output})
+
+
+def _outputs(scale: float) -> int:
+    """The number of outputs of a run of ``END`` times ``scale``."""
+    return max(1, round(END * scale / OUTPUT))
+
+
+def _wave_speed() -> float:
+    return float(np.sqrt(peers_reference.AXIAL_STIFFNESS / peers_reference.LINEAR_DENSITY))
+
+
+#: The configurations, cheapest first within a code.  Adding one is one entry.
+CONFIGS = (
+    *(_implicit(n, dt) for n, dt in ((20, 0.02), (40, 0.02), (40, 0.01), (80, 0.01), (80, 0.005), (160, 0.005))),
+    *(_explicit(n, "basicsymplectic") for n in (20, 50, 100, 200)),
+    _explicit(50, "rk"),
+    *(_moordyn(n) for n in (10, 20, 50, 100, 200)),
+)
+
+
+@dataclass
+class Row:
+    """One configuration's outcome: cost, error (m), or why there is none (``note``)."""
+    config: Config
+    wall: float = float("nan")         # the run's own wall time, s
+    steps: int = 0
+    per_step: float = float("nan")     # s
+    error: float = float("nan")
+    note: str = ""
+
+
+def window_error(times, track, ref_times, ref_track) -> float:
+    """max over ``ref_times`` of |track - ref_track| (m); ``times`` must hold every ``ref_times``."""
+    k = np.searchsorted(times, ref_times - 1e-9)
+    k = np.clip(k, 0, len(times) - 1)
+    if not np.allclose(times[k], ref_times, rtol=0, atol=1e-6):
+        return float("nan")
+    return float(np.linalg.norm(track[k] - ref_track, axis=1).max())
+
+
+def reference(scale: float) -> tuple[np.ndarray, np.ndarray, str]:
+    """(times, end-mass track, description) of the reference over the error window."""
+    if scale == 1.0 and peers_reference.CACHE.exists():
+        times, track, error = peers_reference.load_cache()
+        return times, track, (f"lumped-mass RK4, N = {peers_reference.ELEMENTS} (cached; estimated error "
+                              f"{error:.1e} m)")
+    times = peers_reference.window_times(scale)
+    track = peers_reference.end_mass_track(RUNTIME_REFERENCE_ELEMENTS, times)
+    return times, track, f"lumped-mass RK4, N = {RUNTIME_REFERENCE_ELEMENTS} (computed at run time)"
+
+
+class EndMass(Hook):
+    """Collects the end mass's (the last node's) inertial position at each output, m."""
+
+    def __init__(self):
+        self.positions = []
+
+    def output(self, view, rows):
+        if rows is not None:
+            self.positions.append(np.array(rows["tether/position_inertial"][-1]))
+
+
+def run_tts(config: Config, ref, scale: float) -> Row:
+    """One tts-petsc configuration: ``n/a`` if the loader refuses it, else its cost and error."""
+    row = Row(config)
+    data, why = level_scene(scene(scale), config)
+    if data is None:
+        row.note = why
+        return row
+    end = EndMass()
+    run = run_scene(data, config.options, {"config": config.name}, hooks=(end,))
+    if run.error:
+        row.note = f"failed: {run.error}"
+        return row
+    row.wall, row.steps = run.wall, run.steps
+    row.per_step = run.wall / max(run.steps, 1)
+    row.error = window_error(run.times, np.array(end.positions), *ref[:2])
+    return row
+
+
+def run_moordyn(config: Config, ref, scale: float) -> Row:
+    """One MoorDyn configuration (MoorDyn installed)."""
+    row = Row(config)
+    times = OUTPUT * np.arange(1, _outputs(scale) + 1)
+    try:
+        out = peers_moordyn.run(config.overrides["segments"], config.overrides["dt"], times)
+    except RuntimeError as error:
+        row.note = f"failed: {error}"
+        return row
+    row.wall, row.steps = out["wall"], out["steps"]
+    row.per_step = out["stepping"] / max(out["steps"], 1)
+    row.error = window_error(times, out["track"], *ref[:2])
+    return row
+
+
+def _cell(row: Row) -> str:
+    """``config: wall s`` of a summary cell."""
+    return f"{row.config.name}: {row.wall:.2f} s"
+
+
+def summary(rows: list[Row], codes: dict, levels=LEVELS) -> list[list[str]]:
+    """For each error level, the fastest row of each code in ``codes`` (code -> heading or a note
+    for all its cells, e.g. "MoorDyn not installed") reaching it."""
+    table = []
+    for level in levels:
+        cells = [f"{level:g} m"]
+        for code, note in codes.items():
+            mine = [r for r in rows if r.config.code == code]
+            if note:
+                cells.append(note)
+            elif mine and all(r.note.startswith("n/a") for r in mine):
+                cells.append(mine[0].note)
+            else:
+                reached = [r for r in mine if np.isfinite(r.error) and r.error <= level]
+                cells.append(_cell(min(reached, key=lambda r: r.wall)) if reached else "not reached")
+        table.append(cells)
+    return table
+
+
+def per_step(rows: list[Row], codes: dict, elements: int = 20) -> list[str]:
+    """The summary's last row: the cost per step of each code's cheapest run at N = ``elements``."""
+    cells = [f"per step at N = {elements}"]
+    for code, note in codes.items():
+        mine = [r for r in rows if r.config.code == code and np.isfinite(r.per_step)
+                and f"N = {elements}," in r.config.name]
+        cells.append(note or (f"{min(r.per_step for r in mine) * 1e6:.0f} us" if mine else "-"))
+    return cells
+
+
+RUN_COLUMNS = ("code", "configuration", "run wall s", "steps", "per step us", "end-mass error m")
+
+
+def run_cells(row: Row) -> list[str]:
+    """The cells of a run in the table of every run."""
+    if row.note:
+        return [row.config.code, row.config.name, row.note, "-", "-", "-"]
+    return [row.config.code, row.config.name, f"{row.wall:.3f}", f"{row.steps}", f"{row.per_step * 1e6:.1f}",
+            f"{row.error:.3g}"]
+
+
+def peers(scale: float | None = None, configs=CONFIGS, write_readme=None, levels=LEVELS) -> dict:
+    """Run every configuration back to back (MoorDyn's when installed); print the table of every
+    run and the summary (markdown); with ``write_readme`` put both in that README.  Returns
+    {"rows": [Row], "summary": [[str]], "reference": the reference's own error (0)}."""
+    scale = time_scale() if scale is None else scale
+    if write_readme is not None:
+        readme_table_parts(write_readme, README_MARKER)      # before the runs: the markers are there
+    started, cpu, load = wallclock.perf_counter(), wallclock.process_time(), os.getloadavg()[0]
+    version = peers_moordyn.available()
+    ref = reference(scale)
+    self_error = window_error(ref[0], ref[1], *ref[:2])
+    lines = machine_lines() + [f"reference: {ref[2]}; its error against itself {self_error:g} m", ""]
+    for line in lines:
+        print_rank0(line)
+    print_rank0(markdown_row(RUN_COLUMNS))
+    print_rank0(markdown_row(["---"] * len(RUN_COLUMNS)))
+    rows = []
+    for config in configs:
+        if config.code == MOORDYN:
+            if version is None:
+                continue
+            rows.append(run_moordyn(config, ref, scale))
+        else:
+            rows.append(run_tts(config, ref, scale))
+        print_rank0(markdown_row(run_cells(rows[-1])))
+    moordyn = f"MoorDyn {version} (RK4)" if version else "MoorDyn"
+    codes = {IMPLICIT: "", EXPLICIT: "", MOORDYN: "" if version else "not installed (pip install moordyn)"}
+    heading = ["end-mass error (max over 10-30 s)", IMPLICIT, EXPLICIT, moordyn]
+    table = summary(rows, codes, levels) + [per_step(rows, codes)]
+    if version is None:
+        print_rank0("\nMoorDyn is not installed (pip install moordyn, or the project's 'peers' extra): "
+                    "its rows are left out")
+    text = [markdown_row(heading), markdown_row(["---"] * len(heading))] + [markdown_row(r) for r in table]
+    print_rank0("")
+    for line in text:
+        print_rank0(line)
+    total = wallclock.perf_counter() - started
+    print_rank0(f"\nbench peers: {total:.1f} s in all ({wallclock.process_time() - cpu:.1f} s CPU of this "
+                f"process; load average {load:.1f} at the start)")
+    if write_readme is not None:
+        runs = [markdown_row(RUN_COLUMNS), markdown_row(["---"] * len(RUN_COLUMNS))]
+        runs += [markdown_row(run_cells(r)) for r in rows]
+        write_readme_table(write_readme, README_MARKER, "\n".join(
+            lines + text + ["", "Every run:", ""] + runs
+            + ["", f"`bench peers`: {total:.0f} s in all, load average {load:.1f} at its start."]))
+        print_rank0(f"bench peers: table written into {write_readme}")
+    return {"rows": rows, "summary": table, "reference": self_error}
