@@ -1,6 +1,8 @@
 """`tts-petsc bench`: tiny versions of the benchmarks print their tables (no timing asserts)."""
 import re
 
+import numpy as np
+
 import pytest
 
 from petsc4py import PETSc
@@ -143,3 +145,69 @@ def test_write_readme_without_markers_names_them(tmp_path):
         bench.main("case2", write_readme=True)
     line = one_error_line(run_program("case2", "--write-readme", command="bench"))
     assert "--write-readme: only bench fidelity and peers write their tables" in line
+
+
+def _peers_configs():
+    from tts_petsc.bench import peers_bench as pb
+    return (pb.Config(pb.IMPLICIT, "N = 5, BDF2 dt 0.05", {"tether": {"elements": 5}, "time": {"dt": 0.05}}, pb.BDF2),
+            pb.Config(pb.EXPLICIT, "N = 5, not a key", {"tether": {"no_such_key": 1}}, {}),
+            pb.Config(pb.MOORDYN, "N = 5, RK4 dt 5 ms", {"segments": 5, "dt": 0.005}))
+
+
+def _peers_rows(out: str) -> dict:
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in out.splitlines() if line.startswith("| ")]
+    return {tuple(r[:2]): r for r in rows}
+
+
+def test_peers_prints_every_run_and_the_fastest_per_error_level(capsys, monkeypatch, tmp_path):
+    from tts_petsc.bench import peers_bench as pb
+    monkeypatch.setattr(pb.peers_moordyn, "available", lambda: None)          # MoorDyn absent
+    readme = tmp_path / "README.md"
+    readme.write_text("before\n<!-- bench peers -->\nold table\n<!-- /bench peers -->\nafter\n")
+    result = pb.peers(scale=0.1, configs=_peers_configs(), write_readme=readme)   # 6 s; error over 1-3 s
+    out = capsys.readouterr().out
+    assert result["reference"] == 0.0                     # the reference against itself
+    assert "reference: lumped-mass RK4, N = 100 (computed at run time)" in out
+    assert "the reference's error against itself: 0 m" in out
+    assert "| code | configuration | run wall s | steps | per step us | end-mass error m | error 10-16 s m |" in out
+    rows = _peers_rows(out)
+    implicit = rows[(pb.IMPLICIT, "N = 5, BDF2 dt 0.05")]
+    assert int(implicit[3]) == 120 and float(implicit[2]) > 0
+    error, early = float(implicit[5]), float(implicit[6])
+    assert 0 < early <= error < 50                          # a coarse run, near the reference
+    assert rows[(pb.EXPLICIT, "N = 5, not a key")][2] == "n/a (not available)"
+    assert not any(code == pb.MOORDYN for code, _ in rows) and "MoorDyn is not installed" in out
+    summary = result["summary"]
+    assert [r[0] for r in summary] == [f"{level:g} m" for level in pb.LEVELS] + ["per step at N = 20"]
+    for level, row in zip(pb.LEVELS, summary):
+        assert row[1] == ("N = 5, BDF2 dt 0.05: " + implicit[2][:-1] if error <= level else "not reached") \
+            or row[1].startswith("N = 5, BDF2 dt 0.05: ") == (error <= level)
+        assert row[2] == "n/a (not available)" and row[3] == "not installed (pip install moordyn)"
+    header = "| end-mass error (max over 10-30 s) | tts-petsc implicit | tts-petsc explicit | MoorDyn |"
+    assert header in out
+    text = readme.read_text()
+    assert text.startswith("before\n<!-- bench peers -->\nmachine:") and "old table" not in text
+    assert header in text and text.endswith("<!-- /bench peers -->\nafter\n")
+
+
+def test_peers_runs_moordyn_on_the_same_scene(capsys):
+    pytest.importorskip("moordyn")
+    from tts_petsc.bench import peers_bench as pb
+    result = pb.peers(scale=0.1, configs=_peers_configs()[2:])
+    out = capsys.readouterr().out
+    row = _peers_rows(out)[(pb.MOORDYN, "N = 5, RK4 dt 5 ms")]
+    assert int(row[3]) == 1200 and 0 < float(row[5]) < 50
+    assert result["summary"][-1][3] == "-"                 # no N = 20 run
+    assert "MoorDyn is not installed" not in out and "| MoorDyn 2" in out
+
+
+def test_peers_reference_is_second_order_in_the_segment_length():
+    from tts_petsc.bench import peers_reference as pr
+    times = pr.window_times(0.1)
+    coarse, fine, finer = (pr.end_mass_track(n, times) for n in (20, 40, 80))
+    ratio = np.abs(fine - coarse).max() / np.abs(finer - fine).max()
+    assert 2.5 < ratio < 5.5          # 4: second order (3.2 over 1-3 s: the taut front of the fall)
+    cached_times, track, notes = pr.load_cache()
+    assert cached_times[0] == pytest.approx(10.0) and cached_times[-1] == pytest.approx(30.0)
+    assert track.shape == (len(cached_times), 3) and notes[0].endswith("N = 800, RK4 at 0.25 h / c")
+    assert notes[1].startswith("10-16 s: max |x_400 - x_200|") and notes[2].startswith("10-30 s:")

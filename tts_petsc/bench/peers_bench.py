@@ -109,7 +109,8 @@ class Row:
     wall: float = float("nan")         # the run's own wall time, s
     steps: int = 0
     per_step: float = float("nan")     # s
-    error: float = float("nan")
+    error: float = float("nan")       # over 10-30 s, m
+    early: float = float("nan")       # over 10-16 s (where the reference converges), m
     note: str = ""
 
 
@@ -122,15 +123,20 @@ def window_error(times, track, ref_times, ref_track) -> float:
     return float(np.linalg.norm(track[k] - ref_track, axis=1).max())
 
 
-def reference(scale: float) -> tuple[np.ndarray, np.ndarray, str]:
-    """(times, end-mass track, description) of the reference over the error window."""
+def reference(scale: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """(times, end-mass track, lines on how it was made) of the reference over the error window."""
     if scale == 1.0 and peers_reference.CACHE.exists():
-        times, track, error = peers_reference.load_cache()
-        return times, track, (f"lumped-mass RK4, N = {peers_reference.ELEMENTS} (cached; estimated error "
-                              f"{error:.1e} m)")
+        times, track, notes = peers_reference.load_cache()
+        return times, track, [f"reference: {notes[0]} (cached, {peers_reference.CACHE.name})"] + notes[1:]
     times = peers_reference.window_times(scale)
     track = peers_reference.end_mass_track(RUNTIME_REFERENCE_ELEMENTS, times)
-    return times, track, f"lumped-mass RK4, N = {RUNTIME_REFERENCE_ELEMENTS} (computed at run time)"
+    return times, track, [f"reference: lumped-mass RK4, N = {RUNTIME_REFERENCE_ELEMENTS} (computed at run time)"]
+
+
+def _early(ref, scale: float):
+    """The reference's times and track over :data:`.peers_reference.CONVERGED` times ``scale``."""
+    keep = ref[0] <= peers_reference.CONVERGED[1] * scale + 1e-9
+    return ref[0][keep], ref[1][keep]
 
 
 class EndMass(Hook):
@@ -159,6 +165,7 @@ def run_tts(config: Config, ref, scale: float) -> Row:
     row.wall, row.steps = run.wall, run.steps
     row.per_step = run.wall / max(run.steps, 1)
     row.error = window_error(run.times, np.array(end.positions), *ref[:2])
+    row.early = window_error(run.times, np.array(end.positions), *_early(ref, scale))
     return row
 
 
@@ -174,6 +181,7 @@ def run_moordyn(config: Config, ref, scale: float) -> Row:
     row.wall, row.steps = out["wall"], out["steps"]
     row.per_step = out["stepping"] / max(out["steps"], 1)
     row.error = window_error(times, out["track"], *ref[:2])
+    row.early = window_error(times, out["track"], *_early(ref, scale))
     return row
 
 
@@ -211,15 +219,16 @@ def per_step(rows: list[Row], codes: dict, elements: int = 20) -> list[str]:
     return cells
 
 
-RUN_COLUMNS = ("code", "configuration", "run wall s", "steps", "per step us", "end-mass error m")
+RUN_COLUMNS = ("code", "configuration", "run wall s", "steps", "per step us", "end-mass error m",
+               "error 10-16 s m")
 
 
 def run_cells(row: Row) -> list[str]:
     """The cells of a run in the table of every run."""
     if row.note:
-        return [row.config.code, row.config.name, row.note, "-", "-", "-"]
+        return [row.config.code, row.config.name, row.note, "-", "-", "-", "-"]
     return [row.config.code, row.config.name, f"{row.wall:.3f}", f"{row.steps}", f"{row.per_step * 1e6:.1f}",
-            f"{row.error:.3g}"]
+            f"{row.error:.3g}", f"{row.early:.3g}"]
 
 
 def peers(scale: float | None = None, configs=CONFIGS, write_readme=None, levels=LEVELS) -> dict:
@@ -233,7 +242,7 @@ def peers(scale: float | None = None, configs=CONFIGS, write_readme=None, levels
     version = peers_moordyn.available()
     ref = reference(scale)
     self_error = window_error(ref[0], ref[1], *ref[:2])
-    lines = machine_lines() + [f"reference: {ref[2]}; its error against itself {self_error:g} m", ""]
+    lines = machine_lines() + ref[2] + [f"the reference's error against itself: {self_error:g} m", ""]
     for line in lines:
         print_rank0(line)
     print_rank0(markdown_row(RUN_COLUMNS))
