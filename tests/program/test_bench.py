@@ -178,7 +178,8 @@ def test_peers_prints_every_run_and_the_fastest_per_error_level(capsys, monkeypa
     assert rows[(pb.EXPLICIT, "N = 5, not a key")][2] == "n/a (not available)"
     assert not any(code == pb.MOORDYN for code, _ in rows) and "MoorDyn is not installed" in out
     summary = result["summary"]
-    assert [r[0] for r in summary] == [f"{level:g} m" for level in pb.LEVELS] + ["per step at N = 20"]
+    assert [r[0] for r in summary] == [f"{level:g} m" for level in pb.LEVELS] + ["per step at N = 20",
+                                                                               "whole process, N = 20, 6 s"]
     for level, row in zip(pb.LEVELS, summary):
         assert row[1] == ("N = 5, BDF2 dt 0.05: " + implicit[2][:-1] if error <= level else "not reached") \
             or row[1].startswith("N = 5, BDF2 dt 0.05: ") == (error <= level)
@@ -197,7 +198,7 @@ def test_peers_runs_moordyn_on_the_same_scene(capsys):
     out = capsys.readouterr().out
     row = _peers_rows(out)[(pb.MOORDYN, "N = 5, RK4 dt 5 ms")]
     assert int(row[3]) == 1200 and 0 < float(row[5]) < 50
-    assert result["summary"][-1][3] == "-"                 # no N = 20 run
+    assert result["summary"][-2][3] == result["summary"][-1][3] == "-"        # no N = 20 run
     assert "MoorDyn is not installed" not in out and "| MoorDyn 2" in out
 
 

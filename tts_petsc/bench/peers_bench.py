@@ -18,14 +18,19 @@ step at N = 20; ``--write-readme`` puts it between README's ``<!-- bench peers -
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+import tempfile
 import time as wallclock
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from ..hooks import Hook
 from . import peers_moordyn, peers_reference
-from .fidelity_bench import level_scene, markdown_row
+from ..sweep.spec import toml_value
+from .fidelity_bench import REPO, level_scene, markdown_row, merged
 from .runs import run_scene, time_scale
 from .tables import machine_lines, print_rank0, readme_table_parts, write_readme_table
 
@@ -219,6 +224,60 @@ def per_step(rows: list[Row], codes: dict, elements: int = 20) -> list[str]:
     return cells
 
 
+#: A fresh Python process stepping MoorDyn to the end of the run (what a MoorDyn user runs).
+MOORDYN_PROCESS = """import moordyn
+system = moordyn.Create({path!r})
+moordyn.Init_NoIC(system, [], [])
+for i in range({outputs}):
+    moordyn.Step(system, [], [], i * {output!r}, {output!r})
+moordyn.Close(system)
+"""
+
+
+def toml_text(data: dict) -> str:
+    """A scene dict as TOML text (top-level values, then one table a section)."""
+    lines = [f"{key} = {toml_value(value)}" for key, value in data.items() if not isinstance(value, dict)]
+    for key, value in data.items():
+        if isinstance(value, dict):
+            lines += [f"[{key}]"] + [f"{k} = {toml_value(v)}" for k, v in value.items()]
+    return "\n".join(lines) + "\n"
+
+
+def whole_process(config: Config, scale: float) -> float:
+    """Wall time, s, of a fresh process running ``config`` to the end: ``tts-petsc run`` of its
+    scene (outputs written into a temporary folder) or a Python process stepping MoorDyn; NaN if
+    it fails."""
+    with tempfile.TemporaryDirectory() as folder:
+        if config.code == MOORDYN:
+            path = Path(folder) / "swing.txt"
+            path.write_text(peers_moordyn.input_file(config.overrides["segments"], config.overrides["dt"]))
+            command = [sys.executable, "-c", MOORDYN_PROCESS.format(path=str(path), outputs=_outputs(scale),
+                                                                    output=OUTPUT)]
+        else:
+            data, _ = level_scene(scene(scale), config)
+            if data is None:
+                return float("nan")
+            path = Path(folder) / "scene.toml"
+            path.write_text(toml_text(merged(data, {"petsc": dict(config.options)})))
+            command = [sys.executable, "-m", "tts_petsc", "run", str(path), "-o", str(Path(folder) / "out"),
+                       "--quiet"]
+        started = wallclock.perf_counter()
+        done = subprocess.run(command, cwd=folder if config.code == MOORDYN else REPO, capture_output=True)
+        wall = wallclock.perf_counter() - started
+    return wall if done.returncode == 0 else float("nan")
+
+
+def whole_processes(rows: list[Row], codes: dict, scale: float, elements: int = 20) -> list[str]:
+    """The summary's row of the whole process at N = ``elements``: each code's cheapest run there."""
+    cells = [f"whole process, N = {elements}, {END * scale:g} s"]
+    for code, note in codes.items():
+        mine = [r for r in rows if r.config.code == code and np.isfinite(r.wall)
+                and f"N = {elements}," in r.config.name]
+        wall = whole_process(min(mine, key=lambda r: r.wall).config, scale) if mine and not note else None
+        cells.append(note or (f"{wall:.2f} s" if wall is not None and np.isfinite(wall) else "-"))
+    return cells
+
+
 RUN_COLUMNS = ("code", "configuration", "run wall s", "steps", "per step us", "end-mass error m",
                "error 10-16 s m")
 
@@ -259,7 +318,7 @@ def peers(scale: float | None = None, configs=CONFIGS, write_readme=None, levels
     moordyn = f"MoorDyn {version} (RK4)" if version else "MoorDyn"
     codes = {IMPLICIT: "", EXPLICIT: "", MOORDYN: "" if version else "not installed (pip install moordyn)"}
     heading = ["end-mass error (max over 10-30 s)", IMPLICIT, EXPLICIT, moordyn]
-    table = summary(rows, codes, levels) + [per_step(rows, codes)]
+    table = summary(rows, codes, levels) + [per_step(rows, codes), whole_processes(rows, codes, scale)]
     if version is None:
         print_rank0("\nMoorDyn is not installed (pip install moordyn, or the project's 'peers' extra): "
                     "its rows are left out")
