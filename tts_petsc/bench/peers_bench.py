@@ -72,8 +72,12 @@ MOORDYN = "MoorDyn"
 BDF2 = {"ts_type": "bdf", "ts_bdf_order": "2"}
 
 
-def _implicit(n: int, dt: float) -> Config:
-    return Config(IMPLICIT, f"N = {n}, BDF2 dt {dt:g}", {"tether": {"elements": n}, "time": {"dt": dt}}, BDF2)
+MIDPOINT = {"ts_type": "theta", "ts_theta_theta": "0.5"}
+
+
+def _implicit(n: int, dt: float, options: dict = BDF2) -> Config:
+    name = "BDF2" if options is BDF2 else "midpoint"
+    return Config(IMPLICIT, f"N = {n}, {name} dt {dt:g}", {"tether": {"elements": n}, "time": {"dt": dt}}, options)
 
 
 def _explicit(n: int, ts_type: str) -> Config:
@@ -100,7 +104,9 @@ def _wave_speed() -> float:
 
 #: The configurations, cheapest first within a code.  Adding one is one entry.
 CONFIGS = (
-    *(_implicit(n, dt) for n, dt in ((20, 0.02), (40, 0.02), (40, 0.01), (80, 0.01), (80, 0.005), (160, 0.005))),
+    *(_implicit(n, dt) for n, dt in ((20, 0.02), (40, 0.02), (40, 0.01), (80, 0.01), (80, 0.005), (160, 0.005),
+                                     (160, 0.0025))),
+    *(_implicit(n, dt, MIDPOINT) for n, dt in ((40, 0.01), (80, 0.005))),
     *(_explicit(n, "basicsymplectic") for n in (20, 50, 100, 200)),
     _explicit(50, "rk"),
     *(_moordyn(n) for n in (10, 20, 50, 100, 200)),

@@ -8,13 +8,14 @@ damping), fixed at the origin, a 10 kg end mass; released at rest, straight, uns
 horizontal along -x under uniform gravity g = 9.81 m/s^2 along -z.  N segments of h = L / N, node
 masses rho A h (rho A h / 2 + 10 kg at the end); the top node is fixed.
 
-Convergence: the lumped-mass error is second order in h; the track at N = 800 is checked against
-N = 400 and N = 200 and against a halved step (:func:`main`).  Over 10-16 s the gaps shrink ~4x per
-halving (converged; |x_800 - x_400| / 3 is the N = 800 track's error, Richardson).  From the end
-mass's first whip (~17 s) on, the undamped tether amplifies perturbations: there a halved step moves
-the track by up to ~0.05 m by 30 s, and the mesh gaps do not shrink; the reference is known to
-~0.1 m there, not better (README "bench peers").  ``python -m tts_petsc.bench.peers_reference``
-recomputes the cached track :data:`CACHE` (minutes); the file's header keeps the figures.
+Convergence: the lumped-mass error is nominally second order in h; the track at N = 800 is checked
+against N = 400 and N = 200 and against a halved step (:func:`main`). Over 10-16 s the gaps shrink
+~3x per halving (2.9e-3 m, 1.0e-3 m; a halved step: 5e-10 m): the N = 800 track is within ~1e-3 m
+there. From the end mass's pass through the bottom of its swing (~17 s) on, the undamped tether
+amplifies perturbations: over 10-30 s a halved step moves the N = 400 track by 0.05 m and the mesh
+gaps do not shrink (0.05 m, 0.12 m); the reference is known to ~0.1 m there, not better (README
+"bench peers"). ``python -m tts_petsc.bench.peers_reference`` recomputes the cached track
+:data:`CACHE` (minutes); the file's header keeps the figures.
 """
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ END_MASS = 10.0          # kg
 G = 9.81                 # m/s^2
 #: The error window of the benchmark, s, and its output interval.
 WINDOW = (10.0, 30.0)
-#: The part of the window before the first whip of the end mass (~17 s), where the lumped-mass
+#: The part of the window before the end mass passes the bottom of its swing (~17 s), where the lumped-mass
 #: track converges at second order; after it, perturbations (a step change of 1e-10 m) grow to
 #: ~0.05 m by 30 s, and so do the gaps between meshes.
 CONVERGED = (10.0, 16.0)
@@ -134,7 +135,7 @@ def load_cache(path: Path = CACHE) -> tuple[np.ndarray, np.ndarray, list[str]]:
 def main() -> None:
     """Recompute :data:`CACHE` and write the convergence figures into its header: the gaps between
     N = 200, 400 and 800 (mesh) and between two steps at N = 400, over the whole window and over
-    :data:`CONVERGED` (before the end mass's first whip, after which perturbations grow)."""
+    :data:`CONVERGED` (before the end mass passes the bottom of its swing, after which perturbations grow)."""
     times = window_times()
     tracks = {}
     for n in (*CHECKS, ELEMENTS):
