@@ -16,8 +16,6 @@ matrix-free or finite-difference Jacobians, ``-tts_linear_solve assembled``, mor
 """
 from __future__ import annotations
 
-import atexit
-import weakref
 
 import numpy as np
 from petsc4py import PETSc
@@ -123,31 +121,23 @@ class CondensedSolve:
             obj.destroy()
 
 
-#: The TSs whose PC is a :class:`CondensedPC`: id -> weak reference (petsc4py objects are not hashable).
-_LIVE = {}
-
-
 def attach(ts, solve):
-    """Make the preconditioner of ``ts`` the condensed solve ``solve`` (KSP preonly)."""
+    """Make the preconditioner of ``ts`` the condensed solve ``solve`` (KSP preonly); see
+    :func:`release`."""
     pc = ts.getSNES().getKSP().getPC()
     pc.setType(PETSc.PC.Type.PYTHON)
     pc.setPythonContext(CondensedPC(solve))
-    key = id(ts)
-    _LIVE[key] = weakref.ref(ts, lambda _, key=key: _LIVE.pop(key, None))
 
 
-@atexit.register
-def _release_at_exit():
-    """A Python PC still alive when the interpreter shuts down crashes petsc4py 3.18 (a
-    segmentation fault at exit): the PCs of the TSs still alive drop their contexts first."""
-    for ref in list(_LIVE.values()):
-        ts = ref()
-        if ts is None or not ts.handle:          # gone, or destroyed (a null TS would crash PETSc)
-            continue
-        try:
-            ts.getSNES().getKSP().getPC().setType(PETSc.PC.Type.NONE)
-        except PETSc.Error:
-            pass
+def release(pc):
+    """Drop the condensed solve of the preconditioner ``pc`` (its Python context), if it has one.
+
+    petsc4py 3.18 keeps a Python PC's context alive when its TS is destroyed (a leak of the
+    reduced matrix and its factors with every run), and one still alive when the interpreter
+    shuts down crashes it (a segmentation fault at exit); resetting the PC's type frees it.
+    Whoever attaches a condensed solve keeps its PC and calls this before dropping it."""
+    if pc.handle and solve_of(pc) is not None:
+        pc.setType(PETSc.PC.Type.NONE)
 
 
 def solve_of(pc):

@@ -47,7 +47,7 @@ from .physics.gravity import field_for, model_for
 from .result import Result
 from .run_state import RunState, output_due
 from .scene import SceneError, scene_from_dict
-from . import options as petsc_options
+from . import condensed as condensed_solve, options as petsc_options
 from .options import adaptive_defaults, effective_options, remove_options
 from .solver import create_ts, error_tolerance_vector, read_back
 from .stepping import SolverError, stepper_for
@@ -157,6 +157,7 @@ class Simulation:
         self.command_options = None     #: the PETSc options of the command line and the call (provenance)
         self.view = RunView(self)       #: what hooks see
         self.ts = None
+        self._release_ts = lambda: None     # the TS's condensed solve, dropped before the TS (:meth:`_build`)
         self._build(run_state.nodes, run_state.nodal_state, run_state.time)
 
     @property
@@ -224,6 +225,9 @@ class Simulation:
             self.ts = create_ts(self.problem, self.mesh, scene, comm)
         finally:
             remove_options(inserted)
+        # The TS's condensed solve goes with the run, or with the mesh at a remesh (its PC is kept
+        # for it: not left to PETSc, even if the TS is destroyed first).
+        self._release_ts = weakref.finalize(self, condensed_solve.release, self.ts.getSNES().getKSP().getPC())
         self.options.update(read_back(self.ts, scene))
         weights = error_tolerance_vector(self.ts, self.mesh, prescribed) if self.adaptive else None
         self.ts.setTime(t)
@@ -367,6 +371,13 @@ class Simulation:
         output = self.scene.time.output
         self.state.next_output = (math.floor(self.state.time / output + 1e-9) + 1) * output
 
+    def close(self):
+        """Free the run's solver (its TS and, with it, the condensed solve) now rather than when
+        the simulation is collected; the simulation cannot step after it."""
+        self._release_ts()
+        if self.ts is not None:
+            self.ts.destroy()
+
     def remesh(self, action):
         """Apply a divide or merge now and rebuild the discretisation; returns the event."""
         t = self.state.time
@@ -374,6 +385,7 @@ class Simulation:
         before = sum(self.diagnostics.energies(full))
         nodes, new_full = remeshing.apply(action, self.state.nodes, full, self.scene.tether.linear_density,
                                           self.problem.node_mass)
+        self._release_ts()
         self.ts.destroy()
         self._build(nodes, new_full, t)
         after = sum(self.diagnostics.energies(new_full))

@@ -159,3 +159,39 @@ def test_paper_scenes_match_regression_files_with_the_condensed_solve(stem, monk
     monkeypatch.setitem(test_regression.ORDERING, "compiled", {"tts_linear_solve": "condensed"})
     path = next(p for p in test_regression.make_regression.scenes() if p.stem == stem)
     test_regression.test_paper_scene_matches_regression_file(path, "compiled", monkeypatch)
+
+
+LEAK_PROBE = r"""
+import gc, sys
+sys.path[:0] = [sys.argv[1]]
+from scenes import SWING, make_scene
+from tts_petsc import condensed
+from tts_petsc.driver import Simulation
+scene = make_scene(**dict(SWING, name="swing", climbers=[], tether={"length": 1000.0, "elements": int(sys.argv[2])},
+                          initial={"state": "unstretched", "roll_deg": 60.0}, time={"end": 0.1, "dt": 0.05}))
+closed, destroyed, kept = Simulation(scene), Simulation(scene), Simulation(scene)
+assert condensed.solve_of(closed.ts.getSNES().getKSP().getPC()) is not None, "not the condensed solve"
+for sim in (closed, destroyed, kept):
+    sim.run(progress=False)
+destroyed.ts.destroy()
+def alive():
+    gc.collect()
+    return sum(isinstance(o, condensed.CondensedPC) for o in gc.get_objects())
+before = alive()
+closed.close()
+print("condensed solves alive:", before, "then", alive(), flush=True)
+"""
+
+
+def test_a_runs_condensed_solve_is_freed_with_it_and_the_process_exits_cleanly(tmp_path):
+    """petsc4py 3.18 keeps a Python PC's context alive when its TS is destroyed, and one alive at
+    exit crashes the interpreter: a closed run frees its condensed solve, and one still open at
+    exit, or whose TS was destroyed directly, is freed before PETSc's finalisation (the process
+    exits 0, no segmentation fault)."""
+    from commands import HELPERS, run, script
+    probe = tmp_path / "leak_probe.py"
+    probe.write_text(LEAK_PROBE)
+    done = run(script(probe, HELPERS, CONDENSED_MIN_ELEMENTS))
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "condensed solves alive: 3 then 2" in done.stdout
+    assert "PETSC ERROR" not in done.stderr

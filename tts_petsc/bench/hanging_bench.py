@@ -100,7 +100,7 @@ def hanging_run(data: dict) -> dict:
             result = sim.run(directory, progress=False)
             after, cpu = event_totals(HANGING_EVENTS), wallclock.process_time() - cpu
     finally:
-        sim.ts.destroy()
+        sim.close()
     ev = {k: (after[k][0] - before[k][0], after[k][1] - before[k][1]) for k in HANGING_EVENTS}
     callbacks = sum(ev[k][1] for k in CALLBACK_EVENTS)
     linear = sum(ev[k][1] for k in LINEAR_EVENTS)

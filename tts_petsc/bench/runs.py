@@ -104,7 +104,7 @@ def run_scene(data: dict, options: dict, label: dict, events=(), force=True, hoo
             run.energy_residual = float(np.max(np.abs(energy - energy[0] - work)))
         return run
     finally:
-        sim.ts.destroy()
+        sim.close()
 
 
 def _timed(timers: dict, name: str, function):

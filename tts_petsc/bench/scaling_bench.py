@@ -87,7 +87,7 @@ def scaling_point(elements: int, steps: int, scene_path=CASE2_SCENE) -> dict:
              "events_per_step_s": {k: comm.allreduce(v, MPI.MAX) for k, v in events.items()},
              "rss_max_bytes": comm.allreduce(rss, MPI.MAX), "rss_sum_bytes": comm.allreduce(rss, MPI.SUM),
              "status": result.status}
-    sim.ts.destroy()
+    sim.close()
     return point
 
 

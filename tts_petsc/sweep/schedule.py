@@ -460,7 +460,7 @@ class SweepRun:
         if failure is not None:
             self._group_agrees_or_abort(member, failure)
         try:
-            sim.ts.destroy()
+            sim.close()
         except Exception:
             pass
         state = sim.state
