@@ -1,0 +1,157 @@
+r"""The lumped-mass chain and its explicit stepping: the state (x, u), the stable step the program
+owns, and the advance from one output time to the next in one compiled call.
+
+Stable step (velocity Verlet is stable for h omega_max < 2).  The lumped system's largest
+frequency is bounded by the block Gershgorin bound
+
+    omega_max^2 <= max_i (2 / m_i) sum_{e at i} k_e,      k_e = the element's axial tangent stiffness,
+
+k_e = E A / l0 (engineering) or E A (1 + 3 eps) / l0 (Green, at the largest strain met; the
+transverse stiffness T / |d| is below it).  On a uniform chain it is the wave-speed limit
+l0 / c, c = sqrt(E A / rho A); a node with an end mass m_i >> rho A l0 gets the larger limit it
+allows.  Kelvin-Voigt damping (C = eta K) lowers it to (2 / omega)(sqrt(1 + zeta^2) - zeta),
+zeta = eta omega / 2.  The step used is :data:`SAFETY` times that.
+
+``time.dt`` is the output interval: each is taken in n = ceil(dt / h_stable) equal sub-steps
+inside one compiled call, so every output is exactly on the grid k dt.  The Green law's limit
+depends on the strain: an interval whose largest strain exceeds the one its step assumed (by
+more than the safety margin covers) is taken again from its start with the new limit.  A run
+that would need more than ``max_steps`` steps is refused, naming the count (explicit steps suit
+wave-resolving scenes, not hours of libration at a 10 ms limit: there, the implicit model).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..physics.kernels.element import EA, ETA, GREEN, MU_L, STRAIN
+from .kernels import advance, drift_constants, energies, force_pass, lumped_masses
+
+#: The fraction of the stable limit the steps use: h omega_max <= 1, below velocity Verlet's
+#: nonlinear resonance at h omega = sqrt(2).  Measured on the swinging tether (N = 20, 60 s, released
+#: horizontal, slack and snapping): largest energy error 1.6e10 J (blown up at t ~ 25 s) at 0.9,
+#: 1.1e3 J at 0.7, 151 J at 0.5, 4.5 J at 0.25, of the ~8e4 J the swing converts.
+SAFETY = 0.5
+
+
+class StableStepError(ValueError):
+    """A run would need more explicit steps than its cap (the message names the count)."""
+
+
+def stable_step(cells, l0, mass, fixed, params, eps_max=0.0):
+    """The stable step of velocity Verlet on the chain (module docstring), s, without the safety
+    factor.  eps_max: the largest strain the step must hold (Green law; unused for engineering)."""
+    EA_, eta = float(params[EA]), float(params[ETA])
+    stiff = EA_ / np.asarray(l0, dtype=float)
+    if int(params[STRAIN]) == GREEN:
+        stiff = stiff * (1.0 + 3.0 * max(float(eps_max), 0.0))
+    row = np.zeros(len(mass))
+    np.add.at(row, cells[:, 0], stiff)
+    np.add.at(row, cells[:, 1], stiff)
+    free = np.asarray(fixed) == 0
+    omega2 = np.max(2.0 * row[free] / np.asarray(mass)[free]) if free.any() else 0.0
+    if omega2 <= 0.0:
+        return math.inf
+    omega = math.sqrt(omega2)
+    zeta = 0.5 * eta * omega
+    return (2.0 / omega) * (math.sqrt(1.0 + zeta * zeta) - zeta)
+
+
+class LumpedChain:
+    """A lumped-mass tether (module docstring of :mod:`.kernels`) and its explicit steps.
+
+    Parameters
+    ----------
+    x, u : (n, 3) arrays
+        Node positions relative to the frame origin (m) and velocities relative to the frame (m/s).
+    cells : (nc, 2) int array
+        The nodes of each element.
+    l0 : (nc,) array
+        Material lengths, m.
+    point_mass : (n,) array
+        Point masses at the nodes (satellites, end masses), kg.
+    fixed : (n,) bool array
+        Nodes that do not move (a prescribed body at rest in the frame).
+    params : array
+        :func:`tts_petsc.physics.kernels.element.element_params` of the scene.
+    max_steps : int
+        The most steps a run may take (:class:`StableStepError` beyond).
+    """
+
+    def __init__(self, x, u, cells, l0, point_mass, fixed, params, max_steps=10 ** 8):
+        self.x = np.ascontiguousarray(x, dtype=float).copy()
+        self.u = np.ascontiguousarray(u, dtype=float).copy()
+        self.cells = np.ascontiguousarray(cells, dtype=np.int64)
+        self.l0 = np.ascontiguousarray(l0, dtype=float)
+        self.fixed = np.ascontiguousarray(fixed, dtype=np.int8)
+        self.params = np.ascontiguousarray(params, dtype=float)
+        n = len(self.x)
+        self.mass = np.empty(n)
+        lumped_masses(n, self.cells, self.l0, float(self.params[MU_L]), np.asarray(point_mass, dtype=float),
+                      self.mass)
+        self.acc = np.zeros_like(self.x)
+        self.eps_max = force_pass(self.x, self.u, self.cells, self.l0, self.mass, self.fixed, self.params, self.acc)
+        self.t = 0.0
+        self.steps = 0
+        self.max_steps = int(max_steps)
+        self._constants = {}
+
+    def stable_step(self, eps_max=None):
+        """The step the chain is advanced with, s: :data:`SAFETY` times :func:`stable_step`."""
+        eps = self.eps_max if eps_max is None else eps_max
+        return SAFETY * stable_step(self.cells, self.l0, self.mass, self.fixed, self.params, eps)
+
+    def substeps(self, interval, eps_max=None):
+        """(n, h): the equal sub-steps of an output interval (s) at the stable step."""
+        n = max(1, math.ceil(interval / self.stable_step(eps_max) - 1e-12))
+        return n, interval / n
+
+    def check_budget(self, t_end, dt_out):
+        """Refuse (:class:`StableStepError`) a run to t_end (s) in intervals dt_out that needs more
+        than ``max_steps`` steps, naming the count and the limit."""
+        n, h = self.substeps(dt_out)
+        total = n * math.ceil(round((t_end - self.t) / dt_out, 9))
+        if total > self.max_steps:
+            raise StableStepError(
+                f"the explicit stable step is {h:.3g} s (shortest element over the axial wave speed), so "
+                f"{t_end - self.t:g} s need {total:.3g} steps, above the cap {self.max_steps:.3g}: use "
+                f"tether.mass = \"consistent\" (implicit steps) for this scene")
+
+    def advance(self, interval):
+        """Advance by one output interval (s) in n equal stable sub-steps, one compiled call (again
+        from the start with a shorter step if the Green strain outgrew the step's assumption).
+        Returns n."""
+        eps_assumed = self.eps_max
+        while True:
+            n, h = self.substeps(interval, eps_assumed)
+            saved = (self.x.copy(), self.u.copy(), self.acc.copy())
+            rot, A, B = self._drift(h)
+            eps = advance(self.x, self.u, self.acc, n, h, self.cells, self.l0, self.mass, self.fixed,
+                          self.params, rot, A, B)
+            if not np.all(np.isfinite(self.x)):
+                raise FloatingPointError(f"explicit steps: non-finite state after t = {self.t:g} s (h = {h:.3g} s)")
+            if self.substeps(interval, eps)[0] <= n or int(self.params[STRAIN]) != GREEN:
+                break
+            self.x, self.u, self.acc = saved
+            eps_assumed = eps
+        self.eps_max = eps
+        self.t += interval
+        self.steps += n
+        return n
+
+    def _drift(self, h):
+        key = float(h)
+        if key not in self._constants:
+            if len(self._constants) > 8:
+                self._constants.clear()
+            self._constants[key] = drift_constants(self.params, h)
+        return self._constants[key]
+
+    def energies(self):
+        """(kinetic, strain, gravity, centrifugal) in J (:func:`.kernels.energies`)."""
+        return energies(self.x, self.u, self.cells, self.l0, self.mass, self.fixed, self.params)
+
+    def energy(self):
+        """The Jacobi integral the steps keep, J (the total energy in an inertial frame)."""
+        return float(sum(self.energies()))
