@@ -10,7 +10,7 @@ k_e = E A / l0 (engineering) or E A (1 + 3 eps) / l0 (Green, at the largest stra
 transverse stiffness T / |d| is below it).  On a uniform chain it is the wave-speed limit
 l0 / c, c = sqrt(E A / rho A); a node with an end mass m_i >> rho A l0 gets the larger limit it
 allows.  Kelvin-Voigt damping (C = eta K) lowers it to (2 / omega)(sqrt(1 + zeta^2) - zeta),
-zeta = eta omega / 2.  The step used is :data:`SAFETY` times that.
+zeta = eta omega / 2.  The step used is ``safety`` (default :data:`SAFETY`) times that.
 
 ``time.dt`` is the output interval: each is taken in n = ceil(dt / h_stable) equal sub-steps
 inside one compiled call, so every output is exactly on the grid k dt.  The Green law's limit
@@ -28,11 +28,22 @@ import numpy as np
 from ..physics.kernels.element import EA, ETA, GREEN, MU_L, STRAIN
 from .kernels import advance, drift_constants, energies, force_pass, lumped_masses
 
-#: The fraction of the stable limit the steps use: h omega_max <= 1, below velocity Verlet's
-#: nonlinear resonance at h omega = sqrt(2).  Measured on the swinging tether (N = 20, 60 s, released
-#: horizontal, slack and snapping): largest energy error 1.6e10 J (blown up at t ~ 25 s) at 0.9,
-#: 1.1e3 J at 0.7, 151 J at 0.5, 4.5 J at 0.25, of the ~8e4 J the swing converts.
-SAFETY = 0.5
+#: The fraction of the stable limit the steps use by default (``safety``): h omega_max <= 0.5.
+#: Measured (N = 20, 60 s, engineering law, no damping; largest |E - E0| over the run):
+#:
+#: ============  ==========================  ===========================================
+#: safety        swinging tether (~8e4 J)     slack snap, 6 snaps (22 kJ released a snap)
+#: ============  ==========================  ===========================================
+#: 0.9           blown up at t ~ 25 s         --
+#: 0.5           151 J                        3.4e4 J (~3e3 J a snap)
+#: 0.25          4.5 J                        2.8e3 J (~570 J a snap)
+#: 0.125         0.84 J                       76 J
+#: ============  ==========================  ===========================================
+#:
+#: Velocity Verlet has a nonlinear resonance at h omega = sqrt(2) (0.71 of the limit); the
+#: tension-only law's kink at eps = 0 spoils its shadow energy, so each snap adds an energy error
+#: that falls like h^3 but does not cancel (no blow-up: it grows by the snap, not by the step).
+SAFETY = 0.25
 
 
 class StableStepError(ValueError):
@@ -77,9 +88,14 @@ class LumpedChain:
         :func:`tts_petsc.physics.kernels.element.element_params` of the scene.
     max_steps : int
         The most steps a run may take (:class:`StableStepError` beyond).
+    safety : float
+        The fraction of the stable limit the steps use (:data:`SAFETY`), in (0, 1).
     """
 
-    def __init__(self, x, u, cells, l0, point_mass, fixed, params, max_steps=10 ** 8):
+    def __init__(self, x, u, cells, l0, point_mass, fixed, params, max_steps=10 ** 8, safety=SAFETY):
+        if not 0.0 < safety < 1.0:
+            raise ValueError(f"safety = {safety!r}: the fraction of the stable step must lie in (0, 1)")
+        self.safety = float(safety)
         self.x = np.ascontiguousarray(x, dtype=float).copy()
         self.u = np.ascontiguousarray(u, dtype=float).copy()
         self.cells = np.ascontiguousarray(cells, dtype=np.int64)
@@ -98,13 +114,13 @@ class LumpedChain:
         self._constants = {}
 
     def stable_step(self, eps_max=None):
-        """The step the chain is advanced with, s: :data:`SAFETY` times :func:`stable_step`."""
+        """The step the chain is advanced with, s: ``safety`` times :func:`stable_step`."""
         eps = self.eps_max if eps_max is None else eps_max
-        return SAFETY * stable_step(self.cells, self.l0, self.mass, self.fixed, self.params, eps)
+        return self.safety * stable_step(self.cells, self.l0, self.mass, self.fixed, self.params, eps)
 
     def substeps(self, interval, eps_max=None):
         """(n, h): the equal sub-steps of an output interval (s) at the stable step."""
-        n = max(1, math.ceil(interval / self.stable_step(eps_max) - 1e-12))
+        n = max(1, math.ceil(interval / self.stable_step(eps_max) * (1.0 - 1e-9)))   # no extra step of round-off
         return n, interval / n
 
     def check_budget(self, t_end, dt_out):
