@@ -125,6 +125,9 @@ class Simulation:
         if cls is Simulation and scene.tether.model != "elastic":
             from .rigid import RigidSimulation
             cls = RigidSimulation
+        elif cls is Simulation and scene.tether.mass_model == "lumped":
+            from .explicit.simulation import ExplicitSimulation
+            cls = ExplicitSimulation
         return super().__new__(cls)
 
     def __init__(self, scene, comm=None, options=None, run_state=None, prefix=None):

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from .limits import (MIN_GAP_FRACTION, check_climber, check_climber_order, check_elements,
-                     check_gravity_strain, check_j2, check_model, check_orbit, check_remesh,
+                     check_gravity_strain, check_j2, check_mass, check_model, check_orbit, check_remesh,
                      check_time_grid)
 from .schema import Body, Climber, Gravity, Initial, Orbit, Remesh, Scene, SceneError, Tether, Time
 from .specs import (SECTIONS, TOP_LEVEL, Reject, bad_value, name_spec, read_petsc, read_table,
@@ -27,6 +27,7 @@ def build_scene(data: Any, source: str) -> Scene:
             raise unknown_key(name, value, "a scene file", TOP_LEVEL)
     name = _read_name(data, source)
     sections = _read_tables(data)
+    sections["tether"]["mass_model"] = _read_mass_model(data.get("tether", {}))
 
     gravity = Gravity(**sections["gravity"])
     check_orbit(sections["orbit"], gravity)
@@ -42,6 +43,7 @@ def build_scene(data: Any, source: str) -> Scene:
     check_time_grid(time, tether.length)
     remesh = _read_remesh(data, tether.length)
     check_model(tether, remesh, time)
+    check_mass(tether, climbers, remesh, time)
 
     return Scene(
         name=name,
@@ -67,6 +69,17 @@ def _read_name(data: dict, source: str) -> str:
         return default_name if name is None else name_spec().convert(name)
     except Reject as reject:
         raise bad_value("name", name, str(reject)) from None
+
+
+def _read_mass_model(table) -> str:
+    """``tether.mass``, stored as :attr:`Tether.mass_model` (``Tether.mass`` is the tether's mass)."""
+    value = table.get("mass") if isinstance(table, dict) else None
+    if value is None:
+        return "consistent"
+    try:
+        return SECTIONS["tether"][1]["mass"].convert(value)
+    except Reject as reject:
+        raise bad_value("tether.mass", value, str(reject)) from None
 
 
 def _read_tables(data: dict) -> dict[str, dict]:

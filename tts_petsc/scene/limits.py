@@ -336,3 +336,22 @@ def check_model(tether: Tether, remesh: Remesh | None, time: Time) -> None:
     if time.tolerance is not None:
         raise bad_value("time.tolerance", time.tolerance, f"is not available with tether.model = "
                         f"{tether.model!r} (fixed steps of time.dt); {fix}")
+
+
+def check_mass(tether: Tether, climbers: Sequence[Climber], remesh: Remesh | None, time: Time) -> None:
+    """Refuse what the lumped-mass level (``tether.mass = "lumped"``, explicit steps) does not
+    support yet: climbers, remeshing, error-controlled steps, the rigid levels."""
+    if tether.mass_model == "consistent":
+        return
+    fix = "use tether.mass = \"consistent\" (implicit steps) for it"
+    if tether.model != "elastic":
+        raise bad_value("tether.model", tether.model, f"must be \"elastic\" with tether.mass = \"lumped\"; {fix}")
+    if climbers:
+        raise SceneError(f"[[climbers]] with tether.mass = \"lumped\": the explicit lumped-mass steps do not "
+                         f"move climbers yet; {fix}", key="climbers")
+    if remesh is not None:
+        raise SceneError(f"[remesh] with tether.mass = \"lumped\": the explicit lumped-mass steps do not "
+                         f"remesh yet; {fix}", key="remesh")
+    if time.tolerance is not None:
+        raise bad_value("time.tolerance", time.tolerance, "is not available with tether.mass = \"lumped\" "
+                        "(explicit steps at the stable step, sub-stepping each time.dt); remove it")

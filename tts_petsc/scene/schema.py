@@ -119,6 +119,10 @@ class Tether:
         massless): README "Scene files", ``tether.model``.
     strain : str
         Strain law, ``"green"`` (the paper's) or ``"engineering"`` (:mod:`tts_petsc.physics.strain`).
+    mass_model : str
+        The scene's key ``tether.mass`` (:attr:`mass` is the tether's mass): ``"consistent"`` (the
+        paper's element mass, implicit steps) or ``"lumped"`` (each node its share rho A l / 2 of
+        its elements, explicit symplectic steps: :mod:`tts_petsc.explicit`).
     """
 
     length: float
@@ -129,6 +133,7 @@ class Tether:
     damping: float = 0.0
     model: str = "elastic"
     strain: str = "green"
+    mass_model: str = "consistent"
 
     @property
     def linear_density(self) -> float:
@@ -298,7 +303,7 @@ class Scene:
             "gravity": dataclasses.asdict(self.gravity),
             "main": dataclasses.asdict(self.main),
             "sub": dataclasses.asdict(self.sub),
-            "tether": dataclasses.asdict(self.tether),
+            "tether": _tether_dict(self.tether),
             "climbers": [dataclasses.asdict(c) for c in self.climbers],
             "initial": dataclasses.asdict(self.initial),
             "time": {k: v for k, v in dataclasses.asdict(self.time).items() if v is not None},
@@ -310,3 +315,13 @@ class Scene:
         """PETSc options as a dict, names without the leading dash (``{"ts_type": "bdf"}``)."""
         return dict(self.petsc)
 
+
+
+def _tether_dict(tether: Tether) -> dict:
+    """The ``[tether]`` table of :meth:`Scene.to_dict`: ``mass_model`` under its key ``mass``,
+    written only when it is not the default (the tables of consistent-mass scenes as before)."""
+    out = dataclasses.asdict(tether)
+    mass_model = out.pop("mass_model")
+    if mass_model != "consistent":
+        out["mass"] = mass_model
+    return out

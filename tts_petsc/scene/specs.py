@@ -137,6 +137,7 @@ SECTIONS: dict[str, tuple[type, dict[str, KeySpec]]] = {
         "damping": number_spec(">=0", "Kelvin-Voigt time constant, s; 0 = none"),
         "model": choice_spec("elastic", "rigid", "rigid_massless"),
         "strain": choice_spec(*STRAIN_LAWS),
+        "mass": choice_spec("consistent", "lumped"),
     }),
     "climbers": (Climber, {
         "mass": number_spec(">0", "kg"),
