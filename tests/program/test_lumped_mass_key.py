@@ -55,7 +55,9 @@ def test_run_through_the_program_matches_the_chain():
     alone = LumpedChain(start[:, :3], start[:, 3:6], chain.cells, chain.l0, chain.mass - 0.5 * scene.tether.
                         linear_density * np.bincount(chain.cells.ravel(), weights=np.repeat(chain.l0, 2)),
                         chain.fixed, chain.params)
+    before = sim.output_rows()
     sim.run(None, progress=False)
+    after = sim.output_rows()
     for _ in range(50):
         alone.advance(0.1)
     end = sim.rotating_state()
@@ -63,6 +65,9 @@ def test_run_through_the_program_matches_the_chain():
     assert np.abs(end[:, :3] - alone.x).max() < 1e-7
     assert np.abs(end[-1, :3] - start[-1, :3]).max() > 50.0                       # it swung
     assert chain.steps == 50 * chain.substeps(0.1)[0]
+    # The energies written are the lumped model's, which the steps keep (to O(h^2), no drift).
+    assert after["energy/kinetic"] == pytest.approx(alone.energies()[0], rel=1e-9)
+    assert abs(after["energy/total"] - before["energy/total"]) < 1e-5 * after["energy/kinetic"]
 
 
 def test_the_program_runs_a_lumped_scene_and_refuses_a_bad_one(tmp_path):

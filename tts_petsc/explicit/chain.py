@@ -168,6 +168,17 @@ class LumpedChain:
         """(kinetic, strain, gravity, centrifugal) in J (:func:`.kernels.energies`)."""
         return energies(self.x, self.u, self.cells, self.l0, self.mass, self.fixed, self.params)
 
+    def fixed_gravity_energy(self):
+        """sum m_i phi(X_i) over the fixed nodes (constant; :meth:`energies` leaves them out), J."""
+        from ..physics.kernels.element import GRAVITY, ORIGIN
+        from ..physics.kernels.gravity import gravity_points
+        fixed = self.fixed != 0
+        if not fixed.any():
+            return 0.0
+        X = np.ascontiguousarray(self.x[fixed] + self.params[ORIGIN:ORIGIN + 3])
+        phi = gravity_points(np.ascontiguousarray(self.params[GRAVITY:ORIGIN]), X, 0)[0]
+        return float(np.dot(self.mass[fixed], phi))
+
     def energy(self):
         """The Jacobi integral the steps keep, J (the total energy in an inertial frame)."""
         return float(sum(self.energies()))

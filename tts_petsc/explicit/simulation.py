@@ -131,6 +131,22 @@ class ExplicitSimulation(Simulation):
         self._explicit = None
         super().__init__(scene, comm, *args, **kwargs)
 
+    def output_rows(self):
+        """The outputs of README "Outputs"; in a frame at rest (uniform gravity) the energies are
+        the lumped model's own (:meth:`LumpedChain.energies`: lumped kinetic energy, nodal
+        gravity), the ones its steps keep.  (In an orbiting frame they stay the consistent
+        element formulas on the lumped state, which differ from the lumped ones at O(l^2).)"""
+        rows = super().output_rows()
+        if rows is None or self.rotating_frame.omega != 0.0:
+            return rows
+        context = self.stepper.context
+        context.load(self.U)
+        kinetic, strain, gravity, _ = context.chain.energies()
+        gravity += context.chain.fixed_gravity_energy()
+        rows.update({"energy/kinetic": kinetic, "energy/strain": strain, "energy/gravity": gravity,
+                     "energy/total": kinetic + strain + gravity})
+        return rows
+
     def _build(self, nodes, full, t):
         if not isinstance(self.stepper, ExplicitStepper):
             self.stepper = ExplicitStepper(self.scene, self.state, self.climber_drive, self)
