@@ -10,7 +10,7 @@ relative to the frame, c = omega x X0)
     m_i (du_i/dt + 2 omega x u_i + omega x (omega x X_i)) = F_i - m_i grad phi(X_i),
 
 F_i the elastic and Kelvin-Voigt forces of the scene's strain law, from the very functions of the
-consistent model (:func:`tts_petsc.physics.kernels.element._elastic`, ``_damping``, at p = (0, l0)
+consistent model (:func:`tts_petsc.physics.kernels.element._elastic`, ``_damping_green``, ``_damping_engineering``, at p = (0, l0)
 and w = 0), and the gravity of each node's mass at the node (:func:`~tts_petsc.physics.kernels.
 gravity.gravity_at`).  Fixed nodes (a prescribed body at rest in the frame) do not move.
 
@@ -35,8 +35,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..physics.kernels.element import EA, ETA, GREEN, GRAVITY, MU_L, OMEGA, ORIGIN, STRAIN, _damping, _elastic, \
-    green_strain
+from ..physics.kernels.element import (EA, ETA, GREEN, GRAVITY, MU_L, OMEGA, ORIGIN, STRAIN, _damping_engineering,
+                                       _damping_green, _elastic,
+                                       green_strain)
 from ..physics.kernels.gravity import gravity_at
 from ..physics.kernels.jit import jit
 
@@ -75,7 +76,10 @@ def force_pass(x, u, cells, l0, mass, fixed, params, acc):
         _elastic(EA_, law, qk, f, 0, False, dummy, H4)
         if eta > 0.0:
             vk = (u[a, 0], u[a, 1], u[a, 2], u[b, 0], u[b, 1], u[b, 2], 0.0, 0.0)
-            _damping(EA_, eta, law, qk, vk, f, 0, False, dummy, dummy, H4)
+            if law == GREEN:
+                _damping_green(EA_, eta, qk, vk, f, 0, False, dummy, dummy, H4)
+            else:
+                _damping_engineering(EA_, eta, qk, vk, f, 0, False, dummy, dummy, H4)
         for j in range(3):                       # f is the gradient: the force is -f
             acc[a, j] -= f[0, j]
             acc[b, j] -= f[0, 3 + j]

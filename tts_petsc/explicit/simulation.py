@@ -70,6 +70,7 @@ class ExplicitStepper(FixedStepper):
 
     def attach(self, ts, U, options, error_weights=None):
         super().attach(ts, U, options, error_weights)
+        self._snes = ts.getSNES()       # the step records' counters (no Newton checks to set up)
         sim = self.simulation
         nodes = sim.state.nodes
         arr = U.getArray(readonly=True).reshape(-1, DOFS_PER_NODE)

@@ -42,8 +42,8 @@ def build_scene(data: Any, source: str) -> Scene:
     time = Time(**sections["time"])
     check_time_grid(time, tether.length)
     remesh = _read_remesh(data, tether.length)
-    check_model(tether, remesh, time, orbit)
     check_mass(tether, climbers, remesh, time, orbit)
+    check_model(tether, remesh, time, orbit)
 
     return Scene(
         name=name,
