@@ -80,11 +80,11 @@ def _implicit(n: int, dt: float, options: dict = BDF2) -> Config:
     return Config(IMPLICIT, f"N = {n}, {name} dt {dt:g}", {"tether": {"elements": n}, "time": {"dt": dt}}, options)
 
 
-def _explicit(n: int, ts_type: str) -> Config:
-    name = {"basicsymplectic": "velocity Verlet", "rk": "RK4"}[ts_type]
-    options = {"ts_type": ts_type, **({"ts_rk_type": "4"} if ts_type == "rk" else {})}
-    return Config(EXPLICIT, f"N = {n}, lumped, {name} at the stable step",
-                  {"tether": {"elements": n, "mass": "lumped"}, "time": {"dt": OUTPUT}}, options)
+def _explicit(n: int) -> Config:
+    """The lumped-mass level: velocity Verlet sub-stepped at its stable step (README "Lumped mass
+    and explicit steps"), one output interval a TS step."""
+    return Config(EXPLICIT, f"N = {n}, lumped, velocity Verlet at the stable step",
+                  {"tether": {"elements": n, "mass": "lumped"}, "time": {"dt": OUTPUT}}, {})
 
 
 def _moordyn(n: int) -> Config:
@@ -107,8 +107,7 @@ CONFIGS = (
     *(_implicit(n, dt) for n, dt in ((20, 0.02), (40, 0.02), (40, 0.01), (80, 0.01), (80, 0.005), (160, 0.005),
                                      (160, 0.0025))),
     *(_implicit(n, dt, MIDPOINT) for n, dt in ((40, 0.01), (80, 0.005))),
-    *(_explicit(n, "basicsymplectic") for n in (20, 50, 100, 200)),
-    _explicit(50, "rk"),
+    *(_explicit(n) for n in (20, 50, 100, 200, 400)),
     *(_moordyn(n) for n in (10, 20, 50, 100, 200)),
 )
 
