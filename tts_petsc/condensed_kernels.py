@@ -37,6 +37,7 @@ from .physics.kernels.climbers import climber_paths_into
 from .physics.kernels.element import GRAVITY, ORIGIN, cross_matrix, element_terms
 from .physics.kernels.gravity import gravity_at
 from .physics.kernels.jit import jit as _jit
+from .physics.kernels.lagrangian import is_lagrangian, lagrangian_terms
 
 
 @_jit
@@ -62,7 +63,10 @@ def condensed_jacobian_pass(u, ud, kvals, BV, BL, t, t0, h, shift, cells, cell_f
     kvals[:] = 0.0
     for k in range(nc):
         va, vb, oa, ob, qk, vk, ak, Oak = _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud)
-        element_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, JI, H4)
+        if is_lagrangian(vk, ak):             # no moving material point: the plain element
+            lagrangian_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, H4)
+        else:
+            element_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, JI, H4)
         free_a = vert_i[va, VI_PRESCRIBED] < 0
         free_b = vert_i[vb, VI_PRESCRIBED] < 0
         for r in range(6):
