@@ -9,7 +9,9 @@ at round-off level on random states.  What a pass does:
    kernels.climbers.climber_paths_into`, Eq. 26 and the speed-jump impulse), looked up per vertex;
 2. for each local element: its q, v, a gathered from the state arrays (positions relative to the
    element's first node's reference O_a, dw/dt from the path), the element pass
-   (:func:`~tts_petsc.physics.kernels.element.element_terms`), and its rows scattered into the V
+   (:func:`~tts_petsc.physics.kernels.element.element_terms`; an element without a moving material
+   point, w = dw/dt = 0 at both nodes, through :func:`~tts_petsc.physics.kernels.lagrangian.
+   lagrangian_terms`, the same to round-off and cheaper), and its rows scattered into the V
    and lambda rows of its two vertices (the V rows of a prescribed body left out);
 3. for each owned vertex: the point mass's inertia and gravity in the V rows (m (du/dt +
    2 omega x u + omega x (omega x X) + grad phi(X)), gravity from
@@ -56,6 +58,7 @@ from .physics.kernels.climbers import climber_paths_into
 from .physics.kernels.element import GRAVITY, ORIGIN, cross_matrix, element_terms
 from .physics.kernels.gravity import gravity_at
 from .physics.kernels.jit import jit as _jit
+from .physics.kernels.lagrangian import is_lagrangian, lagrangian_terms
 from .physics.profiles import climber_table, jump_table
 
 #: The entries of a vertex's 9 x 9 block that the Jacobian pass writes: X-X and X-V diagonals
@@ -137,7 +140,10 @@ def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, cli
     f[:] = 0.0
     for k in range(cells.shape[0]):
         va, vb, oa, ob, qk, vk, ak, Oak = _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud)
-        element_terms(qk, vk, ak, Oak, params, W, False, fe, dummy, dummy, dummy, 0, JI, H4)
+        if is_lagrangian(vk, ak):             # no moving material point: the plain element, ~20 % cheaper
+            lagrangian_terms(qk, vk, ak, Oak, params, W, False, fe, dummy, dummy, dummy, 0, H4)
+        else:
+            element_terms(qk, vk, ak, Oak, params, W, False, fe, dummy, dummy, dummy, 0, JI, H4)
         if vert_i[va, VI_PRESCRIBED] < 0:
             for i in range(3):
                 f[oa + 3 + i] += fe[0, i]
