@@ -168,15 +168,17 @@ def residual_pass(u, ud, f, t, t0, h, cells, cell_f, vert_i, vert_f, params, cli
                 f[o + 3 + i] += V[i] - prescribed[slot, 3 + i]
         else:
             m = vert_f[v, VF_MASS]
-            _, g0, g1, g2, _, _ = gravity_at(params, GRAVITY, X[0], X[1], X[2], False)
-            g = (g0, g1, g2)
             for i in range(3):
-                WV = W[i][0] * V[0] + W[i][1] * V[1] + W[i][2] * V[2]
-                W2X = 0.0
-                for j in range(3):
-                    W2X += (W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]) * X[j]
                 f[o + i] += ud[o + i] - V[i]
-                f[o + 3 + i] += m * (ud[o + 3 + i] + 2.0 * WV + W2X + g[i])
+            if m != 0.0:                      # a massless node (the tether's inner nodes): m (...) = 0
+                _, g0, g1, g2, _, _ = gravity_at(params, GRAVITY, X[0], X[1], X[2], False)
+                g = (g0, g1, g2)
+                for i in range(3):
+                    WV = W[i][0] * V[0] + W[i][1] * V[1] + W[i][2] * V[2]
+                    W2X = 0.0
+                    for j in range(3):
+                        W2X += (W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]) * X[j]
+                    f[o + 3 + i] += m * (ud[o + 3 + i] + 2.0 * WV + W2X + g[i])
         path_p, path_rate, _ = _vertex_path(vert_i, vert_f, v, paths)
         f[o + P_DOF] += u[o + P_DOF] - path_p
         f[o + W_DOF] += u[o + W_DOF] - path_rate

@@ -99,6 +99,8 @@ def condensed_jacobian_pass(u, ud, kvals, BV, BL, t, t0, h, shift, cells, cell_f
                 kvals[node_kpos[v, i, i]] += 1.0
             continue
         m = vert_f[v, VF_MASS]
+        if m == 0.0:
+            continue                          # a massless node (the tether's inner nodes) adds m (...) = 0
         X = ((u[o] + vert_f[v, VF_O]) + o0, (u[o + 1] + vert_f[v, VF_O + 1]) + o1,
              (u[o + 2] + vert_f[v, VF_O + 2]) + o2)
         _, _, _, _, Kg, S = gravity_at(params, GRAVITY, X[0], X[1], X[2], True)
