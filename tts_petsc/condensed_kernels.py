@@ -17,7 +17,11 @@ dF/d(dU/dt)) is eliminated exactly, node by node:
   identity, right-hand side b_X);
 * lambda appears only in its own row (diagonal -1):  d_lambda = J_lambda . d - b_lambda.
 
-This is an exact solve of the same linear system (the same Newton iterates to round-off).
+This is an exact solve of the same linear system (the same Newton iterates to round-off).  The
+element blocks of an element without a moving material point (w = dw/dt = 0 at both nodes: no
+climber) come from the plain Lagrangian element (:mod:`tts_petsc.physics.kernels.lagrangian`, the
+general kernel's blocks to round-off at about half its cost); the others from
+:func:`~tts_petsc.physics.kernels.element.element_terms`.
 
 Per-mesh arrays (besides those of :mod:`tts_petsc.compiled_assembly`): ``cell_kpos`` (nc, 6, 6)
 and ``node_kpos`` (nv, 3, 3), the positions in K's value array of each element's (V rows, X
