@@ -17,7 +17,11 @@ dF/d(dU/dt)) is eliminated exactly, node by node:
   identity, right-hand side b_X);
 * lambda appears only in its own row (diagonal -1):  d_lambda = J_lambda . d - b_lambda.
 
-This is an exact solve of the same linear system (the same Newton iterates to round-off).
+This is an exact solve of the same linear system (the same Newton iterates to round-off).  The
+element blocks of an element without a moving material point (w = dw/dt = 0 at both nodes: no
+climber) come from the plain Lagrangian element (:mod:`tts_petsc.physics.kernels.lagrangian`, the
+general kernel's blocks to round-off at about half its cost); the others from
+:func:`~tts_petsc.physics.kernels.element.element_terms`.
 
 Per-mesh arrays (besides those of :mod:`tts_petsc.compiled_assembly`): ``cell_kpos`` (nc, 6, 6)
 and ``node_kpos`` (nv, 3, 3), the positions in K's value array of each element's (V rows, X
@@ -37,6 +41,7 @@ from .physics.kernels.climbers import climber_paths_into
 from .physics.kernels.element import GRAVITY, ORIGIN, cross_matrix, element_terms
 from .physics.kernels.gravity import gravity_at
 from .physics.kernels.jit import jit as _jit
+from .physics.kernels.lagrangian import is_lagrangian, lagrangian_terms
 
 
 @_jit
@@ -62,7 +67,10 @@ def condensed_jacobian_pass(u, ud, kvals, BV, BL, t, t0, h, shift, cells, cell_f
     kvals[:] = 0.0
     for k in range(nc):
         va, vb, oa, ob, qk, vk, ak, Oak = _element(k, cells, cell_f, vert_i, vert_f, paths, u, ud)
-        element_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, JI, H4)
+        if is_lagrangian(vk, ak):             # no moving material point: the plain element
+            lagrangian_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, H4)
+        else:
+            element_terms(qk, vk, ak, Oak, params, W, True, fe, Jq, Jv, M, 0, JI, H4)
         free_a = vert_i[va, VI_PRESCRIBED] < 0
         free_b = vert_i[vb, VI_PRESCRIBED] < 0
         for r in range(6):
@@ -95,6 +103,8 @@ def condensed_jacobian_pass(u, ud, kvals, BV, BL, t, t0, h, shift, cells, cell_f
                 kvals[node_kpos[v, i, i]] += 1.0
             continue
         m = vert_f[v, VF_MASS]
+        if m == 0.0:
+            continue                          # a massless node (the tether's inner nodes) adds m (...) = 0
         X = ((u[o] + vert_f[v, VF_O]) + o0, (u[o + 1] + vert_f[v, VF_O + 1]) + o1,
              (u[o + 2] + vert_f[v, VF_O + 2]) + o2)
         _, _, _, _, Kg, S = gravity_at(params, GRAVITY, X[0], X[1], X[2], True)
