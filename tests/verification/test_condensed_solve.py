@@ -152,13 +152,12 @@ def test_runs_with_either_solve_agree(scene):
 
 
 @pytest.mark.parametrize("stem", ["case2_up", "three_climbers_up", "discretization_20", "tau_0.3"])
-def test_paper_scenes_match_regression_files_with_the_condensed_solve(stem, monkeypatch):
+def test_paper_scenes_match_regression_files_with_the_condensed_solve(stem):
     """The regression files (made with the assembled solve) hold for the condensed solve, forced on
     these small meshes (the default picks the assembled solve below options.CONDENSED_MIN_ELEMENTS)."""
     import test_regression
-    monkeypatch.setitem(test_regression.ORDERING, "compiled", {"tts_linear_solve": "condensed"})
     path = next(p for p in test_regression.make_regression.scenes() if p.stem == stem)
-    test_regression.test_paper_scene_matches_regression_file(path, "compiled", monkeypatch)
+    assert test_regression.mismatches(path, {"tts_linear_solve": "condensed"}) == []
 
 
 LEAK_PROBE = r"""

@@ -153,7 +153,8 @@ def energy_history(chain, steps, outputs):
     return np.abs(np.array(errors)), np.array(kinetic), chain
 
 
-def libration_energy_bounded(steps):
+@pytest.mark.parametrize("steps, t_min", [(10 ** 5, 0.0), pytest.param(10 ** 6, 1500.0, marks=pytest.mark.slow)])
+def test_libration_energy_bounded(steps, t_min):
     """The Jacobi integral's error stays at round-off's random walk (~1e-6 J, of gravity and
     centrifugal terms of 5.6e5 J): below 1e-4 of the kinetic energy the libration reaches, and the
     last tenth of the run no worse than three times the first tenth."""
@@ -163,17 +164,7 @@ def libration_energy_bounded(steps):
     assert kinetic.max() > 0.1                                               # it librates
     assert errors.max() < 1e-4 * kinetic.max()
     assert errors[-20:].max() <= 3 * max(errors[:20].max(), 1e-12 * kinetic.max())
-    return chain
-
-
-def test_libration_energy_bounded_fast():
-    libration_energy_bounded(10 ** 5)
-
-
-@pytest.mark.slow
-def test_libration_energy_bounded_million_steps():
-    chain = libration_energy_bounded(10 ** 6)
-    assert chain.t > 1500.0
+    assert chain.t > t_min
 
 
 def swinging(N=20, strain="engineering", eta=0.0):

@@ -52,6 +52,42 @@ def datasets(h5):
     return out
 
 
+def mismatches(path, options) -> list[str]:
+    """What a fresh run of the regression scene ``path`` with PETSc ``options`` gets wrong
+    against its stored file, [] when nothing: every stored dataset there with its shape, datasets a
+    later layout added empty or volatile, each value within :data:`TOL` relative on its own
+    scale (the energies on the largest energy's)."""
+    stored_path = REGRESSION / f"{path.stem}.h5"
+    end = load_scene(path).time.end
+    scene = load_scene(path, make_regression.overrides(path.stem, end))
+    with tempfile.TemporaryDirectory() as tmp:
+        simulate(scene, output_dir=tmp, options=options)
+        with h5py.File(Path(tmp) / "result.h5", "r") as h5:
+            fresh = datasets(h5)
+    with h5py.File(stored_path, "r") as h5:
+        stored = datasets(h5)
+    if not set(stored) <= set(fresh):
+        return [f"missing datasets {sorted(set(stored) - set(fresh))}"]
+    added = set(fresh) - set(stored) - set(make_regression.VOLATILE)
+    wrong = [f"{name}: added and not empty" for name in sorted(added) if len(fresh[name])]
+    energy_scale = max(float(np.abs(stored[name]).max(initial=0.0)) for name in ENERGIES if name in stored)
+    for name, ref in stored.items():
+        new = fresh[name]
+        if name in SKIP:
+            continue
+        if new.shape != ref.shape:
+            wrong.append(f"{name}: shape {new.shape}, stored {ref.shape}")
+        elif ref.dtype.kind in "SO":
+            if list(new) != list(ref):
+                wrong.append(f"{name}: {list(new)} != {list(ref)}")
+        else:
+            scale = energy_scale if name in ENERGIES else max(float(np.abs(ref).max(initial=0.0)), 1e-300)
+            err = float(np.abs(new - ref).max(initial=0.0))
+            if err > TOL * scale:
+                wrong.append(f"{name}: max |diff| = {err:.3e}, scale {scale:.3e}")
+    return wrong
+
+
 @pytest.mark.parametrize("kernels", [pytest.param("oracle", marks=pytest.mark.slow), "compiled"])
 @pytest.mark.parametrize("path", make_regression.scenes(), ids=lambda p: p.stem)
 def test_paper_scene_matches_regression_file(path, kernels, monkeypatch):
@@ -60,29 +96,4 @@ def test_paper_scene_matches_regression_file(path, kernels, monkeypatch):
     each dataset on its own scale, the energies on the largest energy's."""
     if kernels == "oracle":
         monkeypatch.setattr(Simulation, "problem_class", OracleProblem)
-    tol = TOL
-    stored_path = REGRESSION / f"{path.stem}.h5"
-    end = load_scene(path).time.end
-    scene = load_scene(path, make_regression.overrides(path.stem, end))
-    with tempfile.TemporaryDirectory() as tmp:
-        simulate(scene, output_dir=tmp, options=ORDERING[kernels])
-        with h5py.File(Path(tmp) / "result.h5", "r") as h5:
-            fresh = datasets(h5)
-    with h5py.File(stored_path, "r") as h5:
-        stored = datasets(h5)
-    # Every stored dataset is there; datasets a later layout added are empty or volatile.
-    assert set(stored) <= set(fresh)
-    added = set(fresh) - set(stored) - set(make_regression.VOLATILE)
-    assert all(len(fresh[name]) == 0 for name in added), sorted(added)
-    energy_scale = max(float(np.abs(stored[name]).max(initial=0.0)) for name in ENERGIES if name in stored)
-    for name, ref in stored.items():
-        if name in SKIP:
-            continue
-        new = fresh[name]
-        assert new.shape == ref.shape, name
-        if ref.dtype.kind in "SO":
-            assert list(new) == list(ref), name
-            continue
-        scale = energy_scale if name in ENERGIES else max(float(np.abs(ref).max(initial=0.0)), 1e-300)
-        err = float(np.abs(new - ref).max(initial=0.0))
-        assert err <= tol * scale, f"{name}: max |diff| = {err:.3e}, scale {scale:.3e}"
+    assert mismatches(path, ORDERING[kernels]) == []
