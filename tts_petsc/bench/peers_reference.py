@@ -19,7 +19,6 @@ gaps do not shrink (0.05 m, 0.12 m); the reference is known to ~0.1 m there, not
 """
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numba
@@ -155,4 +154,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

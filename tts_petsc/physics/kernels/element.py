@@ -274,6 +274,30 @@ def _frame_potential(mu_l, params, qk, Oa, f, k, jac, Jq):
 
 
 @jit
+def _axial_damping_force(c, g, s, f, k):
+    """Add the Kelvin-Voigt force c (g, -s) of a law whose strain rate is (g . dV - s ldot) / l to
+    f[k]: -c g on node a's X rows, +c g on b's, +c s on p_a's row and -c s on p_b's."""
+    for i in range(3):
+        f[k, i] -= c * g[i]
+        f[k, 3 + i] += c * g[i]
+    f[k, 6] += c * s
+    f[k, 7] -= c * s
+
+
+@jit
+def _axial_damping_rate_jacobian(ce, g, s, il, Jv, H4, k):
+    """The v-Jacobian of a Kelvin-Voigt force ce epsdot (g, -s) whose rate is epsdot = (g . dV -
+    s ldot) / l: ce / l (g, -s) (g, -s)^T in (dV, ldot), added into Jv[k]."""
+    for j in range(3):
+        for i in range(3):
+            H4[i, j] = ce * g[i] * g[j] * il
+        H4[3, j] = -ce * s * g[j] * il
+        H4[j, 3] = -ce * s * g[j] * il
+    H4[3, 3] = ce * s * s * il
+    _add_reduced(H4, Jv, k)
+
+
+@jit
 def _damping_green(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
     """Kelvin-Voigt force dD/dv of the Green strain rate epsdot = e . edot (module docstring) and
     its q- and v-Jacobians."""
@@ -286,13 +310,7 @@ def _damping_green(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
     epsdot = e[0] * edot[0] + e[1] * edot[1] + e[2] * edot[2]
     ee = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
     ce = eta * EA
-    for i in range(3):
-        fd = ce * epsdot * e[i]
-        f[k, i] -= fd
-        f[k, 3 + i] += fd
-    fl = -ce * epsdot * ee
-    f[k, 6] -= fl
-    f[k, 7] += fl
+    _axial_damping_force(ce * epsdot, e, ee, f, k)
     if not jac:
         return
     # In (d, l): rows (f_d, f_l), columns (d, l).
@@ -306,14 +324,7 @@ def _damping_green(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
         H4[j, 3] = ce * (e[j] * dE_dl - epsdot * e[j] * il)
     H4[3, 3] = -ce * (ee * dE_dl - 2.0 * epsdot * ee * il)
     _add_reduced(H4, Jq, k)
-    # In (dV, ldot).
-    for j in range(3):
-        for i in range(3):
-            H4[i, j] = ce * e[i] * e[j] * il
-        H4[3, j] = -ce * ee * e[j] * il
-        H4[j, 3] = -ce * ee * e[j] * il
-    H4[3, 3] = ce * ee * ee * il
-    _add_reduced(H4, Jv, k)
+    _axial_damping_rate_jacobian(ce, e, ee, il, Jv, H4, k)
 
 
 
@@ -332,13 +343,7 @@ def _damping_engineering(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
     rdot = n[0] * dV[0] + n[1] * dV[1] + n[2] * dV[2]
     epsdot = (rdot - ldot * rho) * il
     ce = eta * EA
-    for i in range(3):
-        fd = ce * epsdot * n[i]
-        f[k, i] -= fd
-        f[k, 3 + i] += fd
-    fl = -ce * epsdot * rho
-    f[k, 6] -= fl
-    f[k, 7] += fl
+    _axial_damping_force(ce * epsdot, n, rho, f, k)
     if not jac:
         return
     # In (d, l): rows (f_d, f_l), columns (d, l).
@@ -352,14 +357,7 @@ def _damping_engineering(EA, eta, qk, vk, f, k, jac, Jq, Jv, H4):
         H4[j, 3] = ce * n[j] * dE_dl
     H4[3, 3] = -ce * (rho * dE_dl - epsdot * rho * il)
     _add_reduced(H4, Jq, k)
-    # In (dV, ldot).
-    for j in range(3):
-        for i in range(3):
-            H4[i, j] = ce * n[i] * n[j] * il
-        H4[3, j] = -ce * rho * n[j] * il
-        H4[j, 3] = -ce * rho * n[j] * il
-    H4[3, 3] = ce * rho * rho * il
-    _add_reduced(H4, Jv, k)
+    _axial_damping_rate_jacobian(ce, n, rho, il, Jv, H4, k)
 
 
 @jit
