@@ -26,32 +26,36 @@ import numpy as np
 
 
 def _constant(climber, t):
+    """Speed V from the start to the arrival, both included (written apart from the package's:
+    the path clipped, the speed a window)."""
     V, L = climber.speed, climber.distance
-    tp = t - climber.delay
-    if t < climber.delay:
-        return 0.0, 0.0, 0.0
-    if t > climber.delay + L / V:
-        return L, 0.0, 0.0
-    return min(V * tp, L), V, 0.0
+    moving = climber.delay <= t <= climber.delay + L / V
+    return min(V * max(t - climber.delay, 0.0), L), (V if moving else 0.0), 0.0
 
 
 def _start_stop(climber, t):
+    """Eq. 26 built from its speed (written apart from the package's closed form): accelerating
+    from rest, V (1 - cos(pi u / t_a)) / 2 integrated; braking, the start mirrored in time
+    about the arrival t_c; cruising at V in between."""
     V, L, tau = climber.speed, climber.distance, climber.tau
-    tp = t - climber.delay
-    ta, tb, tc = tau * L / V, L / V, (1.0 + tau) * L / V
+    ta, tc = tau * L / V, (1.0 + tau) * L / V
     k = np.pi / ta
+    tp = t - climber.delay
+
+    def from_rest(u):
+        """Distance, speed and acceleration u s after a start from rest."""
+        return 0.5 * V * (u - np.sin(k * u) / k), 0.5 * V * (1.0 - np.cos(k * u)), 0.5 * V * k * np.sin(k * u)
+
     if tp <= 0.0:
         return 0.0, 0.0, 0.0
+    if tp >= tc:
+        return L, 0.0, 0.0
     if tp <= ta:
-        return (0.5 * V * tp - tau * L / (2 * np.pi) * np.sin(k * tp), 0.5 * V * (1.0 - np.cos(k * tp)),
-                0.5 * V * k * np.sin(k * tp))
-    if tp <= tb:
-        return V * tp - 0.5 * tau * L, V, 0.0
-    if tp <= tc:
-        u = tp - tb
-        return (0.5 * V * tp + 0.5 * (1.0 - tau) * L + tau * L / (2 * np.pi) * np.sin(k * u),
-                0.5 * V * (1.0 + np.cos(k * u)), -0.5 * V * k * np.sin(k * u))
-    return L, 0.0, 0.0
+        return from_rest(tp)
+    if tp >= tc - ta:
+        s, v, a = from_rest(tc - tp)
+        return L - s, v, -a
+    return from_rest(ta)[0] + V * (tp - ta), V, 0.0
 
 
 #: Distance travelled s(t), ds/dt, d^2s/dt^2 of each profile, by name.
