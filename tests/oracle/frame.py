@@ -6,15 +6,9 @@ rate omega about the inertial z axis, and velocities relative to that frame
 (:class:`~tts_petsc.physics.frame.RotatingFrame`).  The element terms of :mod:`.element` want
 velocities and accelerations in an inertial sense; two exact identities give them small numbers:
 
-* Shifted motion (:func:`shifted_motion`): the element inertia is evaluated relative to
-  c = omega x X0, the inertial velocity of the frame's origin:
-  V - c = u + omega x x and dV/dt - dc/dt = du/dt + 2 omega x u + omega x (omega x x)
-  (x = X_rot - X0, u its rate in the frame).  Lagrange's equations of the whole tether are
-  unchanged if T is replaced by T' = int rho A |v - c|^2 / 2 and a potential
-  int rho A (dc/dt) . X is added (dc/dt = omega x c); the two differ by a total time derivative
-  and by -|c|^2 M_tether / 2, which only moves the end nodes' multipliers.
-* The potential rho A cdot . X of that shift (:func:`frame_forces`, :func:`frame_hessian`) is
-  linear in X: closed-form forces and a constant Hessian.
+The two identities that give them small numbers, the shifted motion (:func:`shifted_motion`)
+and the linear potential of that shift (:func:`frame_forces`, :func:`frame_hessian`), are stated
+and justified in :mod:`tts_petsc.physics.frame`'s docstring.
 
 Point masses (satellites, climbers) obey m (du/dt + 2 omega x u + omega x (omega x X) +
 grad phi(X)) = F in rotating axes (:func:`point_mass_force`, :func:`point_mass_jacobian`).

@@ -9,16 +9,8 @@ enter the acceleration as impulses spread over the step that holds them (:func:`
 :func:`impulse_acceleration`); the comparisons with t are made against the jump times themselves,
 so that the path's rate and the step a jump is assigned to never disagree by round-off.
 
-``start-stop`` (Eq. 26, corrected): with t' = t - t_d, t_a = tau L_eq/V, t_b = L_eq/V,
-t_c = (1 + tau) L_eq/V, distance travelled
-
-    s(t') = V t'/2 - (tau L_eq / 2 pi) sin(pi t'/t_a)               0 <= t' <= t_a
-          = V t' - tau L_eq / 2                                      t_a <= t' <= t_b
-          = V t'/2 + (1 - tau) L_eq / 2 + (tau L_eq / 2 pi) sin(pi (t' - t_b)/t_a)   t_b <= t' <= t_c
-
-The paper's Eq. 26 is consistent only with alpha = tau and beta = 2/tau (position and speed are then
-continuous at t_a and t_b, the speed is V (1 - cos(pi t'/t_a))/2 while accelerating, and
-s(t_c) = L_eq).  p = p0 + sign s.
+``start-stop``: Eq. 26 as corrected in :mod:`tts_petsc.physics.profiles` (its docstring has the
+formulas and why alpha = tau, beta = 2/tau); built here from its speed.  p = p0 + sign s.
 """
 from __future__ import annotations
 
