@@ -4,9 +4,8 @@ r"""The oracle's fictitious terms of the rotating frame (numpy; the frame itself
 The state holds node positions relative to a point X0 fixed in a frame rotating at the orbital
 rate omega about the inertial z axis, and velocities relative to that frame
 (:class:`~tts_petsc.physics.frame.RotatingFrame`).  The element terms of :mod:`.element` want
-velocities and accelerations in an inertial sense; two exact identities give them small numbers:
-
-The two identities that give them small numbers, the shifted motion (:func:`shifted_motion`)
+velocities and accelerations in an inertial sense.  The two exact identities that give them
+small numbers, the shifted motion (:func:`shifted_motion`)
 and the linear potential of that shift (:func:`frame_forces`, :func:`frame_hessian`), are stated
 and justified in :mod:`tts_petsc.physics.frame`'s docstring.
 
