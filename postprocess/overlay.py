@@ -30,8 +30,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from plot_result import (ResultFileError, _orbital_plane_axes, _save, _unique_labels, check_same_lines,
-                         load_result)
+from plot_result import (_orbital_plane_axes, _save, _unique_labels, check_same_lines, load_result,
+                         write_figures)
 
 import matplotlib.pyplot as plt  # noqa: E402  (plot_result has chosen the Agg backend)
 import numpy as np  # noqa: E402
@@ -133,16 +133,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.labels is not None and len(args.labels) != len(args.results):
         parser.error(f"--labels: {len(args.labels)} labels for {len(args.results)} results; give one a result")
-    try:
+
+    def make():
         results = [load_result(path) for path in args.results]
-        labels = args.labels or _unique_labels(results)
-        written = overlay(results, labels, args.figure, args.outdir or args.results[0].parent)
-    except ResultFileError as exc:
-        print(f"overlay.py: error: {exc}", file=sys.stderr)
-        return 2
-    for path in written:
-        print(path)
-    return 0
+        return overlay(results, args.labels or _unique_labels(results), args.figure,
+                       args.outdir or args.results[0].parent)
+    return write_figures("overlay.py", make)
 
 
 if __name__ == "__main__":

@@ -400,12 +400,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--compare", type=Path, nargs="+", default=[], metavar="OTHER",
                         help="other result.h5 files overlaid on the libration plot")
     args = parser.parse_args(argv)
+    return write_figures("plot_result.py", lambda: plot_all(load_result(args.result),
+                                                            [load_result(path) for path in args.compare],
+                                                            args.outdir or args.result.parent))
+
+
+def write_figures(script: str, make) -> int:
+    """A figure script's end: ``make()`` writes the figures and returns their paths, printed one a
+    line (exit code 0); a result file it cannot read is one error line naming ``script`` (2)."""
     try:
-        result = load_result(args.result)
-        compare = [load_result(path) for path in args.compare]
-        written = plot_all(result, compare, args.outdir or args.result.parent)
+        written = make()
     except ResultFileError as exc:
-        print(f"plot_result.py: error: {exc}", file=sys.stderr)
+        print(f"{script}: error: {exc}", file=sys.stderr)
         return 2
     for path in written:
         print(path)
