@@ -70,7 +70,7 @@ from ..physics.kernels.element import (EA, ETA, GRAVITY, GREEN, MU_L, OMEGA, ORI
                                        _damping_green, _elastic)
 from ..physics.kernels.gravity import gravity_at
 from ..physics.kernels.jit import jit
-from .kernels import _drift, _kick, force_pass
+from .kernels import _drift, _kick, force_pass, green_eps_range
 
 
 @jit
@@ -155,12 +155,13 @@ def ale_flux(x, u, acc, cells, l0, mass, rate, fixed, params, moving_cells):
 
 
 @jit
-def advance_ale(x, u, acc, steps, t0, h, cells, l0, mass, point_mass, p, rate, fixed, params, rot, A, B,
-                ctable, cnode, near, moving_cells, jumps, drive, work):
-    """``steps`` momentum-conserving kick-drift-kick steps of length h (s) from t0 (s) with the
-    climbers on their paths (module docstring); acc must hold the stored accelerations of the
-    state at t0 (:func:`forces`), ``drive`` its drive forces (left at the end state's); the drive
-    work of the steps is added to work[0] (:func:`book_work`).  Returns the largest max(eps, 0)."""
+def advance_ale(x, u, acc, steps, t0, s0, h, cells, l0, mass, point_mass, p, rate, fixed, params, rot, A, B,
+                ctable, cnode, near, moving_cells, jumps, drive, work, e_lo, e_hi):
+    """``steps`` momentum-conserving kick-drift-kick steps of length h (s), the first at
+    t0 + s0 h (s), with the climbers on their paths (module docstring); acc must hold the stored
+    accelerations of the state then (:func:`forces`), ``drive`` its drive forces (left at the end
+    state's); each climber's drive work of the steps is added to its work[j] (:func:`book_work`).
+    Returns the largest max(eps, 0) of the elements [e_lo, e_hi) (all of them: 0, len(cells))."""
     wz = params[OMEGA + 2]
     if params[OMEGA] != 0.0 or params[OMEGA + 1] != 0.0:
         raise ValueError("lumped steps: the frame must rotate about z")
@@ -173,8 +174,9 @@ def advance_ale(x, u, acc, steps, t0, h, cells, l0, mass, point_mass, p, rate, f
     xh = x.copy() if nn > 0 else x
     bb = np.empty(3)
     eps_max = 0.0
+    some = (e_lo != 0 or e_hi != cells.shape[0]) and params[STRAIN] == GREEN
     for s in range(steps):
-        t = t0 + s * h
+        t = t0 + (s0 + s) * h
         _kick(u, acc, fixed, 0.5 * h)
         for r in range(nn):                       # P = m W + b at t (masses, b of the state at t)
             i = near[r]
@@ -207,7 +209,8 @@ def advance_ale(x, u, acc, steps, t0, h, cells, l0, mass, point_mass, p, rate, f
             u[i, 0] = (R0 - bb[0]) / mass[i] + wz * x[i, 1] - c0
             u[i, 1] = (R1 - bb[1]) / mass[i] - wz * x[i, 0] - c1
             u[i, 2] = (P[r, 2] - bb[2]) / mass[i]
-        eps_max = max(eps_max, forces(x, u, acc, cells, l0, mass, rate, fixed, params, moving_cells))
+        eps = forces(x, u, acc, cells, l0, mass, rate, fixed, params, moving_cells)
+        eps_max = max(eps_max, green_eps_range(x, cells, l0, e_lo, e_hi) if some else eps)
         _kick(u, acc, fixed, 0.5 * h)
         book_work(t, h, x, u, acc, cells, l0, mass, rate, params, ctable, cnode, jumps, drive, work)
     return eps_max
@@ -215,7 +218,7 @@ def advance_ale(x, u, acc, steps, t0, h, cells, l0, mass, point_mass, p, rate, f
 
 @jit
 def book_work(t, h, x, u, acc, cells, l0, mass, rate, params, ctable, cnode, jumps, drive, work):
-    """work[0] += the drive work sum_j int lambda_j w_j dt of the step from t to t + h (J): the
+    """work[j] += climber j's drive work int lambda_j w_j dt of the step from t to t + h (J): the
     trapezoid of lambda w with ``drive`` (the forces at t) and the forces at t + h, which it
     leaves in ``drive``; a speed jump Dw inside the step (its impulse, not in the regular force)
     adds J (w- + w+) / 2, J = Delta dT/dw = (rho A / 2) (Dw sum_k |D_k|^2 / l_k - DW . (D_- + D_+)),
@@ -232,7 +235,7 @@ def book_work(t, h, x, u, acc, cells, l0, mass, rate, params, ctable, cnode, jum
     mu_l = params[MU_L]
     for j in range(q):
         w1 = path_at(ctable[j], t + h)[1]
-        work[0] += 0.5 * h * (before[j] * w0[j] + drive[j] * w1)
+        work[j] += 0.5 * h * (before[j] * w0[j] + drive[j] * w1)
     for i in range(jumps.shape[0]):
         if jump_inside(jumps[i, JUMP_TIME], jumps[i, JUMP_SIDE] == 1.0, t, t + h):
             j = int(jumps[i, JUMP_CLIMBER])
@@ -244,7 +247,7 @@ def book_work(t, h, x, u, acc, cells, l0, mass, rate, params, ctable, cnode, jum
                 J += dw * (Dm * Dm / l0[c - 1] + Dp * Dp / l0[c])
                 S += (Dm + Dp) * (Dm + Dp)
             J = 0.5 * mu_l * (J - 0.5 * mu_l * dw * S / mass[c])
-            work[0] += J * (2.0 * w0[j] + dw) / 2.0          # w- = w(t): the path's rate before the jump
+            work[j] += J * (2.0 * w0[j] + dw) / 2.0          # w- = w(t): the path's rate before the jump
 
 
 @jit

@@ -169,6 +169,19 @@ class LumpedChain:
         return ale.forces(self.x, self.u, self.acc, self.cells, self.l0, self.mass, self.rate, self.fixed,
                           self.params, self.moving_cells)
 
+    @property
+    def velocity_forces(self) -> bool:
+        """Whether the stored forces depend on the velocities (damping, or a climber's mass flow)."""
+        return self.climbers or float(self.params[ETA]) > 0.0
+
+    def state_forces(self):
+        """The stored forces and drive forces of the state alone (x, u at t): the kicks' forces are
+        taken at the half-step velocity, so an interval starts from them anew and a restart or
+        a rebuilt chain continues as the run itself does (nothing to do without velocity forces)."""
+        if self.velocity_forces:
+            self._forces()
+            self._drive_forces()
+
     def _drive_forces(self):
         if self.climbers:
             ale.drive_forces(self.t, self.x, self.u, self.acc, self.cells, self.l0, self.mass, self.rate,
@@ -184,7 +197,8 @@ class LumpedChain:
             l0, mass = self.l0.copy(), self.mass.copy()
             for t in times:
                 self._set_paths(t, l0, mass)
-                h = min(h, stable_step(self.cells, l0, mass, self.fixed, self.params, eps))
+                if np.all(l0 > 0.0):        # (else past a climber's next node: remeshed before then)
+                    h = min(h, stable_step(self.cells, l0, mass, self.fixed, self.params, eps))
             self.p[:], self.rate[:] = p, rate
         return self.safety * h
 
@@ -214,21 +228,22 @@ class LumpedChain:
         """Advance by one output interval (s) in n equal stable sub-steps, one compiled call (again
         from the start with a shorter step if the Green strain outgrew the step's assumption).
         Returns n."""
+        self.state_forces()
         eps_assumed = self.eps_max
         while True:
             n, h = self.substeps(interval, eps_assumed)
             saved = (self.x.copy(), self.u.copy(), self.acc.copy())
-            drive, work = self.drive.copy(), np.zeros(1)
+            drive, work = self.drive.copy(), np.zeros(len(self.cnode))
             rot, A, B = self._drift(h)
             if self.scheme == "rk4":
                 eps = rk4.advance_rk4(self.x, self.u, self.acc, n, self.t, h, self.cells, self.l0, self.mass,
                                       self.point_mass, self.p, self.rate, self.fixed, self.params, self.ctable,
                                       self.cnode, self.moving_cells, self.jumps, drive, work)
             elif self.climbers:
-                eps = ale.advance_ale(self.x, self.u, self.acc, n, self.t, h, self.cells, self.l0, self.mass,
+                eps = ale.advance_ale(self.x, self.u, self.acc, n, self.t, 0, h, self.cells, self.l0, self.mass,
                                       self.point_mass, self.p, self.rate, self.fixed, self.params, rot, A, B,
                                       self.ctable, self.cnode, self.near, self.moving_cells, self.jumps, drive,
-                                      work)
+                                      work, 0, len(self.cells))
             else:
                 eps = advance(self.x, self.u, self.acc, n, h, self.cells, self.l0, self.mass, self.fixed,
                               self.params, rot, A, B)
@@ -244,7 +259,7 @@ class LumpedChain:
         self.t += interval
         self.steps += n
         self.drive[:] = drive if self.climbers else 0.0
-        self.work += float(work[0])
+        self.work += float(work.sum())
         return n
 
     def momentum(self):

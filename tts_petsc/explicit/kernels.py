@@ -101,6 +101,17 @@ def force_pass(x, u, cells, l0, mass, fixed, params, acc):
 
 
 @jit
+def green_eps_range(x, cells, l0, e_lo, e_hi):
+    """The largest max(eps, 0) of the Green law over the elements [e_lo, e_hi) (a rank's own)."""
+    eps_max = 0.0
+    for k in range(e_lo, e_hi):
+        a, b = cells[k, 0], cells[k, 1]
+        d0, d1, d2 = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+        eps_max = max(eps_max, green_strain(d0 * d0 + d1 * d1 + d2 * d2, l0[k]))
+    return eps_max
+
+
+@jit
 def _drift(x, u, fixed, h, wz, rot, A, B):
     """The drift of every free node over h: exact free flight in inertial space, seen in the frame
     rotating at wz about z (module docstring); rot = (cos, sin) of -wz h."""

@@ -15,12 +15,21 @@ ghosts a side it takes up to ``w`` compiled steps (:func:`advance_window`) betwe
 in which each rank sends the (x, u, acc) of its ``w`` outer owned nodes to each neighbour and
 receives its ghosts' (two ``Sendrecv``, MPI subarray types over the window's stacked state, no
 copies).  ``w = 1`` is one exchange a step; a wider layer trades 2 w nodes of repeated work a
-step for fewer exchanges (:data:`GHOST_WIDTH`, measured there).  A field added to a node (a
-climber's p, w) is a row more of the stacked state, exchanged with the rest.
+step for fewer exchanges (:data:`GHOST_WIDTH`, measured there).
+
+Climbers (:mod:`.ale`).  A climber's p and w follow its path, so every rank whose window holds
+the climber's node and both its neighbours moves it there itself (the lengths of its two
+elements, the masses of its node and neighbours); nothing of it is exchanged.  Near a climber a
+step reaches two nodes out (the climber's velocity takes b of (L2) from both neighbours' new
+positions, and the forces on its neighbours take the climber's velocity), so with climbers a
+window takes (w - 1) // 2 steps between two exchanges, which keeps its owned nodes and its
+innermost ghost (the neighbours of an owned climber, for its drive force) right; w >= 3.  The
+rank that owns a climber's node books its drive force and drive work; the work is summed over
+the ranks each output interval.
 
 Collective per output interval: one ``Allreduce`` of (the largest Green strain over the elements
 each rank owns, a non-finite flag), so the sub-step count of the next interval and a blow-up
-(:class:`FloatingPointError`) are every rank's.  The step length comes from the whole chain,
+(:class:`FloatingPointError`) are every rank's, and with climbers one of the drive work.  The step length comes from the whole chain,
 which every rank holds (:class:`~.chain.LumpedChain`, built from the gathered state once per
 mesh; its stable step, budget and energies are the one-rank ones).
 """
@@ -28,10 +37,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..layout import DOFS_PER_NODE, V_DOFS, X_DOFS
-from ..physics.kernels.element import GREEN, OMEGA, STRAIN, green_strain
+from ..layout import DOFS_PER_NODE, LAMBDA_DOF, P_DOF, V_DOFS, W_DOF, X_DOFS
+from ..physics.kernels.element import GREEN, MU_L, OMEGA, STRAIN
 from ..physics.kernels.jit import jit
-from .kernels import _drift, _kick, force_pass
+from ..physics.profiles import JUMP_CLIMBER
+from . import ale
+from .kernels import _drift, _kick, force_pass, green_eps_range
 from .simulation import LumpedTS
 
 #: Ghost nodes a side (at most; no more than the fewest nodes a rank owns), so compiled steps
@@ -58,10 +69,7 @@ def advance_window(x, u, acc, steps, h, cells, l0, mass, fixed, params, rot, A, 
         _drift(x, u, fixed, h, wz, rot, A, B)
         force_pass(x, u, cells, l0, mass, fixed, params, acc)
         if green:
-            for k in range(e_lo, e_hi):
-                a, b = cells[k, 0], cells[k, 1]
-                d0, d1, d2 = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
-                eps_max = max(eps_max, green_strain(d0 * d0 + d1 * d1 + d2 * d2, l0[k]))
+            eps_max = max(eps_max, green_eps_range(x, cells, l0, e_lo, e_hi))
         _kick(u, acc, fixed, 0.5 * h)
     return eps_max
 
@@ -108,10 +116,15 @@ class RankWindow:
         me = self.comm.rank
         active = [r for r, span in enumerate(ranges) if span is not None]
         width = max(1, min([int(width)] + [ranges[r][1] - ranges[r][0] for r in active]))
+        if chain.climbers and width < 3 and len(active) > 1:
+            raise ValueError(f"lumped chain with climbers on {len(ranges)} ranks: a rank owns "
+                             f"{width} node(s), and a climber's steps need at least 3 a rank; use fewer ranks")
         at = active.index(me) if me in active else None
         self.left = active[at - 1] if at is not None and at > 0 else MPI.PROC_NULL
         self.right = active[at + 1] if at is not None and at + 1 < len(active) else MPI.PROC_NULL
         self.width = width
+        #: steps between two exchanges, the same on every rank (module docstring)
+        self.steps_per_exchange = (width - 1) // 2 if chain.climbers else width
         wl = width if self.left != MPI.PROC_NULL else 0
         wr = width if self.right != MPI.PROC_NULL else 0
         self.g0, g1 = self.lo - wl, self.hi + wr            # the window: nodes [g0, g1)
@@ -126,8 +139,35 @@ class RankWindow:
         self.mass = np.ascontiguousarray(chain.mass[self.g0:g1])
         self.fixed = np.ascontiguousarray(chain.fixed[self.g0:g1])
         self.elements = (wl, wl + min(self.hi, n - 1) - self.lo) if m else (0, 0)   # owned: k in [lo, hi)
+        self._climbers(chain, g1)
         self._types = self._exchange_types(MPI, m, wl, wr)
         self._flags = np.zeros(2)
+
+    def _climbers(self, chain, g1):
+        """The climbers the window moves itself: those whose node and both neighbours are in it,
+        in window numbering, with their rows of the chain's tables; ``owned_climbers`` marks the
+        ones whose node this rank owns (it books their drive force and work)."""
+        g0 = self.g0
+        inside = np.flatnonzero((chain.cnode >= g0 + 1) & (chain.cnode <= g1 - 2))
+        self.climber_rows = inside                          # their rows in the chain's cnode
+        self.cnode = np.ascontiguousarray(chain.cnode[inside] - g0, dtype=np.int64)
+        self.ctable = np.ascontiguousarray(chain.ctable[inside])
+        self.owned_climbers = (chain.cnode[inside] >= self.lo) & (chain.cnode[inside] < self.hi)
+        self.p = np.ascontiguousarray(chain.p[g0:g1])
+        self.rate = np.zeros(g1 - g0)
+        self.rate[self.cnode] = chain.rate[chain.cnode[inside]]
+        self.point_mass = np.ascontiguousarray(chain.point_mass[g0:g1])
+        c = self.cnode
+        self.near = np.unique(np.r_[c - 1, c, c + 1]).astype(np.int64)
+        self.moving_cells = np.unique(np.r_[c - 1, c]).astype(np.int64)
+        local = np.full(len(chain.cnode) + 1, -1)
+        local[inside] = np.arange(len(inside))
+        jumps = chain.jumps[local[chain.jumps[:, JUMP_CLIMBER].astype(int)] >= 0] if len(chain.jumps) else chain.jumps
+        self.jumps = np.ascontiguousarray(jumps, dtype=float)
+        if len(jumps):
+            self.jumps[:, JUMP_CLIMBER] = local[jumps[:, JUMP_CLIMBER].astype(int)]
+        self.drive = np.ascontiguousarray(chain.drive[inside])
+        self._work = np.zeros(len(inside))
 
     def _exchange_types(self, MPI, m, wl, wr):
         """The four regions of the stacked state an exchange moves, as MPI buffer specifications:
@@ -151,37 +191,83 @@ class RankWindow:
         self.comm.Sendrecv(send_right, dest=self.right, recvbuf=recv_left, source=self.left)
         self.comm.Sendrecv(send_left, dest=self.left, recvbuf=recv_right, source=self.right)
 
+    def _state_forces(self):
+        """The stored forces of the state alone, as :meth:`.chain.LumpedChain.state_forces`: after
+        an exchange (the ghosts' x, u right), those of the owned nodes; the ghosts' come with the
+        next exchange."""
+        chain = self.chain
+        if not chain.velocity_forces or not len(self.x):
+            return
+        self.exchange()
+        ale.forces(self.x, self.u, self.acc, self.cells, self.l0, self.mass, self.rate, self.fixed, chain.params,
+                   self.moving_cells)
+        if len(self.cnode):
+            ale.drive_forces(chain.t, self.x, self.u, self.acc, self.cells, self.l0, self.mass, self.rate,
+                             chain.params, self.ctable, self.cnode, self.drive)
+
+    def _steps(self, done, steps, h, rot, A, B):
+        """``steps`` compiled steps of the window from sub-step ``done``; the largest Green strain
+        of its owned elements."""
+        chain = self.chain
+        if not chain.climbers:
+            return advance_window(self.x, self.u, self.acc, steps, h, self.cells, self.l0, self.mass, self.fixed,
+                                  chain.params, rot, A, B, *self.elements)
+        return ale.advance_ale(self.x, self.u, self.acc, steps, chain.t, done, h, self.cells, self.l0, self.mass,
+                               self.point_mass, self.p, self.rate, self.fixed, chain.params, rot, A, B, self.ctable,
+                               self.cnode, self.near, self.moving_cells, self.jumps, self.drive, self._work,
+                               *self.elements)
+
     def advance(self, interval):
         """Advance by one output interval (s) in the whole chain's n equal sub-steps, as
         :meth:`.chain.LumpedChain.advance` does on one rank (collective).  Returns n."""
+        from mpi4py import MPI
         chain = self.chain
+        self._state_forces()
         eps_assumed = chain.eps_max
-        saved = self.state.copy()
+        saved, drive = self.state.copy(), self.drive.copy()
         while True:
             n, h = chain.substeps(interval, eps_assumed)
             rot, A, B = chain._drift(h)
+            self._work[:] = 0.0
             done, eps = 0, 0.0
             while done < n and len(self.x):           # (a rank without nodes only joins the reduction)
                 self.exchange()
-                steps = min(self.width, n - done)
-                eps = max(eps, advance_window(self.x, self.u, self.acc, steps, h, self.cells, self.l0, self.mass,
-                                              self.fixed, chain.params, rot, A, B, *self.elements))
+                steps = min(self.steps_per_exchange, n - done)
+                eps = max(eps, self._steps(done, steps, h, rot, A, B))
                 done += steps
             self._flags[0] = eps
             self._flags[1] = 0.0 if np.all(np.isfinite(self.x[self.own])) else 1.0
-            from mpi4py import MPI
             self.comm.Allreduce(MPI.IN_PLACE, self._flags, op=MPI.MAX)
             eps = float(self._flags[0])
             if self._flags[1]:
                 raise FloatingPointError(f"explicit steps: non-finite state after t = {chain.t:g} s (h = {h:.3g} s)")
             if chain.substeps(interval, eps)[0] <= n or int(chain.params[STRAIN]) != GREEN:
                 break
-            self.state[:] = saved
+            self.state[:], self.drive[:] = saved, drive
+            self._set_paths(chain.t)
             eps_assumed = eps
         chain.eps_max = eps
+        if chain.climbers:
+            chain.work += self.comm.allreduce(float(self._work[self.owned_climbers].sum()), op=MPI.SUM)
+            end = chain.t + (n - 1) * h + h                # the last step's end, as one rank computes it
+            chain._set_paths(end)                          # the whole chain's paths (stable step, energies)
         chain.t += interval
         chain.steps += n
         return n
+
+    def _set_paths(self, t):
+        if len(self.cnode):
+            ale.set_paths(float(t), self.ctable, self.cnode, self.p, self.rate, self.l0, self.mass, self.point_mass,
+                          float(self.chain.params[MU_L]))
+
+    def store_climbers(self, arr, rows):
+        """p, w and the drive force of the owned climbers into the (rows, 9) array of the solution
+        vector, ``rows`` the vector's row of each owned node in node order."""
+        mine = self.cnode[self.owned_climbers]
+        at = rows[mine - self.own.start]
+        arr[at, P_DOF] = self.p[mine]
+        arr[at, W_DOF] = self.rate[mine]
+        arr[at, LAMBDA_DOF] = self.drive[self.owned_climbers]
 
     def free(self):
         """Free the MPI types of the exchange."""
@@ -217,6 +303,10 @@ class RankLumpedTS(LumpedTS):
         own = self.window.own
         arr[self.rows, X_DOFS] = self.window.x[own] - self.own_reference
         arr[self.rows, V_DOFS] = self.window.u[own]
+        self.store_climbers(arr)
+
+    def store_climbers(self, arr):
+        self.window.store_climbers(arr, self.rows)
 
     def energies(self, U, rotating=False):
         """(kinetic, strain, gravity) of the whole chain in J on rank 0, None elsewhere (collective:

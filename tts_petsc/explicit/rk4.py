@@ -80,8 +80,8 @@ def advance_rk4(x, u, acc, steps, t0, h, cells, l0, mass, point_mass, p, rate, f
                 moving_cells, jumps, drive, work):
     """``steps`` classical RK4 steps of length h (s) from t0 (s) in place on x, u (and acc, p,
     rate, l0, mass left at the end state); ``drive`` the drive forces at t0 (left at the end
-    state's), the steps' drive work added to work[0] (:func:`.ale.book_work`, with the forces of
-    each step's first stage).  Returns the largest max(eps, 0) met."""
+    state's), each climber's drive work of the steps added to its work[j] (:func:`.ale.book_work`,
+    with the forces of each step's first stage).  Returns the largest max(eps, 0) met."""
     if params[OMEGA] != 0.0 or params[OMEGA + 1] != 0.0:
         raise ValueError("lumped steps: the frame must rotate about z")
     n = x.shape[0]

@@ -20,11 +20,11 @@ it), the divide's new node takes the material velocity at its point, and the mer
 restores that integral; the total mass is rho A L plus the point masses on any mesh.
 
 On several MPI ranks each rank steps its own nodes with a ghost layer (:mod:`.ranks`), the
-kick-drift-kick steps without climbers.
+kick-drift-kick steps with or without climbers.
 
 Refused for now (one-line scene errors, :func:`tts_petsc.scene.limits.check_mass`, and
-:class:`ExplicitSimulation` on several ranks): error-controlled steps, the rigid levels, inclined
-orbits; on several ranks climbers and ``-ts_type rk``.
+:class:`ExplicitStepper` on several ranks): error-controlled steps, the rigid levels, inclined
+orbits; on several ranks ``-ts_type rk``, and climbers with fewer than 3 nodes a rank.
 """
 from __future__ import annotations
 
@@ -154,10 +154,15 @@ class ExplicitStepper(FixedStepper):
                                  f"steps run on one rank; leave -ts_type out (kick-drift-kick) or run without mpiexec",
                                  key="tether.mass")
             from .ranks import RankLumpedTS
-            self.context = RankLumpedTS(chain, sim.mesh, sim.reference)
+            if isinstance(self.context, RankLumpedTS):
+                self.context.window.free()            # the previous mesh's exchange types
+            try:
+                self.context = RankLumpedTS(chain, sim.mesh, sim.reference)
+            except ValueError as error:               # the same on every rank (the partition is known to all)
+                raise SceneError(f"tether.mass = \"lumped\": {error}", key="tether.mass") from None
         else:
             self.context = LumpedTS(chain, rows, sim.reference)
-            self.context.store_climbers(U.getArray().reshape(-1, DOFS_PER_NODE))    # the lumped drive force at the start
+        self.context.store_climbers(U.getArray().reshape(-1, DOFS_PER_NODE))    # the lumped drive force at the start
         ts.setType(PETSc.TS.Type.PYTHON)
         ts.setPythonContext(self.context)
         ts.setUp()
@@ -210,11 +215,6 @@ class ExplicitSimulation(Simulation):
     """The elastic level's simulation with lumped masses and explicit steps (module docstring)."""
 
     def __init__(self, scene, comm=None, *args, **kwargs):
-        size = (PETSc.COMM_WORLD if comm is None else comm).size
-        if size > 1 and scene.climbers:
-            raise SceneError(f"tether.mass = \"lumped\" with climbers on {size} MPI ranks: the explicit climber "
-                             f"steps run on one rank for now; run it without mpiexec or use "
-                             f"tether.mass = \"consistent\"", key="tether.mass")
         self._explicit = None
         super().__init__(scene, comm, *args, **kwargs)
         self._drive_work = ChainDriveWork(self)
