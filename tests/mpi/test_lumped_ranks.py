@@ -9,7 +9,9 @@ differently in a shorter loop.  The cases put the rank boundary in the swinging 
 ghosts a side, the most 10 nodes a rank allow), exchange every sub-step (3 ranks of 4 elements: 1 or 2 nodes a rank, a ghost layer
 of one), give a rank no nodes at all (3 ranks, 2 elements), and use the Green law with damping
 (whose strain-dependent step count is reduced over the ranks).  A restart on 2 ranks continues as
-one does on 1, and a blow-up one rank meets ends every rank with one line.
+one does on 1, and a blow-up one rank meets ends every rank with one line.  With a climber
+(moving on its path on every rank whose window holds it, its node changing rank at a remesh),
+2 and 3 ranks give the one-rank answer too, restarted or not.
 """
 import json
 import sys
@@ -46,10 +48,10 @@ if MPI.COMM_WORLD.rank == 0:
 """
 
 
-def program_run(out, overrides, ranks, restart=False):
-    """``tts-petsc run`` of the swinging tether into ``out`` (or ``--restart out``) on ``ranks``
-    ranks; the datasets and attributes of its result.h5."""
-    where = ["--restart", str(out)] if restart else [str(SWING), "-o", str(out)]
+def program_run(out, overrides, ranks, restart=False, scene=SWING):
+    """``tts-petsc run`` of ``scene`` (the swinging tether) into ``out`` (or ``--restart out``) on
+    ``ranks`` ranks; the datasets and attributes of its result.h5."""
+    where = ["--restart", str(out)] if restart else [str(scene), "-o", str(out)]
     checked([sys.executable, "-m", "tts_petsc", "run", *where, "--quiet", *map(str, overrides)], ranks)
     return datasets(out / "result.h5")
 
@@ -107,14 +109,88 @@ def test_a_blow_up_on_one_rank_ends_every_rank(rank, tmp_path):
     assert data["time"][-1] == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("extra, words", [
-    (["tether.mass=lumped", "time.end=2"], "with climbers on 2 MPI ranks"),
-])
-def test_climbers_at_the_lumped_level_on_two_ranks_are_refused(extra, words, tmp_path):
-    """The climbers' ALE steps run on one rank: on two, one line on rank 0 and exit 2 on both."""
-    done = run(program(REPO / "runs" / "paper" / "case2_up.toml", "-o", tmp_path / "out", *extra), ranks=2)
-    line = one_error_line(done, ranks=2)
-    assert words in line and "tether.mass = \"consistent\"" in line, line
+#: A climber from p = 6,500 m to 3,500 m at 1 m/s on the lumped 10-element tether, through divides
+#: and merges (5 remesh events): its node goes from the second half of the nodes to the first.
+DISCRETIZATION = REPO / "runs" / "paper" / "discretization_10.toml"
+CROSSING = ["tether.mass=lumped", "climbers.0.start=6500", "climbers.0.distance=3000", "time.end=3000",
+            "time.output=20"]
+CLIMBER_CASES = {
+    "crossing_2": (2, CROSSING),
+    # 12 nodes on 3 ranks: 4 a rank, so one step between exchanges; from p = 9,500 m at 2.5 m/s,
+    # from the third rank's nodes to the second's; the Green law's step count and the damping's
+    # forces of the state at each interval's start go through the ranks too.
+    "crossing_green_damped_3": (3, ["tether.mass=lumped", "climbers.0.start=9500", "climbers.0.distance=3750",
+                                    "climbers.0.speed=2.5", "time.end=1500", "time.output=20", "tether.strain=green",
+                                    "tether.damping=0.01"]),
+}
+#: The rank owning node c of a tether of n nodes, for each "n:c" argument (rank 0 prints a list).
+OWNER_PROBE = """
+import json, sys
+import numpy as np
+import petsc4py; petsc4py.init([])
+from mpi4py import MPI
+from tts_petsc.layout import CLIMBER, MAIN, NORMAL, SUB, NodeList
+from tts_petsc.mesh import TetherMesh
+owners = []
+for arg in sys.argv[1:]:
+    n, c = map(int, arg.split(":"))
+    kind = np.full(n, NORMAL); kind[0], kind[-1], kind[c] = MAIN, SUB, CLIMBER
+    climber = np.full(n, -1); climber[c] = 0
+    mesh = TetherMesh(NodeList(material=np.linspace(0.0, 1e4, n), kind=kind, climber=climber))
+    mine = MPI.COMM_WORLD.rank if c in mesh.owned_nodes.tolist() else -1
+    owners.append(MPI.COMM_WORLD.allreduce(mine, op=MPI.MAX))
+if MPI.COMM_WORLD.rank == 0:
+    print(json.dumps(owners))
+"""
+
+
+def climber_nodes(data, outputs):
+    """(node count, the climber's node) at each of ``outputs`` (indices) of a result's datasets."""
+    offsets, material = data["tether/node_offset"], data["tether/material_coordinate"]
+    found = []
+    for k in outputs:
+        nodes = material[offsets[k]:offsets[k + 1]]
+        found.append((len(nodes), int(np.argmin(np.abs(nodes - data["climbers/material_coordinate"][k, 0])))))
+    return found
+
+
+@pytest.mark.parametrize("case", sorted(CLIMBER_CASES))
+def test_a_climber_crossing_the_rank_boundary_gives_the_one_rank_answer(case, tmp_path):
+    """The climber's node changes rank (at a remesh, which rebuilds the windows) and every dataset
+    of the run (drive force and work, tensions, energies, remesh events) is the one-rank one."""
+    ranks, overrides = CLIMBER_CASES[case]
+    (one, attrs1), (many, attrs_many) = (program_run(tmp_path / f"np{r}", overrides, r, scene=DISCRETIZATION)
+                                         for r in (1, ranks))
+    assert attrs1["status"] == attrs_many["status"] == "completed"
+    assert len(one["remesh/time"]) >= 2
+    where = climber_nodes(one, (0, len(one["time"]) - 1))
+    owners = json.loads(checked([sys.executable, "-c", OWNER_PROBE, *(f"{n}:{c}" for n, c in where)],
+                                ranks).splitlines()[-1])
+    assert owners[0] > owners[-1] >= 0, (where, owners)          # the climber's node changed rank
+    assert np.abs(one["climbers/drive_force"]).max() > 0.1       # the drive force, not a leftover 0
+    failures = differences(one, many)
+    assert not failures, f"{case}: 1 rank vs {ranks} ranks:\n" + "\n".join(failures)
+
+
+def test_a_lumped_climber_run_restarted_on_two_ranks_continues_as_on_one(tmp_path):
+    results = {}
+    for ranks in (1, 2):
+        out = tmp_path / f"np{ranks}"
+        program_run(out, ["--checkpoint-every", "0", *CROSSING[:-2], "time.end=1500", "time.output=20"], ranks,
+                    scene=DISCRETIZATION)
+        results[ranks] = program_run(out, ["time.end=3000"], ranks, restart=True)
+    (one, attrs1), (two, attrs2) = results[1], results[2]
+    assert attrs1["status"] == attrs2["status"] == "completed" and np.isclose(one["time"][-1], 3000.0)
+    failures = differences(one, two)
+    assert not failures, "restart with a climber, 1 rank vs 2 ranks:\n" + "\n".join(failures)
+
+
+def test_climbers_on_ranks_of_fewer_than_three_nodes_are_refused(tmp_path):
+    """A climber's step reaches two nodes out: ranks of 2 nodes are one line, exit 2 on every rank."""
+    done = run(program(DISCRETIZATION, "-o", tmp_path / "out", "tether.mass=lumped", "tether.elements=4",
+                       "time.end=10"), ranks=3)
+    line = one_error_line(done, ranks=3)
+    assert "at least 3 a rank" in line and "fewer ranks" in line, line
 
 
 def test_rk4_on_two_ranks_is_refused(tmp_path):

@@ -14,9 +14,12 @@ allows.  Kelvin-Voigt damping (C = eta K) lowers it to (2 / omega)(sqrt(1 + zeta
 zeta = eta omega / 2.  The step used is ``safety`` (default :data:`SAFETY`) times that.
 
 ``time.dt`` is the output interval: each is taken in n = ceil(dt / h_stable) equal sub-steps
-inside one compiled call, so every output is exactly on the grid k dt.  With climbers the limit
-is the smaller of those at the interval's start and end (the lengths and masses next to a
-climber change monotonically in between), and the run's budget is checked at 65 times along it.  The Green law's limit
+inside one compiled call, so every output is exactly on the grid k dt.  An interval starts from
+the forces of its state alone (with damping or climbers the last kick's forces were taken at the
+half-step velocity), so a restart, which has only the state, continues as the run does.  With
+climbers the limit is the smaller of those at the interval's start and end (the lengths and
+masses next to a climber change monotonically in between), and the run's budget is checked at 65
+times along it (those before a climber would reach its next node: the mesh is remeshed first).  The Green law's limit
 depends on the strain: an interval whose largest strain exceeds the one its step assumed (by
 more than the safety margin covers) is taken again from its start with the new limit.  A run
 that would need more than ``max_steps`` steps is refused, naming the count (explicit steps suit

@@ -135,8 +135,10 @@ class RankWindow:
         self.state[0], self.state[1], self.state[2] = chain.x[self.g0:g1], chain.u[self.g0:g1], chain.acc[self.g0:g1]
         self.x, self.u, self.acc = self.state
         self.cells = np.ascontiguousarray(np.c_[np.arange(m - 1), np.arange(1, m)], dtype=np.int64)
-        self.l0 = np.ascontiguousarray(chain.l0[self.g0:max(g1 - 1, self.g0)])
-        self.mass = np.ascontiguousarray(chain.mass[self.g0:g1])
+        # Copies, not views: a window moves its climbers in its own l0 and mass (its outer ghost's
+        # mass short of the element outside it), which must not reach the whole chain's.
+        self.l0 = chain.l0[self.g0:max(g1 - 1, self.g0)].copy()
+        self.mass = chain.mass[self.g0:g1].copy()
         self.fixed = np.ascontiguousarray(chain.fixed[self.g0:g1])
         self.elements = (wl, wl + min(self.hi, n - 1) - self.lo) if m else (0, 0)   # owned: k in [lo, hi)
         self._climbers(chain, g1)
@@ -153,7 +155,7 @@ class RankWindow:
         self.cnode = np.ascontiguousarray(chain.cnode[inside] - g0, dtype=np.int64)
         self.ctable = np.ascontiguousarray(chain.ctable[inside])
         self.owned_climbers = (chain.cnode[inside] >= self.lo) & (chain.cnode[inside] < self.hi)
-        self.p = np.ascontiguousarray(chain.p[g0:g1])
+        self.p = chain.p[g0:g1].copy()
         self.rate = np.zeros(g1 - g0)
         self.rate[self.cnode] = chain.rate[chain.cnode[inside]]
         self.point_mass = np.ascontiguousarray(chain.point_mass[g0:g1])
