@@ -162,7 +162,7 @@ def test_peers_prints_every_run_and_the_fastest_per_error_level(capsys, monkeypa
     monkeypatch.setattr(pb.peers_moordyn, "available", lambda: None)          # MoorDyn absent
     page = tmp_path / "peers.md"
     with markdown_report(page, "tts-petsc bench peers"):
-        result = pb.peers(scale=0.1, configs=_peers_configs())   # 6 s; error over 1-3 s
+        result = pb.peers(scale=0.1, configs=_peers_configs(), repeats=1)   # 6 s; error over 1-3 s
     out = capsys.readouterr().out
     assert result["reference"] == 0.0                     # the reference against itself
     assert "reference: lumped-mass RK4, N = 100 (computed at run time)" in out
@@ -176,8 +176,13 @@ def test_peers_prints_every_run_and_the_fastest_per_error_level(capsys, monkeypa
     assert rows[(pb.EXPLICIT, "N = 5, not a key")][2] == "n/a (not available)"
     assert not any(code == pb.MOORDYN for code, _ in rows) and "MoorDyn is not installed" in out
     summary = result["summary"]
-    assert [r[0] for r in summary] == [f"{level:g} m" for level in pb.LEVELS] + ["per step at N = 20",
-                                                                               "whole process, N = 20, 6 s"]
+    assert [r[0] for r in summary] == [f"{level:g} m" for level in pb.LEVELS] + [
+        "per step at N = 20", "whole process, N = 20, 6 s", "whole process, N = 100, 6 s",
+        "one-step run (whole process)"]
+    assert re.fullmatch(r"best [\d.]+ s, median [\d.]+ s", summary[-1][1]), summary[-1]      # both completed
+    assert re.fullmatch(r"best [\d.]+ s, median [\d.]+ s", summary[-1][2]), summary[-1]
+    assert summary[-1][3] == "not installed (pip install moordyn)"
+    assert "A step is one integration step: for tts-petsc explicit one kick-drift-kick sub-step" in out
     for level, row in zip(pb.LEVELS, summary):
         assert row[1] == ("N = 5, BDF2 dt 0.05: " + implicit[2][:-1] if error <= level else "not reached") \
             or row[1].startswith("N = 5, BDF2 dt 0.05: ") == (error <= level)
@@ -188,14 +193,27 @@ def test_peers_prints_every_run_and_the_fastest_per_error_level(capsys, monkeypa
     assert "\n\nmachine: " in text and header + "\n| --- |" in text
 
 
+def test_peers_counts_the_explicit_sub_steps_as_its_steps():
+    """An explicit row's steps are its kick-drift-kick sub-steps, not its output intervals."""
+    from tts_petsc.bench import peers_bench as pb
+    from tts_petsc.bench import peers_reference as pr
+    ref = pb.reference(0.1)
+    row = pb.run_tts(pb._explicit(5), ref, 0.1)                   # 6 s: 60 output intervals
+    k, m = 2 * pr.AXIAL_STIFFNESS / (pr.LENGTH / 5), pr.LINEAR_DENSITY * pr.LENGTH / 5
+    per_interval = int(np.ceil(pb.OUTPUT / (0.25 * 2 / np.sqrt(2 * k / m))))   # an inner node's limit
+    assert not row.note and row.steps == 60 * per_interval > 60
+    assert row.per_step == pytest.approx(row.wall / row.steps)
+
+
 def test_peers_runs_moordyn_on_the_same_scene(capsys):
     pytest.importorskip("moordyn")
     from tts_petsc.bench import peers_bench as pb
-    result = pb.peers(scale=0.1, configs=_peers_configs()[2:])
+    result = pb.peers(scale=0.1, configs=_peers_configs()[2:], repeats=1)
     out = capsys.readouterr().out
     row = _peers_rows(out)[(pb.MOORDYN, "N = 5, RK4 dt 5 ms")]
     assert int(row[3]) == 1200 and 0 < float(row[5]) < 50
-    assert result["summary"][-2][3] == result["summary"][-1][3] == "-"        # no N = 20 run
+    assert result["summary"][-4][3] == result["summary"][-3][3] == result["summary"][-2][3] == "-"   # no N = 20, 100
+    assert re.fullmatch(r"best [\d.]+ s, median [\d.]+ s", result["summary"][-1][3])
     assert "MoorDyn is not installed" not in out and "| MoorDyn 2" in out
 
 

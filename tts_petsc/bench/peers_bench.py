@@ -13,8 +13,10 @@ outputs of 10-30 s, m.  The reference is the lumped-mass ODE at N = 800 by an in
 A configuration is an entry of :data:`CONFIGS`: scene overrides and PETSc options (MoorDyn's: a
 segment count and a step).  One whose keys the scene loader refuses is ``n/a (not available)``
 (:func:`.fidelity_bench.level_scene`).  The table: for each error level of :data:`LEVELS`, the
-fastest configuration of each code that reaches it (the run's own wall time), and the cost per
-step at N = 20 (``--markdown FILE`` writes the report to FILE: :func:`.tables.markdown_report`)."""
+fastest configuration of each code that reaches it (the run's own wall time), the cost per
+integration step at N = 20 (:data:`STEP_NOTES`: a kick-drift-kick sub-step, a TS step, an RK4
+step), the whole process at N = 20 and N = 100, and a one-step run's whole process
+(``--markdown FILE`` writes the report to FILE: :func:`.tables.markdown_report`)."""
 from __future__ import annotations
 
 import os
@@ -171,8 +173,8 @@ def run_tts(config: Config, ref, scale: float) -> Row:
     if run.error:
         row.note = f"failed: {run.error}"
         return row
-    row.wall, row.steps = run.wall, run.steps
-    row.per_step = run.wall / max(run.steps, 1)
+    row.wall, row.steps = run.wall, run.substeps
+    row.per_step = run.wall / max(run.substeps, 1)
     row.error = window_error(run.times, np.array(end.positions), *ref[:2])
     row.early = window_error(run.times, np.array(end.positions), *_early(ref, scale))
     return row
@@ -219,7 +221,7 @@ def summary(rows: list[Row], codes: dict, levels=LEVELS) -> list[list[str]]:
 
 
 def per_step(rows: list[Row], codes: dict, elements: int = 20) -> list[str]:
-    """The summary's last row: the cost per step of each code's cheapest run at N = ``elements``."""
+    """The summary's row of the cost per integration step of each code's cheapest run at N = ``elements``."""
     cells = [f"per step at N = {elements}"]
     for code, note in codes.items():
         mine = [r for r in rows if r.config.code == code and np.isfinite(r.per_step)
@@ -247,16 +249,16 @@ def toml_text(data: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def whole_process(config: Config, scale: float) -> float:
+def whole_process(config: Config, scale: float, outputs: int | None = None) -> float:
     """Wall time, s, of a fresh process running ``config`` to the end: ``tts-petsc run`` of its
     scene (outputs written into a temporary folder) or a Python process stepping MoorDyn; NaN if
-    it fails."""
+    it fails.  ``outputs``: the output intervals of a MoorDyn process (default: the run's)."""
     with tempfile.TemporaryDirectory() as folder:
         if config.code == MOORDYN:
             path = Path(folder) / "swing.txt"
             path.write_text(peers_moordyn.input_file(config.overrides["segments"], config.overrides["dt"]))
-            command = [sys.executable, "-c", MOORDYN_PROCESS.format(path=str(path), outputs=_outputs(scale),
-                                                                    output=OUTPUT)]
+            outputs = _outputs(scale) if outputs is None else outputs
+            command = [sys.executable, "-c", MOORDYN_PROCESS.format(path=str(path), outputs=outputs, output=OUTPUT)]
         else:
             data, _ = level_scene(scene(scale), config)
             if data is None:
@@ -265,9 +267,14 @@ def whole_process(config: Config, scale: float) -> float:
             path.write_text(toml_text(merged(data, {"petsc": dict(config.options)})))
             command = [sys.executable, "-m", "tts_petsc", "run", str(path), "-o", str(Path(folder) / "out"),
                        "--quiet"]
-        started = wallclock.perf_counter()
-        done = subprocess.run(command, cwd=folder if config.code == MOORDYN else REPO, capture_output=True)
-        wall = wallclock.perf_counter() - started
+        return process_wall(command, folder if config.code == MOORDYN else REPO)
+
+
+def process_wall(command: list[str], cwd) -> float:
+    """Wall time, s, of the process ``command`` run in ``cwd``; NaN if it fails."""
+    started = wallclock.perf_counter()
+    done = subprocess.run(command, cwd=cwd, capture_output=True)
+    wall = wallclock.perf_counter() - started
     return wall if done.returncode == 0 else float("nan")
 
 
@@ -282,6 +289,48 @@ def whole_processes(rows: list[Row], codes: dict, scale: float, elements: int = 
     return cells
 
 
+#: The scene of the one-step run: the swinging tether of the explicit level, one output interval.
+ONE_STEP_SCENE = REPO / "runs" / "swing_lumped.toml"
+#: The one-step run's repeats (best and median of these).
+ONE_STEP_REPEATS = 5
+
+
+def one_step(codes: dict, repeats: int = ONE_STEP_REPEATS) -> list[str]:
+    """The summary's row of the one-step run, each a fresh process, best and median of ``repeats``:
+    ``tts-petsc run runs/swing_lumped.toml -o DIR time.end=0.1 --quiet`` (N = 20, one output
+    interval of 0.1 s; implicit: the same with ``tether.mass=consistent``) and a MoorDyn process
+    stepping its N = 20 configuration over one output interval."""
+    base = [sys.executable, "-m", "tts_petsc", "run", str(ONE_STEP_SCENE), "time.end=0.1", "--quiet"]
+    commands = {EXPLICIT: base, IMPLICIT: base + ["tether.mass=consistent"]}
+    walls = {code: [] for code in codes}
+    for _ in range(repeats):                   # the codes alternate, each repeat back to back
+        for code, note in codes.items():
+            if note:
+                continue
+            if code == MOORDYN:
+                walls[code].append(whole_process(_moordyn(20), 1.0, outputs=1))
+                continue
+            with tempfile.TemporaryDirectory() as folder:
+                walls[code].append(process_wall(commands[code] + ["-o", str(Path(folder) / "out")], REPO))
+    cells = ["one-step run (whole process)"]
+    for code, note in codes.items():
+        ok = [w for w in walls[code] if np.isfinite(w)]
+        cells.append(note or (f"best {min(ok):.2f} s, median {np.median(ok):.2f} s" if ok else "-"))
+    return cells
+
+
+#: What a step and a run's wall time are for each code (printed under the summary).
+STEP_NOTES = [
+    "A step is one integration step: for tts-petsc explicit one kick-drift-kick sub-step at the "
+    "stable step (each output interval of 0.1 s holds many, taken in one compiled call), for "
+    "tts-petsc implicit one TS step of time.dt, for MoorDyn one RK4 step of dtM.  \"per step\" is the "
+    "run's wall time over its steps: for tts-petsc the run's own wall time (the loop with its "
+    "outputs: diagnostics and hooks, no files; not the set-up), for MoorDyn the time of its steps "
+    "and of reading the end mass at each output (its set-up, Create and Init, left out; it writes "
+    "no output files).  \"whole process\": a fresh process from start to exit, tts-petsc writing "
+    "its output files; \"one-step run\": the same over one output interval (best and median of "
+    f"{ONE_STEP_REPEATS} processes)."]
+
 RUN_COLUMNS = ("code", "configuration", "run wall s", "steps", "per step us", "end-mass error m",
                "error 10-16 s m")
 
@@ -294,9 +343,9 @@ def run_cells(row: Row) -> list[str]:
             f"{row.error:.3g}", f"{row.early:.3g}"]
 
 
-def peers(scale: float | None = None, configs=CONFIGS, levels=LEVELS) -> dict:
+def peers(scale: float | None = None, configs=CONFIGS, levels=LEVELS, repeats: int = ONE_STEP_REPEATS) -> dict:
     """Run every configuration back to back (MoorDyn's when installed); print the table of every
-    run and the summary (markdown).  Returns
+    run and the summary (markdown); ``repeats``: the one-step run's processes a code.  Returns
     {"rows": [Row], "summary": [[str]], "reference": the reference's own error (0)}."""
     scale = time_scale() if scale is None else scale
     started, cpu, load = wallclock.perf_counter(), wallclock.process_time(), os.getloadavg()[0]
@@ -320,13 +369,14 @@ def peers(scale: float | None = None, configs=CONFIGS, levels=LEVELS) -> dict:
     moordyn = f"MoorDyn {version} (RK4)" if version else "MoorDyn"
     codes = {IMPLICIT: "", EXPLICIT: "", MOORDYN: "" if version else "not installed (pip install moordyn)"}
     heading = ["end-mass error (max over 10-30 s)", IMPLICIT, EXPLICIT, moordyn]
-    table = summary(rows, codes, levels) + [per_step(rows, codes), whole_processes(rows, codes, scale)]
+    table = summary(rows, codes, levels) + [per_step(rows, codes), whole_processes(rows, codes, scale),
+                                            whole_processes(rows, codes, scale, 100), one_step(codes, repeats)]
     if version is None:
         print_rank0("\nMoorDyn is not installed (pip install moordyn, or the project's 'peers' extra): "
                     "its rows are left out")
     text = [markdown_row(heading), markdown_row(["---"] * len(heading))] + [markdown_row(r) for r in table]
     print_rank0("")
-    for line in text:
+    for line in text + [""] + STEP_NOTES:
         print_rank0(line)
     total = wallclock.perf_counter() - started
     print_rank0(f"\nbench peers: {total:.1f} s in all ({wallclock.process_time() - cpu:.1f} s CPU of this "

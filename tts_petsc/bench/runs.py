@@ -49,6 +49,7 @@ class Run:
     wall: float = float("nan")
     steps: int = 0
     newton: int = 0
+    substeps: int = 0                  # integration steps: a lumped run's explicit sub-steps, else ``steps``
     times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     alpha: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))    # (nt, lines), rad
     positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))  # (nt, bodies, 3), m
@@ -94,6 +95,7 @@ def run_scene(data: dict, options: dict, label: dict, events=(), force=True, hoo
         after = event_totals(events)
         run.events = {k: (after[k][0] - before[k][0], after[k][1] - before[k][1]) for k in events}
         run.wall, run.steps, run.newton = result.wall_time, result.steps, result.newton_iterations
+        run.substeps = integration_steps(sim, result.steps)
         run.rejections = int(result.figures.get("step_rejections", 0))
         if len(result.times):
             run.times = result.times
@@ -106,6 +108,15 @@ def run_scene(data: dict, options: dict, label: dict, events=(), force=True, hoo
         return run
     finally:
         sim.close()
+
+
+def integration_steps(sim, steps: int) -> int:
+    """The integration steps of ``sim``'s run: on the lumped-mass level the explicit sub-steps its
+    chain counted (:attr:`tts_petsc.explicit.chain.LumpedChain.steps`: those since the chain was
+    last built, so a run with divides or merges counts from its last one), else ``steps`` (the
+    TS steps)."""
+    chain = getattr(getattr(getattr(sim, "stepper", None), "context", None), "chain", None)
+    return int(chain.steps) if chain is not None else int(steps)
 
 
 def _timed(timers: dict, name: str, function):
