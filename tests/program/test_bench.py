@@ -227,3 +227,34 @@ def test_peers_reference_is_second_order_in_the_segment_length():
     assert cached_times[0] == pytest.approx(10.0) and cached_times[-1] == pytest.approx(30.0)
     assert track.shape == (len(cached_times), 3) and notes[0].endswith("N = 800, RK4 at 0.25 h / c")
     assert notes[1].startswith("10-16 s: max |x_400 - x_200|") and notes[2].startswith("10-30 s:")
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_ranks_runs_1_and_2_ranks_alternating_and_prints_the_ratio(capsys, tmp_path):
+    """A tiny `bench ranks` (200 elements, a few sub-steps): every run completes, the rows
+    alternate 1 and 2 ranks with the chain's sub-step count, and the Markdown has both tables."""
+    from tts_petsc.bench import ranks_bench as rb
+    page = tmp_path / "ranks.md"
+    with markdown_report(page, "tts-petsc bench ranks"):
+        result = rb.ranks(scale=1.0, elements=200, rounds=2)
+    out = capsys.readouterr().out
+    assert [(r, k) for r, k, _ in result["runs"]] == [(1, 1), (1, 2), (2, 1), (2, 2)]
+    assert all("error" not in got and got["steps"] == 1 for _, _, got in result["runs"]), result["runs"]
+    # 200 elements of 5 m: the stable step 0.25 x 2 / sqrt(4 EA / (l0 rho A l0)) = 0.25 l0 / c
+    n = result["substeps"]
+    assert n == int(np.ceil(rb.END / (0.25 * 5.0 / np.sqrt(1.44e5 / 2.88e-3)) * (1 - 1e-9)))
+    rows = [line.split() for line in out.splitlines() if re.match(r"\s+[12]\s+[12]\s+\d+\s", line)]
+    assert [(int(r[1]), int(r[2])) for r in rows] == [(1, n), (2, n)] * 2
+    assert set(result["best"]) == {1, 2} and re.search(r"bench ranks: 2 ranks [\d.]+x faster a sub-step than 1", out)
+    text = page.read_text()
+    assert "| round | ranks | sub-steps | run wall s | us a sub-step | process wall s |" in text
+    assert "| ranks | best of 2: us a sub-step |" in text
+
+
+def test_ranks_without_mpiexec_says_so_in_one_line(capsys, monkeypatch):
+    from tts_petsc.bench import ranks_bench as rb
+    monkeypatch.setattr(rb.shutil, "which", lambda name: None)
+    assert rb.ranks(elements=200) == {"error": "mpiexec not found"}
+    assert capsys.readouterr().out == ("bench ranks: mpiexec is not on the PATH (apt-get install openmpi-bin): "
+                                       "nothing measured\n")

@@ -1,5 +1,5 @@
-"""Benchmarks: ``tts-petsc bench case2``, ``tradeoff``, ``sweep``, ``scaling`` and ``hanging`` (README
-"Benchmarks").
+"""Benchmarks: ``tts-petsc bench case2``, ``tradeoff``, ``sweep``, ``scaling``, ``hanging``,
+``fidelity``, ``peers`` and ``ranks`` (README "Benchmarks").
 
 ``case2``
     The paper's Case 2 scene (``runs/paper/case2_up.toml``: BDF2, dt = 1 s, 9,800 s) without
@@ -42,6 +42,11 @@
     converged lumped-mass reference and the fastest configuration of each code at each error level
     (markdown tables).
 
+``ranks``
+    The lumped-mass explicit steps on 1 and on 2 MPI ranks: the swinging tether at 1e5 elements
+    over one output interval (~2,500 sub-steps), each run a fresh ``mpiexec`` process, the rank
+    counts alternating, 3 rounds: the run's wall time a sub-step and the ratio of the bests.
+
 The environment variable ``TTS_BENCH_SCALE`` (default 1) multiplies every simulated time span
 (and the steps of ``scaling``; the tests run a tiny version).  Output times are common to all runs of a study, so errors are
 differences at equal times.  PETSc options given on the command line apply to every run except
@@ -53,7 +58,8 @@ help text of ``tts-petsc bench`` (each benchmark's purpose and run time) is
 The pieces: :mod:`.runs` (one run in memory, its error measures), :mod:`.tables` (what is
 printed: machine lines, table rows), and one module a benchmark: :mod:`.case2_bench`,
 :mod:`.tradeoff_bench`, :mod:`.sweep_bench`, :mod:`.scaling_bench`, :mod:`.hanging_bench`,
-:mod:`.fidelity_bench`, :mod:`.peers_bench` (with :mod:`.peers_reference` and :mod:`.peers_moordyn`).
+:mod:`.fidelity_bench`, :mod:`.peers_bench` (with :mod:`.peers_reference` and :mod:`.peers_moordyn`),
+:mod:`.ranks_bench`.
 """
 from __future__ import annotations
 
@@ -64,6 +70,7 @@ from .case2_bench import CASE2_NEAR_MAIN, CASE2_TOLERANCE, LOG_EVENTS, case2
 from .hanging_bench import HANGING_SCENE, hanging
 from .fidelity_bench import LEVELS, Case, Level, fidelity
 from .peers_bench import peers
+from .ranks_bench import ranks
 from .runs import (CASE2_SCENE, INTEGRATORS, SCALE_ENV, Run, alpha_error, position_error, run_scene,
                    time_scale)
 from .scaling_bench import (SCALING_ELEMENTS, SCALING_EVENTS, SCALING_RANKS, run_scaling_point, scaling,
@@ -73,7 +80,7 @@ from .tables import (ADAPT_COLUMNS, COLUMNS, adapt_header, adapt_row, machine_li
                      table_row)
 from .tradeoff_bench import ADAPT_DT_MAX, TRADEOFF_TOLERANCES, tradeoff
 
-__all__ = ["case2", "tradeoff", "sweep", "scaling", "hanging", "fidelity", "peers", "main", "LEVELS", "Level", "Case",
+__all__ = ["case2", "tradeoff", "sweep", "scaling", "hanging", "fidelity", "peers", "ranks", "main", "LEVELS", "Level", "Case",
            "Run", "run_scene", "alpha_error", "HANGING_SCENE",
            "position_error", "time_scale", "machine_lines", "table_header", "table_row", "adapt_header",
            "adapt_row", "scaling_point", "run_scaling_point", "scaling_steps", "SCALE_ENV", "CASE2_SCENE",
@@ -86,7 +93,7 @@ def main(which: str, markdown=None) -> None:
     """Entry point of ``tts-petsc bench WHICH [--markdown FILE]`` (PETSc already initialised)."""
     from ..cli_help import MARKDOWN_BENCHMARKS
     studies = {"case2": case2, "tradeoff": tradeoff, "sweep": sweep, "scaling": scaling, "hanging": hanging,
-               "fidelity": fidelity, "peers": peers}
+               "fidelity": fidelity, "peers": peers, "ranks": ranks}
     if which not in studies:
         raise Refusal(f"bench {which!r}: choose {', '.join(studies)}")
     if markdown is not None and which not in MARKDOWN_BENCHMARKS:
