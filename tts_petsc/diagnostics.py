@@ -90,6 +90,9 @@ class Diagnostics:
                                       strain=scene.tether.strain)
         self.fixed_main = 0 in prescribed
         self.climber_nodes = nodes.climber_nodes()          # indexed by climber number
+        # Virtual lines in tether order (Eq. 25): main -> nearest climber -> ... -> sub, whatever
+        # order the scene lists the climbers in (the nodes of their ends).
+        self._line_ends = np.concatenate([[0], np.sort(self.climber_nodes), [nodes.count - 1]]).astype(np.int64)
         self._no_rows = np.zeros((0, 9))
 
     def element_quantities(self, state, local=None, elements=None):
@@ -172,9 +175,9 @@ class Diagnostics:
         r_cm, v_cm = self.centre_of_mass(state, elements, sums)
         axes = self.gravity_model.output_axes(r_cm, v_cm)
         X_orb = (X - r_cm) @ axes.T
-        # Virtual lines in tether order (Eq. 25): main -> nearest climber -> ... -> sub, whatever
-        # order the scene lists the climbers in.
-        chain = np.concatenate([[0], np.sort(self.climber_nodes), [len(state) - 1]])
+        chain = self._line_ends
+        if chain[-1] != len(state) - 1:           # (a state of another node list)
+            chain = np.concatenate([[0], np.sort(self.climber_nodes), [len(state) - 1]])
         alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
         quantities = self.element_quantities(state, local, elements)
         element_strain, tension = quantities[0], quantities[1]

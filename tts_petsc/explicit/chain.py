@@ -176,9 +176,18 @@ class LumpedChain:
 
     def stable_step(self, eps_max=None, times=()):
         """The step the chain is advanced with, s: ``safety`` times :func:`stable_step`, the
-        smallest over now and the climbers' places at ``times`` (s)."""
+        smallest over now and the climbers' places at ``times`` (s).  Without climbers and with
+        the engineering law it depends on nothing that changes (the lengths, masses and fixed
+        nodes are the chain's for its life: a divide or merge builds a new chain), so it is
+        computed once."""
         eps = self.eps_max if eps_max is None else eps_max
+        constant = not self.climbers and int(self.params[STRAIN]) != GREEN
+        cached = getattr(self, "_stable_step", None)
+        if constant and cached is not None and cached[0] is self.l0 and cached[1] is self.mass:
+            return cached[2]
         h = stable_step(self.cells, self.l0, self.mass, self.fixed, self.params, eps)
+        if constant:
+            self._stable_step = (self.l0, self.mass, self.safety * h)
         if self.climbers:
             p, rate = self.p.copy(), self.rate.copy()
             l0, mass = self.l0.copy(), self.mass.copy()

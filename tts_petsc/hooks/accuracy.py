@@ -144,10 +144,10 @@ class AccuracyWatch(Hook):
             return
         self._whirl(view, rows, step)
         tension = rows["tether/element_tension"]
-        lengths = np.diff(rows["tether/material_coordinate"])
         taut = tension > 0.0
-        if taut.any() and view.scene.tether.model == "elastic" and view.scene.tether.mass_model == "consistent":
-            # (rigid pieces have no waves; explicit steps follow them)
+        # (rigid pieces have no waves; explicit steps follow them)
+        if view.scene.tether.model == "elastic" and view.scene.tether.mass_model == "consistent" and taut.any():
+            lengths = np.diff(rows["tether/material_coordinate"])
             mu_l = view.scene.tether.linear_density
             periods = 2.0 * lengths[taut] * np.sqrt(mu_l / tension[taut])
             k = int(np.argmin(periods))
