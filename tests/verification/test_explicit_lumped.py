@@ -201,6 +201,18 @@ def test_dt_above_stable_step_is_substepped_on_the_grid():
     assert np.abs(fine.x - chain.x).max() < 1e-3
 
 
+def test_stable_step_without_climbers_is_the_chains_own_lengths_and_masses():
+    """Computed once for a chain whose lengths and masses do not change (engineering law, no
+    climbers), and again for new ones."""
+    chain = swinging()
+    h = chain.stable_step()
+    for _ in range(3):
+        chain.advance(0.1)
+    assert chain.stable_step() == h and chain.substeps(0.1)[1] == 0.1 / math.ceil(0.1 / h * (1 - 1e-9))
+    chain.l0 = chain.l0 / 2                          # twice the stiffness, the same masses
+    assert chain.stable_step() == pytest.approx(h / math.sqrt(2), rel=1e-12)
+
+
 def test_run_needing_too_many_steps_is_refused():
     chain, _ = librating()
     chain.max_steps = 10 ** 5
