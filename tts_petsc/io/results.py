@@ -138,6 +138,7 @@ class ResultWriter:
         self._buffer_bytes = 0
         self._steps = {name: [] for name in STEP_FIELDS}
         self._events = []
+        self._handles = (None, {})      # (the open file, its datasets by name): h5py's lookup costs ~50-100 us
         self._last_flush = wallclock.perf_counter()
         self._sim_time = 0.0
         self._provenance = dict(provenance)
@@ -240,8 +241,17 @@ class ResultWriter:
         self.outputs, self.node_rows, self.element_rows = outputs, node_rows, element_rows
         self.step_rows, self.event_rows = steps, events
 
+    def _dataset(self, name):
+        """The dataset ``name`` of the open file (looked up once per file)."""
+        if self._handles[0] is not self.file:
+            self._handles = (self.file, {})
+        found = self._handles[1]
+        if name not in found:
+            found[name] = self.file[name]
+        return found[name]
+
     def _append(self, name, values):
-        ds = self.file[name]
+        ds = self._dataset(name)
         n = ds.shape[0]
         ds.resize(n + len(values), axis=0)
         ds[n:] = values
@@ -342,7 +352,7 @@ class ResultWriter:
             self.outputs += len(queued_outputs)
             self._buffer.clear()
             self._buffer_bytes = 0
-        f["heartbeat"][:] = [wallclock.time(), self._sim_time]
+        self._dataset("heartbeat")[:] = [wallclock.time(), self._sim_time]
         f.flush()
 
     def set(self, **attrs):
