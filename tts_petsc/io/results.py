@@ -261,8 +261,11 @@ class ResultWriter:
         """Queue one output time, its rows ``output_rows`` (name -> array); written at the next
         flush."""
         self._buffer.append((time, output_rows))
-        self._buffer_bytes += 8 * (1 + sum(value.size if isinstance(value, np.ndarray) else np.size(value)
-                                           for value in output_rows.values()))
+        size = 1
+        for value in output_rows.values():      # (np.size of a scalar costs ~3 us)
+            size += value.size if isinstance(value, (np.ndarray, np.generic)) else \
+                1 if isinstance(value, (float, int)) else np.size(value)
+        self._buffer_bytes += 8 * size
         self._sim_time = time
         # The first output creates the datasets and turns SWMR on at once.
         if len(self._buffer) >= self.flush_every or self.flush_due() or not self._datasets \
