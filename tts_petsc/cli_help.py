@@ -87,7 +87,7 @@ BENCHMARKS = {
     "peers": ("a swinging tether by tts-petsc's configurations and, when installed, MoorDyn's: the "
               "fastest configuration of each at each error level", "about 4 min"),
     "ranks": ("the lumped-mass explicit steps of a 1e5-element swinging tether on 1 and on 2 MPI "
-              "ranks, each run a fresh mpiexec process: time a sub-step and the ratio", "about 2 min"),
+              "ranks, each run a fresh mpiexec process: time a sub-step and the ratio", "about 3 min"),
 }
 
 #: The benchmarks whose tables ``--markdown FILE`` writes.

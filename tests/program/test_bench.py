@@ -243,13 +243,15 @@ def test_ranks_runs_1_and_2_ranks_alternating_and_prints_the_ratio(capsys, tmp_p
     assert all("error" not in got and got["steps"] == 1 for _, _, got in result["runs"]), result["runs"]
     # 200 elements of 5 m: the stable step 0.25 x 2 / sqrt(4 EA / (l0 rho A l0)) = 0.25 l0 / c
     n = result["substeps"]
-    assert n == int(np.ceil(rb.END / (0.25 * 5.0 / np.sqrt(1.44e5 / 2.88e-3)) * (1 - 1e-9)))
+    assert n == int(np.ceil(rb.END / (0.25 * 5.0 / np.sqrt(1.44e5 / 2.88e-3)) * (1 - 1e-9))) > 1
     rows = [line.split() for line in out.splitlines() if re.match(r"\s+[12]\s+[12]\s+\d+\s", line)]
     assert [(int(r[1]), int(r[2])) for r in rows] == [(1, n), (2, n)] * 2
+    assert all(len(r) == len(rb.COLUMNS) for r in rows)
     assert set(result["best"]) == {1, 2} and re.search(r"bench ranks: 2 ranks [\d.]+x faster a sub-step than 1", out)
     text = page.read_text()
-    assert "| round | ranks | sub-steps | run wall s | us a sub-step | process wall s |" in text
-    assert "| ranks | best of 2: us a sub-step |" in text
+    assert "| round | ranks | sub-steps | run wall s | us a sub-step | 1-sub-step run wall s | us a sub-step net " \
+           "| process wall s |" in text
+    assert "| ranks | best of 2: us a sub-step | net of the 1-sub-step run |" in text
 
 
 def test_ranks_without_mpiexec_says_so_in_one_line(capsys, monkeypatch):

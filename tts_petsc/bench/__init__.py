@@ -45,7 +45,8 @@
 ``ranks``
     The lumped-mass explicit steps on 1 and on 2 MPI ranks: the swinging tether at 1e5 elements
     over one output interval (~2,500 sub-steps), each run a fresh ``mpiexec`` process, the rank
-    counts alternating, 3 rounds: the run's wall time a sub-step and the ratio of the bests.
+    counts alternating, 3 rounds, each beside a run of one sub-step: the run's wall time a
+    sub-step, the same net of the one-sub-step run, and the ratios of the bests.
 
 The environment variable ``TTS_BENCH_SCALE`` (default 1) multiplies every simulated time span
 (and the steps of ``scaling``; the tests run a tiny version).  Output times are common to all runs of a study, so errors are

@@ -5,7 +5,8 @@ The swinging tether of ``runs/swing_lumped.toml`` at :data:`ELEMENTS` elements, 
 one output interval of :data:`END` s (``time.end = time.dt = time.output``: the outputs at 0 and
 at the end), the rank counts alternating, :data:`ROUNDS` rounds.  A run's figure is its own wall
 time (``wall_time`` of its ``result.h5``: the loop, both outputs and their files; not the set-up
-nor the imports) over its sub-steps; the process's wall time is printed beside it.  The
+nor the imports) over its sub-steps; beside it the same net of a run of one sub-step (its
+outputs, files and loop set-up: what does not divide by the ranks), and the process's wall time.  The
 sub-steps of a time.dt are the chain's (:meth:`tts_petsc.explicit.chain.LumpedChain.substeps`
 of the scene's chain, computed here: the same on any number of ranks).  ``TTS_BENCH_SCALE``
 multiplies :data:`END` (the tests run a few sub-steps); ``--markdown FILE`` writes the table."""
@@ -35,7 +36,8 @@ ROUNDS = 3
 RANKS = (1, 2)
 #: The longest a run may take, s.
 TIMEOUT = 600.0
-COLUMNS = ("round", "ranks", "sub-steps", "run wall s", "us a sub-step", "process wall s")
+COLUMNS = ("round", "ranks", "sub-steps", "run wall s", "us a sub-step", "1-sub-step run wall s",
+           "us a sub-step net", "process wall s")
 
 
 def overrides(elements: int, end: float) -> list[str]:
@@ -43,9 +45,9 @@ def overrides(elements: int, end: float) -> list[str]:
     return [f"tether.elements={elements}", f"time.end={end!r}", f"time.dt={end!r}", f"time.output={end!r}"]
 
 
-def substeps(elements: int, end: float) -> int:
-    """The explicit sub-steps of the run (:meth:`LumpedChain.substeps` of its chain, no climbers:
-    the stable step of its lengths and masses)."""
+def substeps(elements: int, end: float) -> tuple[int, float]:
+    """(n, h): the explicit sub-steps of the run and the chain's step, s (:meth:`LumpedChain.substeps`
+    of its chain, no climbers: the stable step of its lengths and masses)."""
     from ..explicit.chain import LumpedChain
     from ..physics.frame import RotatingFrame
     from ..physics.kernels.element import params_for
@@ -61,7 +63,7 @@ def substeps(elements: int, end: float) -> int:
     fixed[0] = bool(scene.main.fixed)
     chain = LumpedChain(x, np.zeros((n, 3)), np.c_[np.arange(n - 1), np.arange(1, n)], np.diff(p), point_mass,
                         fixed, params_for(scene, RotatingFrame(np.zeros(3), 0.0)), p=p)
-    return chain.substeps(end)[0]
+    return chain.substeps(end)[0], chain.stable_step()
 
 
 def run_once(ranks: int, elements: int, end: float, mpiexec: str) -> dict:
@@ -92,14 +94,30 @@ def run_once(ranks: int, elements: int, end: float, mpiexec: str) -> dict:
 
 
 def _line(cells) -> str:
-    widths = (5, 5, 9, 10, 13, 14)
+    widths = (5, 5, 9, 10, 13, 21, 17, 14)
     return "  ".join(f"{c:>{w}}" for c, w in zip(cells, widths))
 
 
+def _pair(k: int, elements: int, ends, n: int, mpiexec: str) -> tuple[list, dict]:
+    """The run of ``n`` sub-steps and the run of one on ``k`` ranks, back to back: the table's
+    cells and {"us", "net"} (us a sub-step, and net of the one-sub-step run: the set-up of the
+    loop and the two outputs), or {"error"}."""
+    long, short = (run_once(k, elements, end, mpiexec) for end in ends)
+    failed = long.get("error") or short.get("error")
+    if failed:
+        return ["failed", failed, "-", "-", "-"], {"error": failed}
+    total = n * long["steps"]
+    us = 1e6 * long["wall"] / total
+    net = 1e6 * (long["wall"] - short["wall"]) / (total - 1) if total > 1 else float("nan")
+    return [f"{long['wall']:.3f}", f"{us:.1f}", f"{short['wall']:.3f}", f"{net:.1f}",
+            f"{long['process']:.2f}"], dict(long, us=us, net=net)
+
+
 def ranks(scale: float | None = None, elements: int = ELEMENTS, rounds: int = ROUNDS, counts=RANKS) -> dict:
-    """Run the rank counts ``counts`` alternating, ``rounds`` rounds; print each run and the best
-    of each count and the ratio of the bests.  Returns {"runs": [(round, ranks, dict)],
-    "best": {ranks: us a sub-step}, "substeps": int} (``{"error": ...}`` without mpiexec)."""
+    """Run the rank counts ``counts`` alternating, ``rounds`` rounds, each a run of the interval
+    and a run of one sub-step back to back; print each, the best of each count and the ratios of
+    the bests.  Returns {"runs": [(round, ranks, dict)], "best": {ranks: (us a sub-step, net)},
+    "substeps": int} (``{"error": ...}`` without mpiexec)."""
     from petsc4py import PETSc
     from ..scene import SceneError
     if PETSc.COMM_WORLD.size > 1:
@@ -109,33 +127,32 @@ def ranks(scale: float | None = None, elements: int = ELEMENTS, rounds: int = RO
         print_rank0("bench ranks: mpiexec is not on the PATH (apt-get install openmpi-bin): nothing measured")
         return {"error": "mpiexec not found"}
     end = END * (time_scale() if scale is None else scale)
-    n = substeps(elements, end)
+    n, h = substeps(elements, end)
     for line in machine_lines():
         print_rank0(line)
     print_rank0(f"scene: {SCENE.name}, {elements} elements, one output interval of {end:g} s ({n} kick-drift-kick "
-                f"sub-steps), files written, no checkpoint; each run a fresh mpiexec process, {rounds} rounds of "
-                f"{' and '.join(map(str, counts))} rank(s) alternating")
+                f"sub-steps of {h:.4g} s), files written, no checkpoint; each run a fresh mpiexec process, beside a "
+                f"run of one sub-step (time.end = {h:.4g} s); {rounds} rounds of {' and '.join(map(str, counts))} "
+                f"rank(s) alternating")
     print_rank0(table_line(_line(COLUMNS), COLUMNS, header=True))
     runs, per = [], {k: [] for k in counts}
     for r in range(1, rounds + 1):
         for k in counts:
-            got = run_once(k, elements, end, mpiexec)
+            cells, got = _pair(k, elements, (end, h), n, mpiexec)
             runs.append((r, k, got))
-            if "error" in got:
-                cells = (r, k, n, "failed", got["error"], "-")
-            else:
-                total = n * got["steps"]
-                per[k].append(1e6 * got["wall"] / total)
-                cells = (r, k, total, f"{got['wall']:.3f}", f"{per[k][-1]:.1f}", f"{got['process']:.2f}")
+            if "error" not in got:
+                per[k].append((got["us"], got["net"]))
+            cells = [r, k, n] + cells
             print_rank0(table_line(_line(cells), cells))
-    best = {k: min(v) for k, v in per.items() if v}
+    best = {k: (min(u for u, _ in v), min(m for _, m in v)) for k, v in per.items() if v}
     print_rank0("")
-    heading = ("ranks", f"best of {rounds}: us a sub-step")
-    print_rank0(table_line(f"{heading[0]:>5}  {heading[1]:>24}", heading, header=True))
-    for k, us in best.items():
-        print_rank0(table_line(f"{k:>5}  {us:>24.1f}", (k, f"{us:.1f}")))
+    heading = ("ranks", f"best of {rounds}: us a sub-step", "net of the 1-sub-step run")
+    print_rank0(table_line(f"{heading[0]:>5}  {heading[1]:>24}  {heading[2]:>25}", heading, header=True))
+    for k, (us, net) in best.items():
+        print_rank0(table_line(f"{k:>5}  {us:>24.1f}  {net:>25.1f}", (k, f"{us:.1f}", f"{net:.1f}")))
     if len(best) == len(counts) > 1:
-        ratio = best[counts[0]] / best[counts[-1]]
-        print_rank0(f"\nbench ranks: {counts[-1]} ranks {ratio:.2f}x faster a sub-step than {counts[0]} (ratio of the "
-                    f"bests; a run's wall includes its two outputs with their files, which do not divide by ranks)")
+        first, last = best[counts[0]], best[counts[-1]]
+        print_rank0(f"\nbench ranks: {counts[-1]} ranks {first[0] / last[0]:.2f}x faster a sub-step than {counts[0]} "
+                    f"(ratio of the bests; a run's wall includes its two outputs with their files, which do not "
+                    f"divide by the ranks), {first[1] / last[1]:.2f}x net of the one-sub-step run")
     return {"runs": runs, "best": best, "substeps": n}
