@@ -162,7 +162,7 @@ def test_peers_prints_every_run_and_the_fastest_per_error_level(capsys, monkeypa
     monkeypatch.setattr(pb.peers_moordyn, "available", lambda: None)          # MoorDyn absent
     page = tmp_path / "peers.md"
     with markdown_report(page, "tts-petsc bench peers"):
-        result = pb.peers(scale=0.1, configs=_peers_configs())   # 6 s; error over 1-3 s
+        result = pb.peers(scale=0.1, configs=_peers_configs(), repeats=1)   # 6 s; error over 1-3 s
     out = capsys.readouterr().out
     assert result["reference"] == 0.0                     # the reference against itself
     assert "reference: lumped-mass RK4, N = 100 (computed at run time)" in out
@@ -176,8 +176,13 @@ def test_peers_prints_every_run_and_the_fastest_per_error_level(capsys, monkeypa
     assert rows[(pb.EXPLICIT, "N = 5, not a key")][2] == "n/a (not available)"
     assert not any(code == pb.MOORDYN for code, _ in rows) and "MoorDyn is not installed" in out
     summary = result["summary"]
-    assert [r[0] for r in summary] == [f"{level:g} m" for level in pb.LEVELS] + ["per step at N = 20",
-                                                                               "whole process, N = 20, 6 s"]
+    assert [r[0] for r in summary] == [f"{level:g} m" for level in pb.LEVELS] + [
+        "per step at N = 20", "whole process, N = 20, 6 s", "whole process, N = 100, 6 s",
+        "one-step run (whole process)"]
+    assert re.fullmatch(r"best [\d.]+ s, median [\d.]+ s", summary[-1][1]), summary[-1]      # both completed
+    assert re.fullmatch(r"best [\d.]+ s, median [\d.]+ s", summary[-1][2]), summary[-1]
+    assert summary[-1][3] == "not installed (pip install moordyn)"
+    assert "A step is one integration step: for tts-petsc explicit one kick-drift-kick sub-step" in out
     for level, row in zip(pb.LEVELS, summary):
         assert row[1] == ("N = 5, BDF2 dt 0.05: " + implicit[2][:-1] if error <= level else "not reached") \
             or row[1].startswith("N = 5, BDF2 dt 0.05: ") == (error <= level)
@@ -188,14 +193,27 @@ def test_peers_prints_every_run_and_the_fastest_per_error_level(capsys, monkeypa
     assert "\n\nmachine: " in text and header + "\n| --- |" in text
 
 
+def test_peers_counts_the_explicit_sub_steps_as_its_steps():
+    """An explicit row's steps are its kick-drift-kick sub-steps, not its output intervals."""
+    from tts_petsc.bench import peers_bench as pb
+    from tts_petsc.bench import peers_reference as pr
+    ref = pb.reference(0.1)
+    row = pb.run_tts(pb._explicit(5), ref, 0.1)                   # 6 s: 60 output intervals
+    k, m = 2 * pr.AXIAL_STIFFNESS / (pr.LENGTH / 5), pr.LINEAR_DENSITY * pr.LENGTH / 5
+    per_interval = int(np.ceil(pb.OUTPUT / (0.25 * 2 / np.sqrt(2 * k / m))))   # an inner node's limit
+    assert not row.note and row.steps == 60 * per_interval > 60
+    assert row.per_step == pytest.approx(row.wall / row.steps)
+
+
 def test_peers_runs_moordyn_on_the_same_scene(capsys):
     pytest.importorskip("moordyn")
     from tts_petsc.bench import peers_bench as pb
-    result = pb.peers(scale=0.1, configs=_peers_configs()[2:])
+    result = pb.peers(scale=0.1, configs=_peers_configs()[2:], repeats=1)
     out = capsys.readouterr().out
     row = _peers_rows(out)[(pb.MOORDYN, "N = 5, RK4 dt 5 ms")]
     assert int(row[3]) == 1200 and 0 < float(row[5]) < 50
-    assert result["summary"][-2][3] == result["summary"][-1][3] == "-"        # no N = 20 run
+    assert result["summary"][-4][3] == result["summary"][-3][3] == result["summary"][-2][3] == "-"   # no N = 20, 100
+    assert re.fullmatch(r"best [\d.]+ s, median [\d.]+ s", result["summary"][-1][3])
     assert "MoorDyn is not installed" not in out and "| MoorDyn 2" in out
 
 
@@ -209,3 +227,36 @@ def test_peers_reference_is_second_order_in_the_segment_length():
     assert cached_times[0] == pytest.approx(10.0) and cached_times[-1] == pytest.approx(30.0)
     assert track.shape == (len(cached_times), 3) and notes[0].endswith("N = 800, RK4 at 0.25 h / c")
     assert notes[1].startswith("10-16 s: max |x_400 - x_200|") and notes[2].startswith("10-30 s:")
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_ranks_runs_1_and_2_ranks_alternating_and_prints_the_ratio(capsys, tmp_path):
+    """A tiny `bench ranks` (200 elements, a few sub-steps): every run completes, the rows
+    alternate 1 and 2 ranks with the chain's sub-step count, and the Markdown has both tables."""
+    from tts_petsc.bench import ranks_bench as rb
+    page = tmp_path / "ranks.md"
+    with markdown_report(page, "tts-petsc bench ranks"):
+        result = rb.ranks(scale=1.0, elements=200, rounds=2)
+    out = capsys.readouterr().out
+    assert [(r, k) for r, k, _ in result["runs"]] == [(1, 1), (1, 2), (2, 1), (2, 2)]
+    assert all("error" not in got and got["steps"] == 1 for _, _, got in result["runs"]), result["runs"]
+    # 200 elements of 5 m: the stable step 0.25 x 2 / sqrt(4 EA / (l0 rho A l0)) = 0.25 l0 / c
+    n = result["substeps"]
+    assert n == int(np.ceil(rb.END / (0.25 * 5.0 / np.sqrt(1.44e5 / 2.88e-3)) * (1 - 1e-9))) > 1
+    rows = [line.split() for line in out.splitlines() if re.match(r"\s+[12]\s+[12]\s+\d+\s", line)]
+    assert [(int(r[1]), int(r[2])) for r in rows] == [(1, n), (2, n)] * 2
+    assert all(len(r) == len(rb.COLUMNS) for r in rows)
+    assert set(result["best"]) == {1, 2} and re.search(r"bench ranks: 2 ranks [\d.]+x faster a sub-step than 1", out)
+    text = page.read_text()
+    assert "| round | ranks | sub-steps | run wall s | us a sub-step | 1-sub-step run wall s | us a sub-step net " \
+           "| process wall s |" in text
+    assert "| ranks | best of 2: us a sub-step | net of the 1-sub-step run |" in text
+
+
+def test_ranks_without_mpiexec_says_so_in_one_line(capsys, monkeypatch):
+    from tts_petsc.bench import ranks_bench as rb
+    monkeypatch.setattr(rb.shutil, "which", lambda name: None)
+    assert rb.ranks(elements=200) == {"error": "mpiexec not found"}
+    assert capsys.readouterr().out == ("bench ranks: mpiexec is not on the PATH (apt-get install openmpi-bin): "
+                                       "nothing measured\n")

@@ -138,6 +138,7 @@ class ResultWriter:
         self._buffer_bytes = 0
         self._steps = {name: [] for name in STEP_FIELDS}
         self._events = []
+        self._handles = (None, {})      # (the open file, its datasets by name): h5py's lookup costs ~50-100 us
         self._last_flush = wallclock.perf_counter()
         self._sim_time = 0.0
         self._provenance = dict(provenance)
@@ -240,8 +241,17 @@ class ResultWriter:
         self.outputs, self.node_rows, self.element_rows = outputs, node_rows, element_rows
         self.step_rows, self.event_rows = steps, events
 
+    def _dataset(self, name):
+        """The dataset ``name`` of the open file (looked up once per file)."""
+        if self._handles[0] is not self.file:
+            self._handles = (self.file, {})
+        found = self._handles[1]
+        if name not in found:
+            found[name] = self.file[name]
+        return found[name]
+
     def _append(self, name, values):
-        ds = self.file[name]
+        ds = self._dataset(name)
         n = ds.shape[0]
         ds.resize(n + len(values), axis=0)
         ds[n:] = values
@@ -251,8 +261,11 @@ class ResultWriter:
         """Queue one output time, its rows ``output_rows`` (name -> array); written at the next
         flush."""
         self._buffer.append((time, output_rows))
-        self._buffer_bytes += 8 * (1 + sum(value.size if isinstance(value, np.ndarray) else np.size(value)
-                                           for value in output_rows.values()))
+        size = 1
+        for value in output_rows.values():      # (np.size of a scalar costs ~3 us)
+            size += value.size if isinstance(value, (np.ndarray, np.generic)) else \
+                1 if isinstance(value, (float, int)) else np.size(value)
+        self._buffer_bytes += 8 * size
         self._sim_time = time
         # The first output creates the datasets and turns SWMR on at once.
         if len(self._buffer) >= self.flush_every or self.flush_due() or not self._datasets \
@@ -342,7 +355,7 @@ class ResultWriter:
             self.outputs += len(queued_outputs)
             self._buffer.clear()
             self._buffer_bytes = 0
-        f["heartbeat"][:] = [wallclock.time(), self._sim_time]
+        self._dataset("heartbeat")[:] = [wallclock.time(), self._sim_time]
         f.flush()
 
     def set(self, **attrs):
