@@ -146,8 +146,10 @@ def parser() -> argparse.ArgumentParser:
                  "Measure the program's cost and accuracy on this machine; prints a report.", [bench_epilog()])
     bench.add_argument("which", choices=list(BENCHMARKS), metavar="WHICH",
                        help="which benchmark: " + ", ".join(BENCHMARKS))
-    bench.add_argument("--markdown", metavar="FILE",
-                       help="also write the benchmark's tables as a Markdown fragment to FILE")
+    bench.add_argument("--markdown", metavar="FILE", action="append",
+                       help="also write the benchmark's tables as a Markdown fragment to FILE (again for "
+                            "more files); a FILE with the benchmark's markers (README.md) gets its summary "
+                            "between them")
     return top
 
 

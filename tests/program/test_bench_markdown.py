@@ -44,3 +44,24 @@ def test_markdown_refusals_are_one_line_before_any_run(tmp_path):
     assert "bench case2" not in done.stdout                        # refused before the runs
     done = run_program("hanging", command="bench", env={bench.SCALE_ENV: "fast"})
     assert "TTS_BENCH_SCALE='fast': must be a positive number" in one_error_line(done)
+
+
+def test_a_file_with_a_benchmarks_markers_gets_its_summary_between_them_and_keeps_the_rest():
+    from tts_petsc.bench.tables import markers, spliced
+    begin, end = markers("peers")
+    old = f"# Title\n\nbefore\n\n{begin}\nold table\n{end}\n\nafter\n"
+    new = spliced(old, "peers", "tts-petsc bench peers --markdown README.md", "| a |\n| --- |\n| 1 |")
+    assert new.startswith(f"# Title\n\nbefore\n\n{begin}\n") and new.endswith(f"{end}\n\nafter\n")
+    assert "old table" not in new and "| a |\n| --- |\n| 1 |\n" in new and "\nmachine: " in new
+    assert spliced(new, "peers", "x", "| b |").count(begin) == 1          # again: replaced, not nested
+    assert spliced(old, "ranks", "x", "| b |") is None                     # another benchmark's markers
+    assert spliced(f"{end}\n{begin}\n", "peers", "x", "| b |") is None     # out of order
+
+
+def test_readme_holds_the_markers_of_the_benchmarks_it_shows():
+    from commands import REPO
+    from tts_petsc.bench.tables import markers
+    text = (REPO / "README.md").read_text()
+    for name in ("peers", "ranks"):
+        begin, end = markers(name)
+        assert text.count(begin) == text.count(end) == 1 and text.index(begin) < text.index(end), name

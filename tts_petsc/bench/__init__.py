@@ -91,16 +91,18 @@ __all__ = ["case2", "tradeoff", "sweep", "scaling", "hanging", "fidelity", "peer
 
 
 def main(which: str, markdown=None) -> None:
-    """Entry point of ``tts-petsc bench WHICH [--markdown FILE]`` (PETSc already initialised)."""
+    """Entry point of ``tts-petsc bench WHICH [--markdown FILE ...]`` (PETSc already initialised;
+    ``markdown`` a file name or a list of them)."""
     from ..cli_help import MARKDOWN_BENCHMARKS
     studies = {"case2": case2, "tradeoff": tradeoff, "sweep": sweep, "scaling": scaling, "hanging": hanging,
                "fidelity": fidelity, "peers": peers, "ranks": ranks}
     if which not in studies:
         raise Refusal(f"bench {which!r}: choose {', '.join(studies)}")
-    if markdown is not None and which not in MARKDOWN_BENCHMARKS:
+    files = [] if markdown is None else [markdown] if isinstance(markdown, str) else list(markdown)
+    if files and which not in MARKDOWN_BENCHMARKS:
         raise Refusal(f"bench {which} --markdown: only bench {', '.join(MARKDOWN_BENCHMARKS)} write Markdown; "
                       f"run it without --markdown")
-    command = f"tts-petsc bench {which}" + ("" if markdown is None else f" --markdown {markdown}")
-    with markdown_report(markdown, command):
+    command = f"tts-petsc bench {which}" + "".join(f" --markdown {f}" for f in files)
+    with markdown_report(files, command, which):
         studies[which]()
     sys.stdout.flush()

@@ -34,7 +34,7 @@ from . import peers_moordyn, peers_reference
 from ..sweep.spec import toml_value
 from .fidelity_bench import REPO, level_scene, merged
 from .runs import run_scene, time_scale
-from .tables import machine_lines, markdown_row, print_rank0
+from .tables import machine_lines, markdown_row, print_rank0, summary_follows
 
 #: Error levels of the summary, m (the issue's).
 LEVELS = (0.05, 0.1, 0.37, 0.55)
@@ -376,6 +376,7 @@ def peers(scale: float | None = None, configs=CONFIGS, levels=LEVELS, repeats: i
                     "its rows are left out")
     text = [markdown_row(heading), markdown_row(["---"] * len(heading))] + [markdown_row(r) for r in table]
     print_rank0("")
+    summary_follows()
     for line in text + [""] + STEP_NOTES:
         print_rank0(line)
     total = wallclock.perf_counter() - started

@@ -24,7 +24,7 @@ import numpy as np
 from .fidelity_bench import REPO
 from .runs import time_scale
 from .sweep_bench import _mpi_environment
-from .tables import machine_lines, print_rank0, table_line
+from .tables import machine_lines, print_rank0, summary_follows, table_line
 
 SCENE = REPO / "runs" / "swing_lumped.toml"
 #: The element count of the benchmark.
@@ -146,6 +146,7 @@ def ranks(scale: float | None = None, elements: int = ELEMENTS, rounds: int = RO
             print_rank0(table_line(_line(cells), cells))
     best = {k: (min(u for u, _ in v), min(m for _, m in v)) for k, v in per.items() if v}
     print_rank0("")
+    summary_follows()
     heading = ("ranks", f"best of {rounds}: us a sub-step", "net of the 1-sub-step run")
     print_rank0(table_line(f"{heading[0]:>5}  {heading[1]:>24}  {heading[2]:>25}", heading, header=True))
     for k, (us, net) in best.items():

@@ -42,6 +42,8 @@ def table_line(text: str, cells, header: bool = False) -> Line:
 
 #: What the benchmark running inside :func:`markdown_report` has printed (None: not kept).
 _KEPT = None
+#: Where in it the summary starts (:func:`summary_follows`; None: no summary marked).
+_SUMMARY_AT = None
 
 
 def print_rank0(*args):
@@ -107,27 +109,60 @@ def check_markdown_path(path) -> Path:
     return path
 
 
+def summary_follows():
+    """Mark what the benchmark prints from here on as its summary: what ``--markdown FILE`` puts
+    between FILE's markers (:func:`markdown_report`)."""
+    global _SUMMARY_AT
+    if _KEPT is not None:
+        _SUMMARY_AT = len(_KEPT)
+
+
+def markers(name: str) -> tuple[str, str]:
+    """The comments between which ``--markdown FILE`` puts bench ``name``'s summary in FILE."""
+    return f"<!-- bench {name}: written by tts-petsc bench {name} -->", f"<!-- /bench {name} -->"
+
+
+def spliced(old: str, name: str, command: str, summary: str) -> str | None:
+    """``old`` with its text between :func:`markers` of ``name`` replaced by the machine line and
+    ``summary``, or None if ``old`` has not both markers in that order."""
+    begin, end = markers(name)
+    start, stop = old.find(begin), old.find(end)
+    if start < 0 or stop < start:
+        return None
+    machine = machine_lines()[0]
+    body = f"\n<!-- `{command}` replaces what is between these markers -->\n\n{machine}\n\n{summary}\n"
+    return old[:start + len(begin)] + body + old[stop:]
+
+
 @contextlib.contextmanager
-def markdown_report(path, command: str):
-    """Keep what the benchmark inside prints and write it as a Markdown fragment to ``path`` at
-    the end (rank 0), headed by a comment naming ``command``; ``path`` None: nothing kept."""
-    global _KEPT
-    if path is None:
+def markdown_report(paths, command: str, name: str = ""):
+    """Keep what the benchmark inside prints and write it as a Markdown fragment to each of
+    ``paths`` (a file name or a list of them) at the end (rank 0), headed by a comment naming
+    ``command``; None or empty: nothing kept.  A file that holds the :func:`markers` of bench
+    ``name`` (README.md) keeps the rest of its text: only the summary (:func:`summary_follows`)
+    and the machine go between them."""
+    global _KEPT, _SUMMARY_AT
+    paths = [] if paths is None else [paths] if isinstance(paths, (str, Path)) else list(paths)
+    if not paths:
         yield
         return
-    path = check_markdown_path(path)
-    _KEPT = []
+    paths = [check_markdown_path(path) for path in paths]
+    _KEPT, _SUMMARY_AT = [], None
     try:
         yield
-        text = f"<!-- written by `{command}`: run it again to update -->\n\n" + markdown(_KEPT)
+        report = f"<!-- written by `{command}`: run it again to update -->\n\n" + markdown(_KEPT)
+        summary = markdown(_KEPT[_SUMMARY_AT:]).rstrip() if _SUMMARY_AT is not None else None
     finally:
         _KEPT = None
-    if PETSc.COMM_WORLD.rank == 0:
-        try:
-            path.write_text(text)
-        except OSError as error:
-            raise Refusal(f"--markdown {path}: cannot write it: {error.strerror}") from None
-    print_rank0(f"{command}: Markdown written to {path}")
+    for path in paths:
+        old = path.read_text() if summary is not None and path.is_file() else ""
+        inside = spliced(old, name, command, summary) if old else None
+        if PETSc.COMM_WORLD.rank == 0:
+            try:
+                path.write_text(report if inside is None else inside)
+            except OSError as error:
+                raise Refusal(f"--markdown {path}: cannot write it: {error.strerror}") from None
+        print_rank0(f"{command}: Markdown written to {path}" + ("" if inside is None else " (its summary section)"))
 
 
 def machine_lines() -> list[str]:
