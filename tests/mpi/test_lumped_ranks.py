@@ -25,6 +25,7 @@ from files import dataset_differences, datasets
 pytestmark = [pytest.mark.mpi, pytest.mark.timeout(900)]
 
 SWING = REPO / "runs" / "swing_lumped.toml"
+DISCRETIZATION = REPO / "runs" / "paper" / "discretization_10.toml"
 TOL = 1e-12
 SKIP = {"solver/wall_time", "heartbeat"}
 CASES = {
@@ -82,17 +83,27 @@ def test_several_ranks_match_one_rank(case, tmp_path):
     assert not failures, f"{case}: 1 rank vs {ranks} ranks:\n" + "\n".join(failures)
 
 
-def test_restart_on_two_ranks_continues_as_on_one(tmp_path):
+#: A run to its middle, then restarted to its end: (scene, overrides of the first part, end s, outputs).
+RESTARTS = {
+    "swing": (SWING, ["time.end=2"], 4.0, 41),
+    "climber": (DISCRETIZATION, ["tether.mass=lumped", "climbers.0.start=6500", "climbers.0.distance=3000",
+                                 "time.end=1500", "time.output=20"], 3000.0, 151),
+}
+
+
+@pytest.mark.parametrize("case", sorted(RESTARTS))
+def test_restart_on_two_ranks_continues_as_on_one(case, tmp_path):
+    scene, first, end, outputs = RESTARTS[case]
     results = {}
     for ranks in (1, 2):
         out = tmp_path / f"np{ranks}"
-        program_run(out, ["--checkpoint-every", "0", "time.end=2"], ranks)
-        results[ranks] = program_run(out, ["time.end=4"], ranks, restart=True)
+        program_run(out, ["--checkpoint-every", "0", *first], ranks, scene=scene)
+        results[ranks] = program_run(out, [f"time.end={end:g}"], ranks, restart=True)
     (one, attrs1), (two, attrs2) = results[1], results[2]
     assert attrs1["status"] == attrs2["status"] == "completed"
-    assert np.isclose(one["time"][-1], 4.0) and len(one["time"]) == 41
+    assert np.isclose(one["time"][-1], end) and len(one["time"]) == outputs
     failures = differences(one, two)
-    assert not failures, "restart, 1 rank vs 2 ranks:\n" + "\n".join(failures)
+    assert not failures, f"restart ({case}), 1 rank vs 2 ranks:\n" + "\n".join(failures)
 
 
 @pytest.mark.parametrize("rank", [0, 1])
@@ -111,7 +122,6 @@ def test_a_blow_up_on_one_rank_ends_every_rank(rank, tmp_path):
 
 #: A climber from p = 6,500 m to 3,500 m at 1 m/s on the lumped 10-element tether, through divides
 #: and merges (5 remesh events): its node goes from the second half of the nodes to the first.
-DISCRETIZATION = REPO / "runs" / "paper" / "discretization_10.toml"
 CROSSING = ["tether.mass=lumped", "climbers.0.start=6500", "climbers.0.distance=3000", "time.end=3000",
             "time.output=20"]
 CLIMBER_CASES = {
@@ -170,19 +180,6 @@ def test_a_climber_crossing_the_rank_boundary_gives_the_one_rank_answer(case, tm
     assert np.abs(one["climbers/drive_force"]).max() > 0.1       # the drive force, not a leftover 0
     failures = differences(one, many)
     assert not failures, f"{case}: 1 rank vs {ranks} ranks:\n" + "\n".join(failures)
-
-
-def test_a_lumped_climber_run_restarted_on_two_ranks_continues_as_on_one(tmp_path):
-    results = {}
-    for ranks in (1, 2):
-        out = tmp_path / f"np{ranks}"
-        program_run(out, ["--checkpoint-every", "0", *CROSSING[:-2], "time.end=1500", "time.output=20"], ranks,
-                    scene=DISCRETIZATION)
-        results[ranks] = program_run(out, ["time.end=3000"], ranks, restart=True)
-    (one, attrs1), (two, attrs2) = results[1], results[2]
-    assert attrs1["status"] == attrs2["status"] == "completed" and np.isclose(one["time"][-1], 3000.0)
-    failures = differences(one, two)
-    assert not failures, "restart with a climber, 1 rank vs 2 ranks:\n" + "\n".join(failures)
 
 
 def test_climbers_on_ranks_of_fewer_than_three_nodes_are_refused(tmp_path):
