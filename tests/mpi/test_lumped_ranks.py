@@ -190,6 +190,17 @@ def test_climbers_on_ranks_of_fewer_than_three_nodes_are_refused(tmp_path):
     assert "at least 3 a rank" in line and "fewer ranks" in line, line
 
 
+def test_ranks_that_disagree_on_the_sub_steps_end_with_one_line(tmp_path):
+    """Past t = 1 s rank 1 takes one sub-step more an interval (tests/helpers/lumped_rank_substeps.py):
+    without the ranks' check of the count they wait on each other's exchanges for ever or, as here
+    (57 and 58 sub-steps in 6 blocks of up to 10 each), exchange alike and write a wrong answer with
+    exit 0; with it both end with the solver failure's one line, exit 3."""
+    out = tmp_path / "out"
+    done = run(script("lumped_rank_substeps.py", 1, 1.0, "run", SWING, "-o", out, "--quiet", "time.end=3"), ranks=2)
+    line = one_error_line(done, code=3, ranks=2)
+    assert "the ranks disagree on the sub-steps" in line and "t = 1 s" in line, line
+
+
 def test_rk4_on_two_ranks_is_refused(tmp_path):
     """The RK4 comparison steps run on one rank: -ts_type rk on two is one line, exit 2."""
     done = run(program(SWING, "-o", tmp_path / "out", "time.end=1", "-ts_type", "rk"), ranks=2)

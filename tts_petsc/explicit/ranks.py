@@ -29,7 +29,8 @@ the ranks each output interval.
 
 Collective per output interval: one ``Allreduce`` of (the largest Green strain over the elements
 each rank owns, a non-finite flag), so the sub-step count of the next interval and a blow-up
-(:class:`FloatingPointError`) are every rank's, and with climbers one of the drive work.  The step length comes from the whole chain,
+(:class:`FloatingPointError`) are every rank's, and with climbers one of the drive work; before
+the steps, one of the sub-step count, which every rank must share (:meth:`RankWindow._agree_on`).  The step length comes from the whole chain,
 which every rank holds (:class:`~.chain.LumpedChain`, built from the gathered state once per
 mesh; its stable step, budget and energies are the one-rank ones).
 """
@@ -43,6 +44,7 @@ from ..physics.kernels.jit import jit
 from ..physics.profiles import JUMP_CLIMBER
 from . import ale
 from .kernels import _drift, _kick, force_pass, green_eps_range
+from ..stepping import SolverError
 from .simulation import LumpedTS
 
 #: Ghost nodes a side (at most; no more than the fewest nodes a rank owns), so compiled steps
@@ -144,6 +146,7 @@ class RankWindow:
         self._climbers(chain, g1)
         self._types = self._exchange_types(MPI, m, wl, wr)
         self._flags = np.zeros(2)
+        self._counts = np.zeros(2, dtype=np.int64)
 
     def _climbers(self, chain, g1):
         """The climbers the window moves itself: those whose node and both neighbours are in it,
@@ -229,6 +232,7 @@ class RankWindow:
         saved, drive = self.state.copy(), self.drive.copy()
         while True:
             n, h = chain.substeps(interval, eps_assumed)
+            self._agree_on(n)
             rot, A, B = chain._drift(h)
             self._work[:] = 0.0
             done, eps = 0, 0.0
@@ -256,6 +260,20 @@ class RankWindow:
         chain.t += interval
         chain.steps += n
         return n
+
+    def _agree_on(self, n):
+        """Check that every rank takes n sub-steps (collective): ranks that did not would wait on
+        each other's exchanges for ever or, where their exchange counts happen to agree, step
+        their nodes with different steps and write a wrong answer.  A disagreement, which only an
+        error in the program can cause (every rank computes n from the same whole chain), ends
+        every rank instead."""
+        from mpi4py import MPI
+        self._counts[0], self._counts[1] = n, -n
+        self.comm.Allreduce(MPI.IN_PLACE, self._counts, op=MPI.MAX)
+        if self._counts[0] != -self._counts[1]:
+            raise SolverError(f"explicit steps on {self.comm.size} ranks: the ranks disagree on the sub-steps of the "
+                              f"interval from t = {self.chain.t:g} s ({-int(self._counts[1])} to "
+                              f"{int(self._counts[0])}): an error in the program; please report it with the scene")
 
     def _set_paths(self, t):
         if len(self.cnode):
