@@ -112,7 +112,8 @@ def test_a_blow_up_on_one_rank_ends_every_rank(rank, tmp_path):
     the end of each output interval makes it every rank's, so both end (no hang) with the solver
     failure's one line and exit 3, and result.h5 says failed at the last good output."""
     out = tmp_path / "out"
-    done = run(script("lumped_rank_fault.py", rank, 1.0, "run", SWING, "-o", out, "--quiet", "time.end=3"), ranks=2)
+    done = run(script("lumped_rank_fault.py", "nan", rank, 1.0, "run", SWING, "-o", out, "--quiet", "time.end=3"),
+               ranks=2)
     line = one_error_line(done, code=3, ranks=2)
     assert "non-finite state after t = 1 s" in line, line
     data, attrs = datasets(out / "result.h5")
@@ -191,12 +192,13 @@ def test_climbers_on_ranks_of_fewer_than_three_nodes_are_refused(tmp_path):
 
 
 def test_ranks_that_disagree_on_the_sub_steps_end_with_one_line(tmp_path):
-    """Past t = 1 s rank 1 takes one sub-step more an interval (tests/helpers/lumped_rank_substeps.py):
+    """Past t = 1 s rank 1 takes one sub-step more an interval (tests/helpers/lumped_rank_fault.py):
     without the ranks' check of the count they wait on each other's exchanges for ever or, as here
     (57 and 58 sub-steps in 6 blocks of up to 10 each), exchange alike and write a wrong answer with
     exit 0; with it both end with the solver failure's one line, exit 3."""
     out = tmp_path / "out"
-    done = run(script("lumped_rank_substeps.py", 1, 1.0, "run", SWING, "-o", out, "--quiet", "time.end=3"), ranks=2)
+    done = run(script("lumped_rank_fault.py", "substep", 1, 1.0, "run", SWING, "-o", out, "--quiet",
+                      "time.end=3"), ranks=2)
     line = one_error_line(done, code=3, ranks=2)
     assert "the ranks disagree on the sub-steps" in line and "t = 1 s" in line, line
 
