@@ -90,10 +90,13 @@ class Diagnostics:
                                       strain=scene.tether.strain)
         self.fixed_main = 0 in prescribed
         self.climber_nodes = nodes.climber_nodes()          # indexed by climber number
-        # Virtual lines in tether order (Eq. 25): main -> nearest climber -> ... -> sub, whatever
-        # order the scene lists the climbers in (the nodes of their ends).
-        self._line_ends = np.concatenate([[0], np.sort(self.climber_nodes), [nodes.count - 1]]).astype(np.int64)
+        self._line_ends = self._virtual_line_ends(nodes.count)
         self._no_rows = np.zeros((0, 9))
+
+    def _virtual_line_ends(self, count):
+        """The nodes at the ends of the virtual lines in tether order (Eq. 25): main -> nearest
+        climber -> ... -> sub, whatever order the scene lists the climbers in; ``count`` nodes."""
+        return np.concatenate([[0], np.sort(self.climber_nodes), [count - 1]]).astype(np.int64)
 
     def element_quantities(self, state, local=None, elements=None):
         """Per element (nc,) each: strain, tension (N), strain energy (J) from the element
@@ -175,9 +178,7 @@ class Diagnostics:
         r_cm, v_cm = self.centre_of_mass(state, elements, sums)
         axes = self.gravity_model.output_axes(r_cm, v_cm)
         X_orb = (X - r_cm) @ axes.T
-        chain = self._line_ends
-        if chain[-1] != len(state) - 1:           # (a state of another node list)
-            chain = np.concatenate([[0], np.sort(self.climber_nodes), [len(state) - 1]])
+        chain = self._line_ends if self._line_ends[-1] == len(state) - 1 else self._virtual_line_ends(len(state))
         alpha, beta = libration_angles(X_orb[chain[1:]] - X_orb[chain[:-1]])
         quantities = self.element_quantities(state, local, elements)
         element_strain, tension = quantities[0], quantities[1]

@@ -77,8 +77,8 @@ from .runs import (CASE2_SCENE, INTEGRATORS, SCALE_ENV, Run, alpha_error, positi
 from .scaling_bench import (SCALING_ELEMENTS, SCALING_EVENTS, SCALING_RANKS, run_scaling_point, scaling,
                             scaling_point, scaling_steps)
 from .sweep_bench import SWEEP_DT, SWEEP_ENDS, sweep
-from .tables import (ADAPT_COLUMNS, COLUMNS, adapt_header, adapt_row, machine_lines, markdown_report, table_header,
-                     table_row)
+from .tables import (ADAPT_COLUMNS, COLUMNS, adapt_header, adapt_row, machine_lines, markdown_paths, markdown_report,
+                     table_header, table_row)
 from .tradeoff_bench import ADAPT_DT_MAX, TRADEOFF_TOLERANCES, tradeoff
 
 __all__ = ["case2", "tradeoff", "sweep", "scaling", "hanging", "fidelity", "peers", "ranks", "main", "LEVELS", "Level", "Case",
@@ -98,7 +98,7 @@ def main(which: str, markdown=None) -> None:
                "fidelity": fidelity, "peers": peers, "ranks": ranks}
     if which not in studies:
         raise Refusal(f"bench {which!r}: choose {', '.join(studies)}")
-    files = [] if markdown is None else [markdown] if isinstance(markdown, str) else list(markdown)
+    files = markdown_paths(markdown)
     if files and which not in MARKDOWN_BENCHMARKS:
         raise Refusal(f"bench {which} --markdown: only bench {', '.join(MARKDOWN_BENCHMARKS)} write Markdown; "
                       f"run it without --markdown")

@@ -134,6 +134,11 @@ def spliced(old: str, name: str, command: str, summary: str) -> str | None:
     return old[:start + len(begin)] + body + old[stop:]
 
 
+def markdown_paths(value) -> list:
+    """``--markdown``'s files as a list: None, one file name, or a list of them."""
+    return [] if value is None else [value] if isinstance(value, (str, Path)) else list(value)
+
+
 @contextlib.contextmanager
 def markdown_report(paths, command: str, name: str = ""):
     """Keep what the benchmark inside prints and write it as a Markdown fragment to each of
@@ -142,7 +147,7 @@ def markdown_report(paths, command: str, name: str = ""):
     ``name`` (README.md) keeps the rest of its text: only the summary (:func:`summary_follows`)
     and the machine go between them."""
     global _KEPT, _SUMMARY_AT
-    paths = [] if paths is None else [paths] if isinstance(paths, (str, Path)) else list(paths)
+    paths = markdown_paths(paths)
     if not paths:
         yield
         return

@@ -159,6 +159,7 @@ class LumpedChain:
         self.steps = 0
         self.max_steps = int(max_steps)
         self._constants = {}
+        self._stable_step = None            # (l0, mass, step) of a chain whose step is constant
 
     @property
     def climbers(self) -> bool:
@@ -198,7 +199,7 @@ class LumpedChain:
         computed once."""
         eps = self.eps_max if eps_max is None else eps_max
         constant = not self.climbers and int(self.params[STRAIN]) != GREEN
-        cached = getattr(self, "_stable_step", None)
+        cached = self._stable_step
         if constant and cached is not None and cached[0] is self.l0 and cached[1] is self.mass:
             return cached[2]
         h = stable_step(self.cells, self.l0, self.mass, self.fixed, self.params, eps)

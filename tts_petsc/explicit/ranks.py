@@ -165,12 +165,11 @@ class RankWindow:
         c = self.cnode
         self.near = np.unique(np.r_[c - 1, c, c + 1]).astype(np.int64)
         self.moving_cells = np.unique(np.r_[c - 1, c]).astype(np.int64)
-        local = np.full(len(chain.cnode) + 1, -1)
+        local = np.full(len(chain.cnode) + 1, -1)          # the window's row of each chain row (and of -1)
         local[inside] = np.arange(len(inside))
-        jumps = chain.jumps[local[chain.jumps[:, JUMP_CLIMBER].astype(int)] >= 0] if len(chain.jumps) else chain.jumps
-        self.jumps = np.ascontiguousarray(jumps, dtype=float)
-        if len(jumps):
-            self.jumps[:, JUMP_CLIMBER] = local[jumps[:, JUMP_CLIMBER].astype(int)]
+        rows = local[chain.jumps[:, JUMP_CLIMBER].astype(int)]
+        self.jumps = np.ascontiguousarray(chain.jumps[rows >= 0], dtype=float)
+        self.jumps[:, JUMP_CLIMBER] = rows[rows >= 0]
         self.drive = np.ascontiguousarray(chain.drive[inside])
         self._work = np.zeros(len(inside))
 
