@@ -30,7 +30,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from .cli_agree import Refusal, World, agree, fail, one_line
+from .cli_agree import Ended, Refusal, World, agree, fail, one_line
 from .cli_help import parser as _parser
 from .cli_output import (check_output, check_restart_directory, clear_undo, own_sweep_directory,
                          take_output, undo_setup)
@@ -158,6 +158,9 @@ def main(argv=None) -> None:
         except Exception:
             pass
         os._exit(INTERRUPTED)              # no PETSc finalisation reports, no exit handlers to interrupt
+    except Ended as ended:                 # a refusal or a failure, its line printed (cli_agree.fail)
+        undo_setup()
+        sys.exit(ended.code)
     except SystemExit:
         undo_setup()
         raise

@@ -2,7 +2,8 @@
 
 Each check of the program runs on every rank (`agree`); a refusal on any rank ends every rank
 with exit code 2, and rank 0 prints the lowest rank's message once, as one line
-``tts-petsc: error: ...`` (`fail`).  Used by :mod:`tts_petsc.cli` and :mod:`tts_petsc.cli_output`.
+``tts-petsc: error: ...`` (`fail`, which raises :class:`Ended`; :func:`tts_petsc.cli.main` turns
+it into the exit code).  Used by :mod:`tts_petsc.cli` and :mod:`tts_petsc.cli_output`.
 """
 
 import sys
@@ -13,6 +14,15 @@ from .scene import SceneError
 
 class Refusal(Exception):
     """Bad input found by the program (command line, output directory): a one-line message."""
+
+
+class Ended(BaseException):
+    """The command ends with exit code ``code``, its message printed (:func:`fail`).  A
+    BaseException, as SystemExit is: no ``except Exception`` on the way takes it."""
+
+    def __init__(self, code):
+        super().__init__(code)
+        self.code = code
 
 
 class World:
@@ -51,7 +61,8 @@ _AT_EXIT = ("log_view", "log_view_memory", "log_view_gpu_time", "log_summary", "
 
 
 def fail(world, message, code):
-    """Print the error once (rank 0) and exit with ``code`` (every rank calls it).  A refusal
+    """Print the error once (rank 0) and end the command with ``code``: raises :class:`Ended`
+    (every rank calls it).  A refusal
     (code 2) also drops the options PETSc would act on at exit: a run that did not start has
     nothing to report, and a bad value there (-log_view :/no/such/dir/f) would print PETSc's
     error stack after this message."""
@@ -63,12 +74,12 @@ def fail(world, message, code):
     if world.rank == 0:
         print("tts-petsc: error: " + one_line(message), file=sys.stderr)
         sys.stderr.flush()
-    sys.exit(code)
+    raise Ended(code)
 
 
 def agree(world, check):
     """Run ``check()`` on every rank and share the verdicts: if it refused the input on any rank
-    (SceneError, OptionsError, Refusal), every rank exits with code 2 and rank 0 prints the
+    (SceneError, OptionsError, Refusal), every rank ends with code 2 (:func:`fail`) and rank 0 prints the
     lowest rank's message.  Returns what ``check`` returned."""
     try:
         value, refusal = check(), None
